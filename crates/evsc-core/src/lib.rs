@@ -1,0 +1,24 @@
+//! # evsc-core
+//!
+//! What an ECU would run: parameters, tire models, the paper's vehicle models and their Jacobians.
+//! `#![no_std]`, `libm` for the maths, no heap anywhere.
+//!
+//! Units are SI throughout (m, s, kg, N, rad); axes follow ISO 8855 (x forward, y left, z up, yaw
+//! positive counter-clockwise). Wheels are indexed `0 = front-left, 1 = front-right, 2 = rear-left,
+//! 3 = rear-right` (the paper's 1–4).
+#![no_std]
+#![forbid(unsafe_code)]
+
+#[cfg(test)]
+extern crate std;
+
+pub mod math;
+pub mod params;
+pub mod tire;
+pub mod vehicle;
+
+/// Standard gravity [m/s²].
+pub const G: f64 = 9.81;
+
+/// Wheel names in index order, for logs and headers.
+pub const WHEEL_NAMES: [&str; 4] = ["fl", "fr", "rl", "rr"];

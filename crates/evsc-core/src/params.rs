@@ -1,0 +1,315 @@
+//! Typed parameter sets: vehicle, LuGre tire and road.
+//!
+//! Every struct deserializes with `#[serde(default, deny_unknown_fields)]`: a key left out keeps its
+//! default, an unknown key is an error. The defaults are the "E70-like" set documented, value by value,
+//! in `docs/parameters.md`. [`Params::validate`] checks every value against a physical range.
+
+use core::fmt;
+use serde::{Deserialize, Serialize};
+
+/// Vehicle body, wheels, motors and resistances.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Vehicle {
+    /// Total mass m [kg].
+    pub mass: f64,
+    /// Yaw moment of inertia Iz [kg·m²].
+    pub yaw_inertia: f64,
+    /// CG to front axle Lf [m].
+    pub lf: f64,
+    /// CG to rear axle Lr [m].
+    pub lr: f64,
+    /// Track width d (same front and rear) [m].
+    pub track: f64,
+    /// Overall body width, for cone placement [m].
+    pub width: f64,
+    /// CG height above ground h [m].
+    pub cg_height: f64,
+    /// Effective rolling radius Re [m].
+    pub wheel_radius: f64,
+    /// Spin inertia of one wheel with its in-wheel motor rotor Iw [kg·m²].
+    pub wheel_inertia: f64,
+    /// Handwheel angle / road-wheel angle [-].
+    pub steering_ratio: f64,
+    /// Limit of the additional torque ΔT on each wheel [N·m].
+    pub torque_add_max: f64,
+    /// First-order time constant of a motor's torque response [s].
+    pub motor_time_constant: f64,
+    /// Frontal area A [m²].
+    pub drag_area: f64,
+    /// Aerodynamic drag coefficient Cd [-].
+    pub drag_coefficient: f64,
+    /// Rolling-resistance coefficient f_r [-] (force = f_r · Fz).
+    pub rolling_resistance: f64,
+}
+
+/// Steady-state combined-slip LuGre tire, paper eqs. (2)–(5).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Tire {
+    /// Rubber longitudinal/lateral stiffness σ0 [1/m].
+    pub sigma0: f64,
+    /// Viscous (rubber damping) term σ1 [s/m].
+    pub sigma1: f64,
+    /// Load-distribution term σ2 [1/m]; small-slip stiffness per unit load ≈ σ0/σ2.
+    pub sigma2: f64,
+    /// Stribeck curve value at zero slip velocity, C1 [-] (multiplies μ).
+    pub stribeck_c1: f64,
+    /// Stribeck curve value at large slip velocity, C2 [-] (multiplies μ).
+    pub stribeck_c2: f64,
+    /// Stribeck velocity C3 [m/s].
+    pub stribeck_c3: f64,
+    /// Lateral-force decay with longitudinal force, ρ = c1 μ + c2: the c1 [-].
+    pub decay_c1: f64,
+    /// Lateral-force decay with longitudinal force, ρ = c1 μ + c2: the c2 [-].
+    pub decay_c2: f64,
+}
+
+/// Road surface.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Road {
+    /// Tire–road friction coefficient μ [-].
+    pub mu: f64,
+}
+
+/// The whole parameter set, as one TOML file: `[vehicle]`, `[tire]`, `[road]`.
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Params {
+    pub vehicle: Vehicle,
+    pub tire: Tire,
+    pub road: Road,
+}
+
+impl Default for Vehicle {
+    /// The E70-like compact EV (sources in `docs/parameters.md`).
+    fn default() -> Self {
+        Vehicle {
+            mass: 1650.0,
+            yaw_inertia: 2700.0,
+            lf: 1.20,
+            lr: 1.50,
+            track: 1.50,
+            width: 1.725,
+            cg_height: 0.55,
+            wheel_radius: 0.31,
+            wheel_inertia: 1.2,
+            steering_ratio: 16.0,
+            torque_add_max: 600.0,
+            motor_time_constant: 0.02,
+            drag_area: 2.2,
+            drag_coefficient: 0.30,
+            rolling_resistance: 0.012,
+        }
+    }
+}
+
+impl Default for Tire {
+    /// Calibrated set (see `docs/parameters.md`, "Tire calibration").
+    fn default() -> Self {
+        Tire {
+            sigma0: 46.0,
+            sigma1: 0.0018,
+            sigma2: 2.0,
+            stribeck_c1: 2.75,
+            stribeck_c2: 0.60,
+            stribeck_c3: 1.5,
+            decay_c1: 0.36,
+            decay_c2: 0.34,
+        }
+    }
+}
+
+impl Default for Road {
+    fn default() -> Self {
+        Road { mu: 0.85 }
+    }
+}
+
+impl Vehicle {
+    /// Wheelbase L = Lf + Lr [m].
+    pub fn wheelbase(&self) -> f64 {
+        self.lf + self.lr
+    }
+
+    /// Every numeric field with its allowed range.
+    pub fn fields(&self) -> [Field; 15] {
+        [
+            Field::new("vehicle.mass", self.mass, 100.0, 10_000.0, "kg"),
+            Field::new("vehicle.yaw_inertia", self.yaw_inertia, 50.0, 50_000.0, "kg·m²"),
+            Field::new("vehicle.lf", self.lf, 0.2, 5.0, "m"),
+            Field::new("vehicle.lr", self.lr, 0.2, 5.0, "m"),
+            Field::new("vehicle.track", self.track, 0.5, 3.0, "m"),
+            Field::new("vehicle.width", self.width, 0.5, 3.5, "m"),
+            Field::new("vehicle.cg_height", self.cg_height, 0.1, 2.0, "m"),
+            Field::new("vehicle.wheel_radius", self.wheel_radius, 0.1, 1.0, "m"),
+            Field::new("vehicle.wheel_inertia", self.wheel_inertia, 0.05, 20.0, "kg·m²"),
+            Field::new("vehicle.steering_ratio", self.steering_ratio, 1.0, 40.0, "-"),
+            Field::new("vehicle.torque_add_max", self.torque_add_max, 0.0, 5000.0, "N·m"),
+            Field::new("vehicle.motor_time_constant", self.motor_time_constant, 0.0, 1.0, "s"),
+            Field::new("vehicle.drag_area", self.drag_area, 0.3, 15.0, "m²"),
+            Field::new("vehicle.drag_coefficient", self.drag_coefficient, 0.05, 2.0, "-"),
+            Field::new("vehicle.rolling_resistance", self.rolling_resistance, 0.0, 0.1, "-"),
+        ]
+    }
+}
+
+impl Tire {
+    /// Every numeric field with its allowed range.
+    pub fn fields(&self) -> [Field; 8] {
+        [
+            Field::new("tire.sigma0", self.sigma0, 1.0, 10_000.0, "1/m"),
+            Field::new("tire.sigma1", self.sigma1, 0.0, 1.0, "s/m"),
+            Field::new("tire.sigma2", self.sigma2, 1e-3, 1000.0, "1/m"),
+            Field::new("tire.stribeck_c1", self.stribeck_c1, 0.1, 3.0, "-"),
+            Field::new("tire.stribeck_c2", self.stribeck_c2, 0.1, 3.0, "-"),
+            Field::new("tire.stribeck_c3", self.stribeck_c3, 1e-3, 100.0, "m/s"),
+            Field::new("tire.decay_c1", self.decay_c1, -5.0, 5.0, "-"),
+            Field::new("tire.decay_c2", self.decay_c2, -5.0, 5.0, "-"),
+        ]
+    }
+
+    /// Attenuation coefficient of the modified tire, ρ = c1 μ + c2 (paper eq. (5)).
+    pub fn decay_rho(&self, mu: f64) -> f64 {
+        self.decay_c1 * mu + self.decay_c2
+    }
+}
+
+impl Road {
+    /// Every numeric field with its allowed range.
+    pub fn fields(&self) -> [Field; 1] {
+        [Field::new("road.mu", self.mu, 0.05, 1.5, "-")]
+    }
+}
+
+/// Ranges for the friction coefficient μ wherever it is given (road, command line, sweeps).
+pub const MU_RANGE: (f64, f64) = (0.05, 1.5);
+
+/// Allowed range of the decay coefficient ρ = c1 μ + c2 over [`MU_RANGE`].
+pub const RHO_RANGE: (f64, f64) = (0.0, 2.0);
+
+impl Params {
+    /// Checks every value for finiteness and range, then the relations between values.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        for f in self
+            .vehicle
+            .fields()
+            .iter()
+            .chain(self.tire.fields().iter())
+            .chain(self.road.fields().iter())
+        {
+            f.check()?;
+        }
+        let v = &self.vehicle;
+        if v.width < v.track {
+            return Err(ParamError::Relation {
+                key: "vehicle.width",
+                value: v.width,
+                rule: "must be at least vehicle.track",
+            });
+        }
+        // ρ is linear in μ, so checking both ends of the μ range covers every μ a run may use.
+        for mu in [MU_RANGE.0, MU_RANGE.1] {
+            let rho = self.tire.decay_rho(mu);
+            if !(RHO_RANGE.0..=RHO_RANGE.1).contains(&rho) {
+                return Err(ParamError::Relation {
+                    key: "tire.decay_c1",
+                    value: self.tire.decay_c1,
+                    rule: "with tire.decay_c2 must keep rho = c1*mu + c2 within [0, 2] for mu in [0.05, 1.5]",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One numeric parameter with its allowed closed range.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Field {
+    /// Dotted TOML key, e.g. `vehicle.mass`.
+    pub key: &'static str,
+    pub value: f64,
+    pub min: f64,
+    pub max: f64,
+    pub unit: &'static str,
+}
+
+impl Field {
+    pub const fn new(key: &'static str, value: f64, min: f64, max: f64, unit: &'static str) -> Self {
+        Field { key, value, min, max, unit }
+    }
+
+    /// Finite and within [min, max].
+    pub fn check(&self) -> Result<(), ParamError> {
+        if !self.value.is_finite() {
+            return Err(ParamError::NotFinite { key: self.key, value: self.value });
+        }
+        if self.value < self.min || self.value > self.max {
+            return Err(ParamError::OutOfRange {
+                key: self.key,
+                value: self.value,
+                min: self.min,
+                max: self.max,
+                unit: self.unit,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Why a parameter set was refused.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ParamError {
+    NotFinite { key: &'static str, value: f64 },
+    OutOfRange { key: &'static str, value: f64, min: f64, max: f64, unit: &'static str },
+    Relation { key: &'static str, value: f64, rule: &'static str },
+}
+
+impl fmt::Display for ParamError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            ParamError::NotFinite { key, value } => {
+                write!(f, "{key} = {value} is not a finite number")
+            }
+            ParamError::OutOfRange { key, value, min, max, unit } => {
+                write!(f, "{key} = {value} is outside the allowed range [{min}, {max}] {unit}")
+            }
+            ParamError::Relation { key, value, rule } => write!(f, "{key} = {value} {rule}"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        Params::default().validate().unwrap();
+    }
+
+    #[test]
+    fn negative_mass_is_refused_with_key_and_range() {
+        let mut p = Params::default();
+        p.vehicle.mass = -5.0;
+        let e = p.validate().unwrap_err();
+        assert!(matches!(e, ParamError::OutOfRange { key: "vehicle.mass", .. }));
+    }
+
+    #[test]
+    fn nan_is_refused() {
+        let mut p = Params::default();
+        p.tire.sigma0 = f64::NAN;
+        assert!(matches!(p.validate(), Err(ParamError::NotFinite { key: "tire.sigma0", .. })));
+        p.tire.sigma0 = f64::INFINITY;
+        assert!(matches!(p.validate(), Err(ParamError::NotFinite { .. })));
+    }
+
+    #[test]
+    fn width_below_track_is_refused() {
+        let mut p = Params::default();
+        p.vehicle.width = p.vehicle.track - 0.1;
+        assert!(matches!(p.validate(), Err(ParamError::Relation { key: "vehicle.width", .. })));
+    }
+}

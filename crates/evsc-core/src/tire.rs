@@ -1,0 +1,280 @@
+//! Steady-state combined-slip LuGre tire (paper eqs. (2)–(4)) and the modified lateral model with
+//! longitudinal force (5).
+//!
+//! Inputs are slip velocities, not slip ratios, so nothing divides by the wheel speed:
+//!
+//! * `vrx = Re ω − Vx_i` — longitudinal slip velocity [m/s] (positive when driving);
+//! * `vry = −Vx_i α_i` — lateral slip velocity [m/s], α_i the ISO 8855 slip angle, so a positive
+//!   slip angle gives a negative (rightward) lateral force;
+//! * `re_omega = Re ω` — wheel surface speed [m/s].
+//!
+//! ```text
+//! ‖vr‖ = sqrt(vrx² + vry²)
+//! g    = C2 + (C1 − C2) exp(−sqrt(‖vr‖ / C3))
+//! Fx   = Fz vrx [ σ0 / (σ0 ‖vr‖ / (μ g) + σ2 |Re ω|) + σ1 ]
+//! Fy   = Fz vry [ σ0 / (σ0 ‖vr‖ / (μ g) + σ2 |Re ω|) + σ1 ]
+//! ```
+//!
+//! Regularization: ‖vr‖ is `sqrt(vrx² + vry² + SLIP_EPS²)` and |Re ω| is `sqrt((Re ω)² + ROLL_EPS²)`,
+//! which keeps the model smooth (so Jacobians exist everywhere) and finite at standstill. The change
+//! in force is below 0.1 % of Fz at any slip.
+
+use crate::math::{smooth_abs, smooth_abs_d};
+use crate::params::Tire;
+
+/// Regularization of the slip-velocity norm [m/s].
+pub const SLIP_EPS: f64 = 1e-3;
+/// Regularization of the wheel surface speed |Re ω| [m/s].
+pub const ROLL_EPS: f64 = 1e-2;
+
+/// Longitudinal and lateral tire force in the wheel frame [N].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Forces {
+    pub fx: f64,
+    pub fy: f64,
+}
+
+/// Partial derivatives of [`Forces`] with respect to `(vrx, vry, re_omega)` [N·s/m].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ForcePartials {
+    pub fx: [f64; 3],
+    pub fy: [f64; 3],
+}
+
+/// Stribeck curve g(‖vr‖) (4) and its derivative with respect to ‖vr‖.
+#[inline]
+fn stribeck(t: &Tire, vr_norm: f64) -> (f64, f64) {
+    let s = libm::sqrt(vr_norm / t.stribeck_c3);
+    let e = libm::exp(-s);
+    let g = t.stribeck_c2 + (t.stribeck_c1 - t.stribeck_c2) * e;
+    // d/dn exp(-sqrt(n/C3)) = -exp(-s) / (2 s C3); n >= SLIP_EPS keeps s > 0.
+    let dg = -(t.stribeck_c1 - t.stribeck_c2) * e / (2.0 * s * t.stribeck_c3);
+    (g, dg)
+}
+
+/// Combined-slip LuGre forces (2).
+pub fn lugre(t: &Tire, mu: f64, fz: f64, vrx: f64, vry: f64, re_omega: f64) -> Forces {
+    let n = libm::sqrt(vrx * vrx + vry * vry + SLIP_EPS * SLIP_EPS);
+    let (g, _) = stribeck(t, n);
+    let w = smooth_abs(re_omega, ROLL_EPS);
+    let a = t.sigma0 / (t.sigma0 * n / (mu * g) + t.sigma2 * w) + t.sigma1;
+    Forces { fx: fz * vrx * a, fy: fz * vry * a }
+}
+
+/// Combined-slip LuGre forces (2) with their partial derivatives.
+pub fn lugre_partials(
+    t: &Tire,
+    mu: f64,
+    fz: f64,
+    vrx: f64,
+    vry: f64,
+    re_omega: f64,
+) -> (Forces, ForcePartials) {
+    let n = libm::sqrt(vrx * vrx + vry * vry + SLIP_EPS * SLIP_EPS);
+    let (g, dg_dn) = stribeck(t, n);
+    let w = smooth_abs(re_omega, ROLL_EPS);
+    let d = t.sigma0 * n / (mu * g) + t.sigma2 * w;
+    let a = t.sigma0 / d + t.sigma1;
+    // A = σ0 / D + σ1,  D = σ0 n / (μ g(n)) + σ2 w
+    let dd_dn = t.sigma0 / (mu * g) - t.sigma0 * n * dg_dn / (mu * g * g);
+    let da_dd = -t.sigma0 / (d * d);
+    let da_dvrx = da_dd * dd_dn * vrx / n;
+    let da_dvry = da_dd * dd_dn * vry / n;
+    let da_dw = da_dd * t.sigma2 * smooth_abs_d(re_omega, ROLL_EPS);
+    let forces = Forces { fx: fz * vrx * a, fy: fz * vry * a };
+    let partials = ForcePartials {
+        fx: [fz * (a + vrx * da_dvrx), fz * vrx * da_dvry, fz * vrx * da_dw],
+        fy: [fz * vry * da_dvrx, fz * (a + vry * da_dvry), fz * vry * da_dw],
+    };
+    (forces, partials)
+}
+
+/// Decay factor of the modified model (5), `1 − ρ (Fx / (μ Fz))²`, floored at zero so that a
+/// longitudinal force beyond the friction circle leaves no lateral force rather than a reversed one.
+pub fn decay_factor(t: &Tire, mu: f64, fz: f64, fx: f64) -> f64 {
+    let r = fx / (mu * fz);
+    let k = 1.0 - t.decay_rho(mu) * r * r;
+    if k > 0.0 {
+        k
+    } else {
+        0.0
+    }
+}
+
+/// Modified lateral force (5): the free-rolling LuGre lateral force (`vrx = 0`, `Re ω = Vx_i`)
+/// attenuated by the longitudinal force `fx` the tire carries. Returns the force and its partial
+/// derivatives with respect to `vry` and `vx_wheel`.
+pub fn modified_lateral_partials(
+    t: &Tire,
+    mu: f64,
+    fz: f64,
+    fx: f64,
+    vry: f64,
+    vx_wheel: f64,
+) -> (f64, f64, f64) {
+    let k = decay_factor(t, mu, fz, fx);
+    let (f, p) = lugre_partials(t, mu, fz, 0.0, vry, vx_wheel);
+    (k * f.fy, k * p.fy[1], k * p.fy[2])
+}
+
+/// Modified lateral force (5), see [`modified_lateral_partials`].
+pub fn modified_lateral(t: &Tire, mu: f64, fz: f64, fx: f64, vry: f64, vx_wheel: f64) -> f64 {
+    decay_factor(t, mu, fz, fx) * lugre(t, mu, fz, 0.0, vry, vx_wheel).fy
+}
+
+/// Forces at slip ratio `kappa` and ISO slip angle `alpha` for a wheel-centre speed `vx` (the
+/// usual way to draw tire curves): `vrx = κ vx`, `vry = −vx α`, `Re ω = vx (1 + κ)`.
+pub fn lugre_at_slip(t: &Tire, mu: f64, fz: f64, vx: f64, kappa: f64, alpha: f64) -> Forces {
+    lugre(t, mu, fz, kappa * vx, -vx * alpha, vx * (1.0 + kappa))
+}
+
+/// Small-slip stiffness per unit load [1/rad] (lateral, per radian of slip angle; equally the
+/// longitudinal stiffness per unit slip ratio): `σ0/σ2 + σ1 Vx`.
+pub fn stiffness_per_load(t: &Tire, vx: f64) -> f64 {
+    t.sigma0 / t.sigma2 + t.sigma1 * vx
+}
+
+/// Peak of the pure longitudinal (driving) curve at wheel-centre speed `vx`: `(κ at the peak,
+/// peak Fx/Fz)`.
+pub fn longitudinal_peak(t: &Tire, mu: f64, vx: f64) -> (f64, f64) {
+    crate::math::maximize(|k| lugre_at_slip(t, mu, 1.0, vx, k, 0.0).fx, 0.0, 1.0, 400)
+}
+
+/// Peak of the pure braking curve: `(κ at the peak (negative), peak −Fx/Fz)`.
+pub fn braking_peak(t: &Tire, mu: f64, vx: f64) -> (f64, f64) {
+    let (k, f) = crate::math::maximize(|k| -lugre_at_slip(t, mu, 1.0, vx, -k, 0.0).fx, 0.0, 1.0, 400);
+    (-k, f)
+}
+
+/// Peak of the pure lateral curve: `(|α| at the peak [rad], peak |Fy|/Fz)`.
+pub fn lateral_peak(t: &Tire, mu: f64, vx: f64) -> (f64, f64) {
+    crate::math::maximize(|a| -lugre_at_slip(t, mu, 1.0, vx, 0.0, a).fy, 0.0, 0.5, 400)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rel_err(a: f64, b: f64, scale: f64) -> f64 {
+        (a - b).abs() / scale
+    }
+
+    #[test]
+    fn partials_match_central_differences() {
+        let t = Tire::default();
+        let fz = 4000.0;
+        let points = [
+            (0.3, -0.2, 16.0),   // small combined slip
+            (3.0, 0.0, 19.0),    // driving, pure longitudinal
+            (-8.0, 1.5, 8.0),    // hard braking
+            (-16.0, -2.0, 0.05), // locked wheel
+            (0.0, -4.0, 22.0),   // large slip angle
+            (12.0, 6.0, 30.0),   // spinning wheel
+        ];
+        for mu in [0.35, 0.85] {
+            for &(vrx, vry, w) in &points {
+                let (_, p) = lugre_partials(&t, mu, fz, vrx, vry, w);
+                let x = [vrx, vry, w];
+                for j in 0..3 {
+                    let h = 1e-6 * (1.0 + x[j].abs());
+                    let mut xp = x;
+                    let mut xm = x;
+                    xp[j] += h;
+                    xm[j] -= h;
+                    let fp = lugre(&t, mu, fz, xp[0], xp[1], xp[2]);
+                    let fm = lugre(&t, mu, fz, xm[0], xm[1], xm[2]);
+                    let dfx = (fp.fx - fm.fx) / (2.0 * h);
+                    let dfy = (fp.fy - fm.fy) / (2.0 * h);
+                    let sx = p.fx.iter().fold(1e-9_f64, |m, v| m.max(v.abs()));
+                    let sy = p.fy.iter().fold(1e-9_f64, |m, v| m.max(v.abs()));
+                    assert!(rel_err(p.fx[j], dfx, sx) < 1e-6, "fx/{j} at {x:?}: {} vs {dfx}", p.fx[j]);
+                    assert!(rel_err(p.fy[j], dfy, sy) < 1e-6, "fy/{j} at {x:?}: {} vs {dfy}", p.fy[j]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn forces_never_exceed_friction_by_much_and_oppose_sliding() {
+        let t = Tire::default();
+        let fz = 4000.0;
+        let gmax = t.stribeck_c1.max(t.stribeck_c2);
+        for mu in [0.2, 0.85, 1.2] {
+            for i in -40..=40 {
+                let kappa = i as f64 * 0.025;
+                for j in -10..=10 {
+                    let alpha = j as f64 * 0.05;
+                    let f = lugre_at_slip(&t, mu, fz, 20.0, kappa, alpha);
+                    let total = libm::hypot(f.fx, f.fy);
+                    // Bounded by μ g_max Fz plus the viscous term.
+                    let slip = 20.0 * libm::hypot(kappa, alpha);
+                    assert!(total <= fz * (mu * gmax + t.sigma1 * slip) * (1.0 + 1e-9));
+                    assert!(f.fx * kappa >= 0.0 && f.fy * alpha <= 0.0);
+                }
+            }
+        }
+    }
+
+    /// The calibration targets of `docs/parameters.md` hold for the default set.
+    #[test]
+    fn default_calibration_is_realistic() {
+        let t = Tire::default();
+        let v60 = 60.0 / 3.6;
+        let s = stiffness_per_load(&t, v60);
+        assert!((15.0..=25.0).contains(&s), "cornering stiffness {s} Fz/rad");
+        for mu in [0.35, 0.85] {
+            let (k, f) = longitudinal_peak(&t, mu, v60);
+            assert!((f / mu - 1.0).abs() < 0.15, "mu {mu}: peak {f}");
+            assert!((0.05..=0.16).contains(&k), "mu {mu}: slip at peak {k}");
+            // Sliding (locked wheel) friction below the peak, as on real tires.
+            let locked = -lugre_at_slip(&t, mu, 1.0, v60, -1.0, 0.0).fx;
+            assert!(locked < f && locked > 0.5 * f, "mu {mu}: locked {locked} vs peak {f}");
+        }
+        let (k85, _) = longitudinal_peak(&t, 0.85, v60);
+        assert!((0.10..=0.15).contains(&k85), "slip at peak at mu 0.85: {k85}");
+        // Steady-state LuGre: the peak falls and moves to smaller slip as speed rises.
+        for mu in [0.35, 0.85] {
+            let (k30, f30) = longitudinal_peak(&t, mu, 30.0 / 3.6);
+            let (k83, f83) = longitudinal_peak(&t, mu, 83.0 / 3.6);
+            assert!(f30 > f83 && k30 > k83);
+        }
+    }
+
+    #[test]
+    fn standstill_is_finite_and_zero() {
+        let t = Tire::default();
+        let f = lugre(&t, 0.85, 4000.0, 0.0, 0.0, 0.0);
+        assert_eq!(f, Forces { fx: 0.0, fy: 0.0 });
+        let (_, p) = lugre_partials(&t, 0.85, 4000.0, 0.0, 0.0, 0.0);
+        assert!(p.fx.iter().chain(p.fy.iter()).all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn small_slip_stiffness_is_sigma0_over_sigma2_plus_viscous() {
+        let t = Tire::default();
+        let fz = 4000.0;
+        let vx = 20.0;
+        let alpha = 1e-5;
+        let fy = lugre_at_slip(&t, 0.85, fz, vx, 0.0, alpha).fy;
+        let c_alpha = -fy / alpha / fz;
+        let expected = t.sigma0 / t.sigma2 + t.sigma1 * vx;
+        assert!((c_alpha - expected).abs() / expected < 1e-3, "{c_alpha} vs {expected}");
+    }
+
+    #[test]
+    fn modified_model_equals_lugre_without_longitudinal_force_and_decays_parabolically() {
+        let t = Tire::default();
+        let (fz, mu, vx) = (4000.0, 0.85, 16.0);
+        for alpha in [0.01, 0.05, 0.2] {
+            let lug = lugre_at_slip(&t, mu, fz, vx, 0.0, alpha).fy;
+            let m0 = modified_lateral(&t, mu, fz, 0.0, -vx * alpha, vx);
+            assert!((lug - m0).abs() <= 1e-12 * lug.abs());
+            let fx = 0.5 * mu * fz;
+            let m1 = modified_lateral(&t, mu, fz, fx, -vx * alpha, vx);
+            let rho = t.decay_rho(mu);
+            assert!((m1 - lug * (1.0 - rho * 0.25)).abs() <= 1e-12 * lug.abs());
+        }
+        // Beyond the friction circle nothing is left, and the sign never flips.
+        assert_eq!(modified_lateral(&t, mu, fz, 2.0 * mu * fz, -1.0, vx), 0.0);
+    }
+}
