@@ -1,1 +1,45 @@
-fn main() {}
+//! `evsc`: the command-line front end. Each subcommand lives in its own module of `cmd`.
+
+mod cmd;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "evsc",
+    version,
+    about = "Electric-vehicle stability control: models, simulation and reports"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Parameter sets: show the effective one.
+    #[command(subcommand)]
+    Params(cmd::params::ParamsCommand),
+    /// Tire curves of the paper's Fig. 1 (PNG, SVG and CSV) and the peak-friction table.
+    TireCurves(cmd::tire_curves::Args),
+}
+
+fn main() -> ExitCode {
+    // A bug must still end in one line, not a backtrace.
+    std::panic::set_hook(Box::new(|info| {
+        eprintln!("error: internal error: {info} (please report this)");
+    }));
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Params(c) => cmd::params::run(c),
+        Command::TireCurves(a) => cmd::tire_curves::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

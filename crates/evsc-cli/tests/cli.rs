@@ -1,0 +1,161 @@
+//! The `evsc` binary as a user runs it: outputs, round trips and bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn evsc(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_evsc"))
+        .args(args)
+        .output()
+        .expect("evsc runs")
+}
+
+fn tmp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("evsc-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Runs with a parameter file holding `text` and checks for one clear error line.
+fn bad_params(text: &str, expect: &str) {
+    let d = tmp_dir("bad");
+    let f = d.join("p.toml");
+    std::fs::write(&f, text).unwrap();
+    let o = evsc(&["params", "show", "--params", f.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert_eq!(err.lines().count(), 1, "one line expected: {err}");
+    assert!(err.starts_with("error: "), "{err}");
+    assert!(err.contains(expect), "{err} should contain {expect}");
+    assert!(!err.contains("panicked") && !err.contains("backtrace"));
+    assert!(err.contains("p.toml"), "the file is named: {err}");
+}
+
+#[test]
+fn params_show_loads_back_unchanged() {
+    let first = evsc(&["params", "show"]);
+    assert!(first.status.success(), "{}", stderr(&first));
+    let d = tmp_dir("roundtrip");
+    let f = d.join("params.toml");
+    std::fs::write(&f, stdout(&first)).unwrap();
+    let second = evsc(&["params", "show", "--params", f.to_str().unwrap()]);
+    assert!(second.status.success(), "{}", stderr(&second));
+    assert_eq!(stdout(&first), stdout(&second));
+    // And the file parses as the defaults.
+    let p: evsc_core::params::Params = toml::from_str(&stdout(&first)).unwrap();
+    assert_eq!(p, evsc_core::params::Params::default());
+}
+
+#[test]
+fn a_partial_file_overrides_only_its_keys() {
+    let d = tmp_dir("partial");
+    let f = d.join("p.toml");
+    std::fs::write(&f, "[road]\nmu = 0.4\n").unwrap();
+    let o = evsc(&["params", "show", "--params", f.to_str().unwrap()]);
+    assert!(o.status.success());
+    let p: evsc_core::params::Params = toml::from_str(&stdout(&o)).unwrap();
+    assert_eq!(p.road.mu, 0.4);
+    assert_eq!(p.vehicle, evsc_core::params::Params::default().vehicle);
+}
+
+#[test]
+fn bad_parameter_files_give_one_clear_line() {
+    bad_params(
+        "[vehicle]\nmass = -1650.0\n",
+        "vehicle.mass = -1650 is outside the allowed range [100, 10000] kg",
+    );
+    bad_params(
+        "[vehicle]\nmass = nan\n",
+        "vehicle.mass = NaN is not a finite number",
+    );
+    bad_params("[vehicle]\nmasss = 1650.0\n", "masss");
+    bad_params("[vehicle\nmass = 1650.0\n", "p.toml:1:");
+    bad_params("[tire]\nsigma0 = \"stiff\"\n", "p.toml:2:");
+}
+
+#[test]
+fn missing_parameter_file_is_reported() {
+    let o = evsc(&[
+        "tire-curves",
+        "--params",
+        "/nonexistent/evsc.toml",
+        "--out",
+        "/tmp",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert_eq!(err.lines().count(), 1);
+    assert!(err.contains("cannot read /nonexistent/evsc.toml"), "{err}");
+}
+
+#[test]
+fn out_of_range_mu_on_the_command_line_is_refused() {
+    let d = tmp_dir("mu");
+    for bad in ["-0.2", "nan", "7"] {
+        let o = evsc(&["tire-curves", "--mu", bad, "--out", d.to_str().unwrap()]);
+        assert!(!o.status.success());
+        assert!(stderr(&o).contains("--mu"), "{}", stderr(&o));
+    }
+}
+
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    (header, rows)
+}
+
+#[test]
+fn tire_curves_writes_figures_and_the_data_behind_them() {
+    let d = tmp_dir("tire");
+    let o = evsc(&[
+        "tire-curves",
+        "--mu",
+        "0.35,0.85",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in ["tire_curves.png", "tire_curves.svg"] {
+        let bytes = std::fs::read(d.join(f)).unwrap();
+        assert!(bytes.len() > 10_000, "{f} is {} bytes", bytes.len());
+    }
+    assert_eq!(
+        &std::fs::read(d.join("tire_curves.png")).unwrap()[1..4],
+        b"PNG"
+    );
+    let (h, rows) = read_csv(&d.join("tire_longitudinal.csv"));
+    assert_eq!(h, ["mu", "vx_mps", "kappa", "fz_n", "fx_n"]);
+    assert!(rows.len() > 1000);
+    // The curve's maximum over the CSV is the peak in the table, for each mu and speed.
+    let (ph, prow) = read_csv(&d.join("tire_peaks.csv"));
+    assert_eq!(ph[2], "drive_peak_ratio");
+    for pr in &prow {
+        let (mu, vx): (f64, f64) = (pr[0].parse().unwrap(), pr[1].parse().unwrap());
+        let peak: f64 = pr[2].parse().unwrap();
+        let max = rows
+            .iter()
+            .filter(|r| r[0].parse::<f64>().unwrap() == mu && r[1].parse::<f64>().unwrap() == vx)
+            .map(|r| r[4].parse::<f64>().unwrap() / r[3].parse::<f64>().unwrap())
+            .fold(f64::MIN, f64::max);
+        assert!(
+            max <= peak + 1e-9 && max > peak - 0.01,
+            "mu {mu} vx {vx}: csv max {max} vs peak {peak}"
+        );
+    }
+    let (lh, lrows) = read_csv(&d.join("tire_lateral.csv"));
+    assert_eq!(lh[3], "model");
+    assert!(lrows.iter().any(|r| r[3] == "lugre") && lrows.iter().any(|r| r[3] == "modified"));
+}
