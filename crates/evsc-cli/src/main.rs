@@ -23,6 +23,12 @@ enum Command {
     Params(cmd::params::ParamsCommand),
     /// Tire curves of the paper's Fig. 1 (PNG, SVG and CSV) and the peak-friction table.
     TireCurves(cmd::tire_curves::Args),
+    /// Run one scenario with one controller: time series, summary and plots.
+    Simulate(cmd::simulate::Args),
+    /// Run one scenario under several controllers: overlaid plots, radar chart, table.
+    Compare(cmd::compare::Args),
+    /// List the built-in scenarios.
+    Scenarios(cmd::scenarios::Args),
 }
 
 fn main() -> ExitCode {
@@ -34,6 +40,9 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Params(c) => cmd::params::run(c),
         Command::TireCurves(a) => cmd::tire_curves::run(a),
+        Command::Simulate(a) => cmd::simulate::run(a),
+        Command::Compare(a) => cmd::compare::run(a),
+        Command::Scenarios(a) => cmd::scenarios::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -4,10 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn evsc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_evsc"))
-        .args(args)
-        .output()
-        .expect("evsc runs")
+    Command::new(env!("CARGO_BIN_EXE_evsc")).args(args).output().expect("evsc runs")
 }
 
 fn tmp_dir(name: &str) -> PathBuf {
@@ -51,8 +48,8 @@ fn params_show_loads_back_unchanged() {
     assert!(second.status.success(), "{}", stderr(&second));
     assert_eq!(stdout(&first), stdout(&second));
     // And the file parses as the defaults.
-    let p: evsc_core::params::Params = toml::from_str(&stdout(&first)).unwrap();
-    assert_eq!(p, evsc_core::params::Params::default());
+    let p: evsc_sim::params::SimParams = toml::from_str(&stdout(&first)).unwrap();
+    assert_eq!(p, evsc_sim::params::SimParams::default());
 }
 
 #[test]
@@ -62,9 +59,9 @@ fn a_partial_file_overrides_only_its_keys() {
     std::fs::write(&f, "[road]\nmu = 0.4\n").unwrap();
     let o = evsc(&["params", "show", "--params", f.to_str().unwrap()]);
     assert!(o.status.success());
-    let p: evsc_core::params::Params = toml::from_str(&stdout(&o)).unwrap();
+    let p: evsc_sim::params::SimParams = toml::from_str(&stdout(&o)).unwrap();
     assert_eq!(p.road.mu, 0.4);
-    assert_eq!(p.vehicle, evsc_core::params::Params::default().vehicle);
+    assert_eq!(p.vehicle, evsc_sim::params::SimParams::default().vehicle);
 }
 
 #[test]
@@ -73,10 +70,7 @@ fn bad_parameter_files_give_one_clear_line() {
         "[vehicle]\nmass = -1650.0\n",
         "vehicle.mass = -1650 is outside the allowed range [100, 10000] kg",
     );
-    bad_params(
-        "[vehicle]\nmass = nan\n",
-        "vehicle.mass = NaN is not a finite number",
-    );
+    bad_params("[vehicle]\nmass = nan\n", "vehicle.mass = NaN is not a finite number");
     bad_params("[vehicle]\nmasss = 1650.0\n", "masss");
     bad_params("[vehicle\nmass = 1650.0\n", "p.toml:1:");
     bad_params("[tire]\nsigma0 = \"stiff\"\n", "p.toml:2:");
@@ -84,13 +78,7 @@ fn bad_parameter_files_give_one_clear_line() {
 
 #[test]
 fn missing_parameter_file_is_reported() {
-    let o = evsc(&[
-        "tire-curves",
-        "--params",
-        "/nonexistent/evsc.toml",
-        "--out",
-        "/tmp",
-    ]);
+    let o = evsc(&["tire-curves", "--params", "/nonexistent/evsc.toml", "--out", "/tmp"]);
     assert_eq!(o.status.code(), Some(2));
     let err = stderr(&o);
     assert_eq!(err.lines().count(), 1);
@@ -111,31 +99,20 @@ fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
     let header = lines.next().unwrap().split(',').map(String::from).collect();
-    let rows = lines
-        .map(|l| l.split(',').map(String::from).collect())
-        .collect();
+    let rows = lines.map(|l| l.split(',').map(String::from).collect()).collect();
     (header, rows)
 }
 
 #[test]
 fn tire_curves_writes_figures_and_the_data_behind_them() {
     let d = tmp_dir("tire");
-    let o = evsc(&[
-        "tire-curves",
-        "--mu",
-        "0.35,0.85",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
+    let o = evsc(&["tire-curves", "--mu", "0.35,0.85", "--out", d.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     for f in ["tire_curves.png", "tire_curves.svg"] {
         let bytes = std::fs::read(d.join(f)).unwrap();
         assert!(bytes.len() > 10_000, "{f} is {} bytes", bytes.len());
     }
-    assert_eq!(
-        &std::fs::read(d.join("tire_curves.png")).unwrap()[1..4],
-        b"PNG"
-    );
+    assert_eq!(&std::fs::read(d.join("tire_curves.png")).unwrap()[1..4], b"PNG");
     let (h, rows) = read_csv(&d.join("tire_longitudinal.csv"));
     assert_eq!(h, ["mu", "vx_mps", "kappa", "fz_n", "fx_n"]);
     assert!(rows.len() > 1000);
@@ -150,12 +127,136 @@ fn tire_curves_writes_figures_and_the_data_behind_them() {
             .filter(|r| r[0].parse::<f64>().unwrap() == mu && r[1].parse::<f64>().unwrap() == vx)
             .map(|r| r[4].parse::<f64>().unwrap() / r[3].parse::<f64>().unwrap())
             .fold(f64::MIN, f64::max);
-        assert!(
-            max <= peak + 1e-9 && max > peak - 0.01,
-            "mu {mu} vx {vx}: csv max {max} vs peak {peak}"
-        );
+        assert!(max <= peak + 1e-9 && max > peak - 0.01, "mu {mu} vx {vx}: csv max {max} vs peak {peak}");
     }
     let (lh, lrows) = read_csv(&d.join("tire_lateral.csv"));
     assert_eq!(lh[3], "model");
     assert!(lrows.iter().any(|r| r[3] == "lugre") && lrows.iter().any(|r| r[3] == "modified"));
+}
+
+const SUMMARY_KEYS: [&str; 15] = [
+    "scenario",
+    "controller",
+    "mu",
+    "duration_s",
+    "completed",
+    "spun",
+    "indices",
+    "max_abs_beta_deg",
+    "max_abs_vy_mps",
+    "max_abs_yaw_err_radps",
+    "max_abs_slip",
+    "cone_hits",
+    "min_stability_index",
+    "wall_time_s",
+    "realtime_factor",
+];
+
+fn check_summary(v: &serde_json::Value) {
+    for k in SUMMARY_KEYS {
+        assert!(v.get(k).is_some(), "summary lacks {k}: {v}");
+    }
+    for k in ["p_gamma", "p_vy", "p_t", "p_kappa"] {
+        assert!(v["indices"][k].is_number(), "indices.{k}");
+    }
+}
+
+#[test]
+fn simulate_json_prints_the_summary_and_writes_a_new_folder_each_run() {
+    let d = tmp_dir("simulate");
+    let args = ["simulate", "dlc-accel", "--json", "--out", d.to_str().unwrap()];
+    let o = evsc(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    check_summary(&v);
+    assert_eq!(v["scenario"], "dlc-accel");
+    assert_eq!(v["controller"], "off");
+    assert!(v["min_stability_index"].is_null());
+    let run = d.join("dlc-accel-off-001");
+    for f in ["timeseries.csv", "summary.json", "run.png", "run.svg", "scenario.toml"] {
+        assert!(run.join(f).exists(), "{f} missing");
+    }
+    let header = std::fs::read_to_string(run.join("timeseries.csv")).unwrap();
+    let header = header.lines().next().unwrap();
+    assert!(header.starts_with("t_s,x_m,y_m,psi_rad,vx_mps"), "{header}");
+    // The same command again never overwrites.
+    assert!(evsc(&args).status.success());
+    assert!(d.join("dlc-accel-off-002").join("summary.json").exists());
+}
+
+#[test]
+fn simulate_overrides_mu_and_speed() {
+    let d = tmp_dir("override");
+    let o = evsc(&[
+        "simulate",
+        "step-steer",
+        "--mu",
+        "0.5",
+        "--speed",
+        "60",
+        "--json",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["mu"], 0.5);
+    let csv = std::fs::read_to_string(d.join("step-steer-off-001/timeseries.csv")).unwrap();
+    let first = csv.lines().nth(1).unwrap();
+    let vx: f64 = first.split(',').nth(4).unwrap().parse().unwrap();
+    assert!((vx - 60.0 / 3.6).abs() < 1e-9);
+}
+
+#[test]
+fn compare_json_lists_the_runs() {
+    let d = tmp_dir("compare");
+    let o = evsc(&["compare", "dlc-decel", "--controllers", "off", "--json", "--out", d.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["scenario"], "dlc-decel");
+    let runs = v["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 1);
+    check_summary(&runs[0]);
+    let dir = d.join("compare-dlc-decel-001");
+    for f in ["compare.png", "compare.svg", "radar.png", "radar.svg", "summary.json", "timeseries-off.csv"] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+}
+
+#[test]
+fn unknown_names_list_the_valid_ones() {
+    let o = evsc(&["simulate", "dlc-fast", "--out", "/tmp"]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("dlc-decel") && e.contains("sine-dwell") && e.lines().count() == 1, "{e}");
+    let o = evsc(&["simulate", "dlc-decel", "--controller", "esp", "--out", "/tmp"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("available: off"), "{}", stderr(&o));
+}
+
+#[test]
+fn an_invalid_scenario_file_is_reported_with_its_key() {
+    let d = tmp_dir("badscenario");
+    let show = evsc(&["scenarios", "--show", "dlc-decel"]);
+    assert!(show.status.success());
+    let text = stdout(&show).replace("initial_kmh = 83.0", "initial_kmh = -83.0");
+    let f = d.join("mine.toml");
+    std::fs::write(&f, text).unwrap();
+    let o = evsc(&["simulate", f.to_str().unwrap(), "--out", d.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("mine.toml") && e.contains("speed.initial_kmh = -83"), "{e}");
+    // Nothing was written for the refused run.
+    assert!(!d.join("dlc-decel-off-001").exists());
+}
+
+#[test]
+fn scenarios_lists_the_built_in_ones() {
+    let o = evsc(&["scenarios"]);
+    assert!(o.status.success());
+    let out = stdout(&o);
+    for n in ["dlc-decel", "dlc-accel", "sine-dwell", "step-steer", "mu-split-braking"] {
+        assert!(out.contains(n), "{n}");
+    }
+    assert_eq!(out.lines().count(), 5);
 }

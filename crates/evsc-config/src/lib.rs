@@ -12,17 +12,9 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("cannot read {}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     #[error("{origin}:{line}:{column}: {message}")]
-    Syntax {
-        origin: String,
-        line: usize,
-        column: usize,
-        message: String,
-    },
+    Syntax { origin: String, line: usize, column: usize, message: String },
     #[error("{origin}: {error}")]
     Invalid { origin: String, error: ParamError },
 }
@@ -39,32 +31,19 @@ impl Validate for Params {
 }
 
 /// Parses `text` (named `origin` in messages) over the defaults of `T`, then validates it.
-pub fn from_toml_str<T: DeserializeOwned + Validate>(
-    text: &str,
-    origin: &str,
-) -> Result<T, ConfigError> {
+pub fn from_toml_str<T: DeserializeOwned + Validate>(text: &str, origin: &str) -> Result<T, ConfigError> {
     let value: T = toml::from_str(text).map_err(|e| {
         let (line, column) = e.span().map(|s| line_col(text, s.start)).unwrap_or((1, 1));
-        ConfigError::Syntax {
-            origin: origin.to_string(),
-            line,
-            column,
-            message: one_line(e.message()),
-        }
+        ConfigError::Syntax { origin: origin.to_string(), line, column, message: one_line(e.message()) }
     })?;
-    value.validate().map_err(|error| ConfigError::Invalid {
-        origin: origin.to_string(),
-        error,
-    })?;
+    value.validate().map_err(|error| ConfigError::Invalid { origin: origin.to_string(), error })?;
     Ok(value)
 }
 
 /// Loads `T` from a TOML file over its defaults.
 pub fn from_toml_file<T: DeserializeOwned + Validate>(path: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })?;
     from_toml_str(&text, &path.display().to_string())
 }
 
@@ -130,84 +109,50 @@ mod tests {
 
     #[test]
     fn unknown_key_is_named_with_its_line() {
-        let e =
-            from_toml_str::<Params>("[vehicle]\nmass = 1800.0\nmas = 3\n", "p.toml").unwrap_err();
+        let e = from_toml_str::<Params>("[vehicle]\nmass = 1800.0\nmas = 3\n", "p.toml").unwrap_err();
         let msg = e.to_string();
         assert!(msg.starts_with("p.toml:3:"), "{msg}");
         assert!(msg.contains("mas"), "{msg}");
-        let e = from_toml_str::<Params>("[wheels]\nx = 1\n", "p.toml")
-            .unwrap_err()
-            .to_string();
+        let e = from_toml_str::<Params>("[wheels]\nx = 1\n", "p.toml").unwrap_err().to_string();
         assert!(e.contains("wheels"), "{e}");
     }
 
     #[test]
     fn syntax_error_is_one_line_with_position() {
-        let msg = from_toml_str::<Params>("[vehicle]\nmass = = 3\n", "p.toml")
-            .unwrap_err()
-            .to_string();
+        let msg = from_toml_str::<Params>("[vehicle]\nmass = = 3\n", "p.toml").unwrap_err().to_string();
         assert!(msg.starts_with("p.toml:2:"), "{msg}");
         assert!(!msg.contains('\n'));
     }
 
     #[test]
     fn bad_values_name_key_value_and_range() {
-        let msg = from_toml_str::<Params>("[vehicle]\nmass = -5.0\n", "p.toml")
-            .unwrap_err()
-            .to_string();
-        assert_eq!(
-            msg,
-            "p.toml: vehicle.mass = -5 is outside the allowed range [100, 10000] kg"
-        );
-        let msg = from_toml_str::<Params>("[road]\nmu = nan\n", "p.toml")
-            .unwrap_err()
-            .to_string();
+        let msg = from_toml_str::<Params>("[vehicle]\nmass = -5.0\n", "p.toml").unwrap_err().to_string();
+        assert_eq!(msg, "p.toml: vehicle.mass = -5 is outside the allowed range [100, 10000] kg");
+        let msg = from_toml_str::<Params>("[road]\nmu = nan\n", "p.toml").unwrap_err().to_string();
         assert_eq!(msg, "p.toml: road.mu = NaN is not a finite number");
-        let msg = from_toml_str::<Params>("[tire]\nsigma0 = inf\n", "p.toml")
-            .unwrap_err()
-            .to_string();
-        assert!(
-            msg.contains("tire.sigma0 = inf is not a finite number"),
-            "{msg}"
-        );
+        let msg = from_toml_str::<Params>("[tire]\nsigma0 = inf\n", "p.toml").unwrap_err().to_string();
+        assert!(msg.contains("tire.sigma0 = inf is not a finite number"), "{msg}");
     }
 
     #[test]
     fn wrong_type_is_refused() {
-        let msg = from_toml_str::<Params>("[vehicle]\nmass = \"heavy\"\n", "p.toml")
-            .unwrap_err()
-            .to_string();
+        let msg = from_toml_str::<Params>("[vehicle]\nmass = \"heavy\"\n", "p.toml").unwrap_err().to_string();
         assert!(msg.starts_with("p.toml:2:"), "{msg}");
     }
 
     #[test]
     fn missing_file_names_the_path() {
-        let e = load_params(Some(Path::new("/nonexistent/params.toml")))
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.starts_with("cannot read /nonexistent/params.toml:"),
-            "{e}"
-        );
+        let e = load_params(Some(Path::new("/nonexistent/params.toml"))).unwrap_err().to_string();
+        assert!(e.starts_with("cannot read /nonexistent/params.toml:"), "{e}");
     }
 
     #[test]
     fn every_key_is_documented() {
         let doc = include_str!("../../../docs/parameters.md");
         let p = Params::default();
-        for f in p
-            .vehicle
-            .fields()
-            .into_iter()
-            .chain(p.tire.fields())
-            .chain(p.road.fields())
-        {
+        for f in p.vehicle.fields().into_iter().chain(p.tire.fields()).chain(p.road.fields()) {
             let key = f.key.split_once('.').unwrap().1;
-            assert!(
-                doc.contains(&format!("| `{key}` |")),
-                "docs/parameters.md lacks {}",
-                f.key
-            );
+            assert!(doc.contains(&format!("| `{key}` |")), "docs/parameters.md lacks {}", f.key);
         }
     }
 
@@ -217,20 +162,11 @@ mod tests {
         let text = to_toml(&Params::default());
         let table: toml::Table = toml::from_str(&text).unwrap();
         let p = Params::default();
-        let keys = p
-            .vehicle
-            .fields()
-            .into_iter()
-            .chain(p.tire.fields())
-            .chain(p.road.fields());
+        let keys = p.vehicle.fields().into_iter().chain(p.tire.fields()).chain(p.road.fields());
         let mut n = 0;
         for f in keys {
             let (sec, key) = f.key.split_once('.').unwrap();
-            assert!(
-                table[sec].get(key).is_some(),
-                "{} is not in the TOML",
-                f.key
-            );
+            assert!(table[sec].get(key).is_some(), "{} is not in the TOML", f.key);
             n += 1;
         }
         let total: usize = table.values().map(|s| s.as_table().unwrap().len()).sum();

@@ -14,15 +14,8 @@ fn main() {
     let mut best: Vec<(f64, Tire, f64, f64, f64)> = Vec::new();
     for c1 in (20..=90).map(|i| i as f64 * 0.05) {
         for c2 in (10..=24).map(|i| i as f64 * 0.05) {
-            for c3 in [
-                0.5, 0.7, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0, 4.0, 6.0, 8.0, 12.0,
-            ] {
-                let t = Tire {
-                    stribeck_c1: c1,
-                    stribeck_c2: c2,
-                    stribeck_c3: c3,
-                    ..base
-                };
+            for c3 in [0.5, 0.7, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0, 4.0, 6.0, 8.0, 12.0] {
+                let t = Tire { stribeck_c1: c1, stribeck_c2: c2, stribeck_c3: c3, ..base };
                 let (k85, f85) = longitudinal_peak(&t, 0.85, vx);
                 let (_, f35) = longitudinal_peak(&t, 0.35, vx);
                 let locked = -lugre_at_slip(&t, 0.85, 1.0, vx, -1.0, 0.0).fx / 0.85;

@@ -12,8 +12,10 @@
 #[cfg(test)]
 extern crate std;
 
+pub mod control;
 pub mod math;
 pub mod params;
+pub mod reference;
 pub mod tire;
 pub mod vehicle;
 

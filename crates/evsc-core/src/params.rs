@@ -137,62 +137,20 @@ impl Vehicle {
     pub fn fields(&self) -> [Field; 15] {
         [
             Field::new("vehicle.mass", self.mass, 100.0, 10_000.0, "kg"),
-            Field::new(
-                "vehicle.yaw_inertia",
-                self.yaw_inertia,
-                50.0,
-                50_000.0,
-                "kg·m²",
-            ),
+            Field::new("vehicle.yaw_inertia", self.yaw_inertia, 50.0, 50_000.0, "kg·m²"),
             Field::new("vehicle.lf", self.lf, 0.2, 5.0, "m"),
             Field::new("vehicle.lr", self.lr, 0.2, 5.0, "m"),
             Field::new("vehicle.track", self.track, 0.5, 3.0, "m"),
             Field::new("vehicle.width", self.width, 0.5, 3.5, "m"),
             Field::new("vehicle.cg_height", self.cg_height, 0.1, 2.0, "m"),
             Field::new("vehicle.wheel_radius", self.wheel_radius, 0.1, 1.0, "m"),
-            Field::new(
-                "vehicle.wheel_inertia",
-                self.wheel_inertia,
-                0.05,
-                20.0,
-                "kg·m²",
-            ),
-            Field::new(
-                "vehicle.steering_ratio",
-                self.steering_ratio,
-                1.0,
-                40.0,
-                "-",
-            ),
-            Field::new(
-                "vehicle.torque_add_max",
-                self.torque_add_max,
-                0.0,
-                5000.0,
-                "N·m",
-            ),
-            Field::new(
-                "vehicle.motor_time_constant",
-                self.motor_time_constant,
-                0.0,
-                1.0,
-                "s",
-            ),
+            Field::new("vehicle.wheel_inertia", self.wheel_inertia, 0.05, 20.0, "kg·m²"),
+            Field::new("vehicle.steering_ratio", self.steering_ratio, 1.0, 40.0, "-"),
+            Field::new("vehicle.torque_add_max", self.torque_add_max, 0.0, 5000.0, "N·m"),
+            Field::new("vehicle.motor_time_constant", self.motor_time_constant, 0.0, 1.0, "s"),
             Field::new("vehicle.drag_area", self.drag_area, 0.3, 15.0, "m²"),
-            Field::new(
-                "vehicle.drag_coefficient",
-                self.drag_coefficient,
-                0.05,
-                2.0,
-                "-",
-            ),
-            Field::new(
-                "vehicle.rolling_resistance",
-                self.rolling_resistance,
-                0.0,
-                0.1,
-                "-",
-            ),
+            Field::new("vehicle.drag_coefficient", self.drag_coefficient, 0.05, 2.0, "-"),
+            Field::new("vehicle.rolling_resistance", self.rolling_resistance, 0.0, 0.1, "-"),
         ]
     }
 }
@@ -234,12 +192,8 @@ pub const RHO_RANGE: (f64, f64) = (0.0, 2.0);
 impl Params {
     /// Checks every value for finiteness and range, then the relations between values.
     pub fn validate(&self) -> Result<(), ParamError> {
-        for f in self
-            .vehicle
-            .fields()
-            .iter()
-            .chain(self.tire.fields().iter())
-            .chain(self.road.fields().iter())
+        for f in
+            self.vehicle.fields().iter().chain(self.tire.fields().iter()).chain(self.road.fields().iter())
         {
             f.check()?;
         }
@@ -278,29 +232,14 @@ pub struct Field {
 }
 
 impl Field {
-    pub const fn new(
-        key: &'static str,
-        value: f64,
-        min: f64,
-        max: f64,
-        unit: &'static str,
-    ) -> Self {
-        Field {
-            key,
-            value,
-            min,
-            max,
-            unit,
-        }
+    pub const fn new(key: &'static str, value: f64, min: f64, max: f64, unit: &'static str) -> Self {
+        Field { key, value, min, max, unit }
     }
 
     /// Finite and within [min, max].
     pub fn check(&self) -> Result<(), ParamError> {
         if !self.value.is_finite() {
-            return Err(ParamError::NotFinite {
-                key: self.key,
-                value: self.value,
-            });
+            return Err(ParamError::NotFinite { key: self.key, value: self.value });
         }
         if self.value < self.min || self.value > self.max {
             return Err(ParamError::OutOfRange {
@@ -318,22 +257,9 @@ impl Field {
 /// Why a parameter set was refused.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ParamError {
-    NotFinite {
-        key: &'static str,
-        value: f64,
-    },
-    OutOfRange {
-        key: &'static str,
-        value: f64,
-        min: f64,
-        max: f64,
-        unit: &'static str,
-    },
-    Relation {
-        key: &'static str,
-        value: f64,
-        rule: &'static str,
-    },
+    NotFinite { key: &'static str, value: f64 },
+    OutOfRange { key: &'static str, value: f64, min: f64, max: f64, unit: &'static str },
+    Relation { key: &'static str, value: f64, rule: &'static str },
 }
 
 impl fmt::Display for ParamError {
@@ -342,17 +268,8 @@ impl fmt::Display for ParamError {
             ParamError::NotFinite { key, value } => {
                 write!(f, "{key} = {value} is not a finite number")
             }
-            ParamError::OutOfRange {
-                key,
-                value,
-                min,
-                max,
-                unit,
-            } => {
-                write!(
-                    f,
-                    "{key} = {value} is outside the allowed range [{min}, {max}] {unit}"
-                )
+            ParamError::OutOfRange { key, value, min, max, unit } => {
+                write!(f, "{key} = {value} is outside the allowed range [{min}, {max}] {unit}")
             }
             ParamError::Relation { key, value, rule } => write!(f, "{key} = {value} {rule}"),
         }
@@ -373,26 +290,14 @@ mod tests {
         let mut p = Params::default();
         p.vehicle.mass = -5.0;
         let e = p.validate().unwrap_err();
-        assert!(matches!(
-            e,
-            ParamError::OutOfRange {
-                key: "vehicle.mass",
-                ..
-            }
-        ));
+        assert!(matches!(e, ParamError::OutOfRange { key: "vehicle.mass", .. }));
     }
 
     #[test]
     fn nan_is_refused() {
         let mut p = Params::default();
         p.tire.sigma0 = f64::NAN;
-        assert!(matches!(
-            p.validate(),
-            Err(ParamError::NotFinite {
-                key: "tire.sigma0",
-                ..
-            })
-        ));
+        assert!(matches!(p.validate(), Err(ParamError::NotFinite { key: "tire.sigma0", .. })));
         p.tire.sigma0 = f64::INFINITY;
         assert!(matches!(p.validate(), Err(ParamError::NotFinite { .. })));
     }
@@ -401,12 +306,6 @@ mod tests {
     fn width_below_track_is_refused() {
         let mut p = Params::default();
         p.vehicle.width = p.vehicle.track - 0.1;
-        assert!(matches!(
-            p.validate(),
-            Err(ParamError::Relation {
-                key: "vehicle.width",
-                ..
-            })
-        ));
+        assert!(matches!(p.validate(), Err(ParamError::Relation { key: "vehicle.width", .. })));
     }
 }

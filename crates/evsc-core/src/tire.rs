@@ -58,10 +58,7 @@ pub fn lugre(t: &Tire, mu: f64, fz: f64, vrx: f64, vry: f64, re_omega: f64) -> F
     let (g, _) = stribeck(t, n);
     let w = smooth_abs(re_omega, ROLL_EPS);
     let a = t.sigma0 / (t.sigma0 * n / (mu * g) + t.sigma2 * w) + t.sigma1;
-    Forces {
-        fx: fz * vrx * a,
-        fy: fz * vry * a,
-    }
+    Forces { fx: fz * vrx * a, fy: fz * vry * a }
 }
 
 /// Combined-slip LuGre forces (2) with their partial derivatives.
@@ -84,21 +81,10 @@ pub fn lugre_partials(
     let da_dvrx = da_dd * dd_dn * vrx / n;
     let da_dvry = da_dd * dd_dn * vry / n;
     let da_dw = da_dd * t.sigma2 * smooth_abs_d(re_omega, ROLL_EPS);
-    let forces = Forces {
-        fx: fz * vrx * a,
-        fy: fz * vry * a,
-    };
+    let forces = Forces { fx: fz * vrx * a, fy: fz * vry * a };
     let partials = ForcePartials {
-        fx: [
-            fz * (a + vrx * da_dvrx),
-            fz * vrx * da_dvry,
-            fz * vrx * da_dw,
-        ],
-        fy: [
-            fz * vry * da_dvrx,
-            fz * (a + vry * da_dvry),
-            fz * vry * da_dw,
-        ],
+        fx: [fz * (a + vrx * da_dvrx), fz * vrx * da_dvry, fz * vrx * da_dw],
+        fy: [fz * vry * da_dvrx, fz * (a + vry * da_dvry), fz * vry * da_dw],
     };
     (forces, partials)
 }
@@ -156,12 +142,7 @@ pub fn longitudinal_peak(t: &Tire, mu: f64, vx: f64) -> (f64, f64) {
 
 /// Peak of the pure braking curve: `(κ at the peak (negative), peak −Fx/Fz)`.
 pub fn braking_peak(t: &Tire, mu: f64, vx: f64) -> (f64, f64) {
-    let (k, f) = crate::math::maximize(
-        |k| -lugre_at_slip(t, mu, 1.0, vx, -k, 0.0).fx,
-        0.0,
-        1.0,
-        400,
-    );
+    let (k, f) = crate::math::maximize(|k| -lugre_at_slip(t, mu, 1.0, vx, -k, 0.0).fx, 0.0, 1.0, 400);
     (-k, f)
 }
 
@@ -206,16 +187,8 @@ mod tests {
                     let dfy = (fp.fy - fm.fy) / (2.0 * h);
                     let sx = p.fx.iter().fold(1e-9_f64, |m, v| m.max(v.abs()));
                     let sy = p.fy.iter().fold(1e-9_f64, |m, v| m.max(v.abs()));
-                    assert!(
-                        rel_err(p.fx[j], dfx, sx) < 1e-6,
-                        "fx/{j} at {x:?}: {} vs {dfx}",
-                        p.fx[j]
-                    );
-                    assert!(
-                        rel_err(p.fy[j], dfy, sy) < 1e-6,
-                        "fy/{j} at {x:?}: {} vs {dfy}",
-                        p.fy[j]
-                    );
+                    assert!(rel_err(p.fx[j], dfx, sx) < 1e-6, "fx/{j} at {x:?}: {} vs {dfx}", p.fx[j]);
+                    assert!(rel_err(p.fy[j], dfy, sy) < 1e-6, "fy/{j} at {x:?}: {} vs {dfy}", p.fy[j]);
                 }
             }
         }
@@ -255,16 +228,10 @@ mod tests {
             assert!((0.05..=0.16).contains(&k), "mu {mu}: slip at peak {k}");
             // Sliding (locked wheel) friction below the peak, as on real tires.
             let locked = -lugre_at_slip(&t, mu, 1.0, v60, -1.0, 0.0).fx;
-            assert!(
-                locked < f && locked > 0.5 * f,
-                "mu {mu}: locked {locked} vs peak {f}"
-            );
+            assert!(locked < f && locked > 0.5 * f, "mu {mu}: locked {locked} vs peak {f}");
         }
         let (k85, _) = longitudinal_peak(&t, 0.85, v60);
-        assert!(
-            (0.10..=0.15).contains(&k85),
-            "slip at peak at mu 0.85: {k85}"
-        );
+        assert!((0.10..=0.15).contains(&k85), "slip at peak at mu 0.85: {k85}");
         // Steady-state LuGre: the peak falls and moves to smaller slip as speed rises.
         for mu in [0.35, 0.85] {
             let (k30, f30) = longitudinal_peak(&t, mu, 30.0 / 3.6);
@@ -291,10 +258,7 @@ mod tests {
         let fy = lugre_at_slip(&t, 0.85, fz, vx, 0.0, alpha).fy;
         let c_alpha = -fy / alpha / fz;
         let expected = t.sigma0 / t.sigma2 + t.sigma1 * vx;
-        assert!(
-            (c_alpha - expected).abs() / expected < 1e-3,
-            "{c_alpha} vs {expected}"
-        );
+        assert!((c_alpha - expected).abs() / expected < 1e-3, "{c_alpha} vs {expected}");
     }
 
     #[test]

@@ -32,13 +32,8 @@ pub struct CsvWriter {
 
 impl CsvWriter {
     pub fn create(path: &Path, header: &[&str]) -> Result<Self> {
-        let file =
-            File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        let mut w = CsvWriter {
-            out: BufWriter::new(file),
-            path: path.to_path_buf(),
-            columns: header.len(),
-        };
+        let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        let mut w = CsvWriter { out: BufWriter::new(file), path: path.to_path_buf(), columns: header.len() };
         writeln!(w.out, "{}", header.join(","))
             .with_context(|| format!("cannot write {}", path.display()))?;
         Ok(w)
@@ -63,8 +58,7 @@ impl CsvWriter {
                 Cell::Text(s) => line.push_str(s),
             }
         }
-        writeln!(self.out, "{line}")
-            .with_context(|| format!("cannot write {}", self.path.display()))
+        writeln!(self.out, "{line}").with_context(|| format!("cannot write {}", self.path.display()))
     }
 
     /// A row of numbers only.
@@ -74,9 +68,7 @@ impl CsvWriter {
     }
 
     pub fn finish(mut self) -> Result<PathBuf> {
-        self.out
-            .flush()
-            .with_context(|| format!("cannot write {}", self.path.display()))?;
+        self.out.flush().with_context(|| format!("cannot write {}", self.path.display()))?;
         Ok(self.path)
     }
 }

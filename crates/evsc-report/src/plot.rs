@@ -1,6 +1,6 @@
 //! Line-plot figures, each written as PNG and SVG from one description.
 //!
-//! A [`Figure`] is a grid of [`Panel`]s; a panel holds [`Series`] (solid or dashed lines) and
+//! A [`Figure`] is a grid of [`Panel`]s; a panel holds [`Series`] (solid or dashed lines, or markers) and
 //! optional horizontal reference lines. Text is drawn with the DejaVu Sans font embedded in this
 //! crate (plotters' `ab_glyph` backend), so no system font library is needed.
 
@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-const FAMILY: &str = "sans-serif";
+pub(crate) const FAMILY: &str = "sans-serif";
 
 /// Colours for series in order (Tableau 10), readable on white and for most colour-blind readers.
 pub const PALETTE: [RGBColor; 10] = [
@@ -27,32 +27,35 @@ pub const PALETTE: [RGBColor; 10] = [
     RGBColor(23, 190, 207),
 ];
 
+/// How a series is drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Style {
+    Solid,
+    Dashed,
+    /// Markers only (cones, events).
+    Points,
+}
+
 /// One line; an empty label keeps it out of the legend.
 #[derive(Clone, Debug)]
 pub struct Series {
     pub label: String,
     pub points: Vec<(f64, f64)>,
     pub color: RGBColor,
-    pub dashed: bool,
+    pub style: Style,
 }
 
 impl Series {
     pub fn solid(label: impl Into<String>, color: RGBColor, points: Vec<(f64, f64)>) -> Self {
-        Series {
-            label: label.into(),
-            points,
-            color,
-            dashed: false,
-        }
+        Series { label: label.into(), points, color, style: Style::Solid }
     }
 
     pub fn dashed(label: impl Into<String>, color: RGBColor, points: Vec<(f64, f64)>) -> Self {
-        Series {
-            label: label.into(),
-            points,
-            color,
-            dashed: true,
-        }
+        Series { label: label.into(), points, color, style: Style::Dashed }
+    }
+
+    pub fn points(label: impl Into<String>, color: RGBColor, points: Vec<(f64, f64)>) -> Self {
+        Series { label: label.into(), points, color, style: Style::Points }
     }
 }
 
@@ -116,10 +119,9 @@ pub struct Figure {
     pub panel_size: (u32, u32),
 }
 
-fn register_font() -> Result<()> {
+pub(crate) fn register_font() -> Result<()> {
     static DONE: OnceLock<bool> = OnceLock::new();
-    let ok = *DONE
-        .get_or_init(|| plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
+    let ok = *DONE.get_or_init(|| plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
     if ok {
         Ok(())
     } else {
@@ -131,10 +133,7 @@ impl Figure {
     fn size(&self) -> (u32, u32) {
         let cols = self.columns.max(1);
         let rows = self.panels.len().div_ceil(cols).max(1);
-        (
-            self.panel_size.0 * cols as u32,
-            self.panel_size.1 * rows as u32 + 40,
-        )
+        (self.panel_size.0 * cols as u32, self.panel_size.1 * rows as u32 + 40)
     }
 
     /// Writes `<base>.png` and `<base>.svg`; returns both paths.
@@ -144,13 +143,11 @@ impl Figure {
         let svg = base.with_extension("svg");
         {
             let root = BitMapBackend::new(&png, self.size()).into_drawing_area();
-            self.draw(&root)
-                .map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
+            self.draw(&root).map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
         }
         {
             let root = SVGBackend::new(&svg, self.size()).into_drawing_area();
-            self.draw(&root)
-                .map_err(|e| anyhow!("cannot draw {}: {e}", svg.display()))?;
+            self.draw(&root).map_err(|e| anyhow!("cannot draw {}: {e}", svg.display()))?;
         }
         Ok(vec![png, svg])
     }
@@ -171,17 +168,10 @@ impl Figure {
 }
 
 fn data_range(panel: &Panel) -> ((f64, f64), (f64, f64)) {
-    let pts = panel
-        .series
-        .iter()
-        .flat_map(|s| s.points.iter())
-        .filter(|p| p.0.is_finite() && p.1.is_finite());
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
+    let pts =
+        panel.series.iter().flat_map(|s| s.points.iter()).filter(|p| p.0.is_finite() && p.1.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) =
+        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     for &(x, y) in pts {
         x0 = x0.min(x);
         x1 = x1.max(x);
@@ -201,19 +191,12 @@ fn data_range(panel: &Panel) -> ((f64, f64), (f64, f64)) {
     if x1 <= x0 {
         x1 = x0 + 1.0;
     }
-    let pad = if y1 > y0 {
-        0.05 * (y1 - y0)
-    } else {
-        0.5 * y0.abs().max(1.0)
-    };
+    let pad = if y1 > y0 { 0.05 * (y1 - y0) } else { 0.5 * y0.abs().max(1.0) };
     let y = panel.y_range.unwrap_or((y0 - pad, y1 + pad));
     ((x0, x1), y)
 }
 
-fn draw_panel<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    panel: &Panel,
-) -> Result<(), String> {
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) -> Result<(), String> {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     let ((x0, x1), (y0, y1)) = data_range(panel);
     let mut chart = ChartBuilder::on(area)
@@ -236,39 +219,31 @@ fn draw_panel<DB: DrawingBackend>(
         .map_err(e)?;
     for (v, label) in &panel.hlines {
         let style = ShapeStyle::from(&BLACK.mix(0.6)).stroke_width(1);
-        let s = chart
-            .draw_series(DashedLineSeries::new([(x0, *v), (x1, *v)], 6, 4, style))
-            .map_err(e)?;
+        let s = chart.draw_series(DashedLineSeries::new([(x0, *v), (x1, *v)], 6, 4, style)).map_err(e)?;
         if !label.is_empty() {
-            s.label(label.as_str())
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 22, y)], style));
+            s.label(label.as_str()).legend(move |(x, y)| PathElement::new([(x, y), (x + 22, y)], style));
         }
     }
     for s in &panel.series {
         let style = ShapeStyle::from(&s.color).stroke_width(2);
-        let pts = s
-            .points
-            .iter()
-            .copied()
-            .filter(|p| p.0.is_finite() && p.1.is_finite());
-        let drawn = if s.dashed {
-            chart
-                .draw_series(DashedLineSeries::new(pts, 9, 5, style))
-                .map_err(e)?
-        } else {
-            chart.draw_series(LineSeries::new(pts, style)).map_err(e)?
+        let pts = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite());
+        let kind = s.style;
+        let drawn = match kind {
+            Style::Dashed => chart.draw_series(DashedLineSeries::new(pts, 9, 5, style)).map_err(e)?,
+            Style::Solid => chart.draw_series(LineSeries::new(pts, style)).map_err(e)?,
+            Style::Points => {
+                chart.draw_series(pts.map(|p| TriangleMarker::new(p, 4, style.filled()))).map_err(e)?
+            }
         };
         if s.label.is_empty() {
             continue;
         }
-        let dashed = s.dashed;
-        drawn.label(s.label.as_str()).legend(move |(x, y)| {
-            let pts = if dashed {
-                vec![(x, y), (x + 8, y)]
-            } else {
-                vec![(x, y), (x + 22, y)]
-            };
-            PathElement::new(pts, style)
+        drawn.label(s.label.as_str()).legend(move |(x, y)| -> DynElement<'static, DB, (i32, i32)> {
+            match kind {
+                Style::Points => TriangleMarker::new((x + 10, y), 4, style.filled()).into_dyn(),
+                Style::Dashed => PathElement::new(vec![(x, y), (x + 8, y)], style).into_dyn(),
+                Style::Solid => PathElement::new(vec![(x, y), (x + 22, y)], style).into_dyn(),
+            }
         });
     }
     chart

@@ -7,8 +7,7 @@ use crate::plot::{Figure, Legend, Panel, Series, PALETTE};
 use anyhow::Result;
 use evsc_core::params::Params;
 use evsc_core::tire::{
-    braking_peak, lateral_peak, longitudinal_peak, lugre_at_slip, modified_lateral,
-    stiffness_per_load,
+    braking_peak, lateral_peak, longitudinal_peak, lugre_at_slip, modified_lateral, stiffness_per_load,
 };
 use evsc_core::vehicle::loads::wheel_loads;
 use evsc_core::G;
@@ -96,23 +95,11 @@ pub fn write_tire_curves(p: &Params, mus: &[f64], dir: &Path) -> Result<Vec<Path
     let mut files = Vec::new();
     let mut panels = Vec::new();
 
-    let mut lon = CsvWriter::create(
-        &dir.join("tire_longitudinal.csv"),
-        &["mu", "vx_mps", "kappa", "fz_n", "fx_n"],
-    )?;
+    let mut lon =
+        CsvWriter::create(&dir.join("tire_longitudinal.csv"), &["mu", "vx_mps", "kappa", "fz_n", "fx_n"])?;
     let mut lat = CsvWriter::create(
         &dir.join("tire_lateral.csv"),
-        &[
-            "mu",
-            "vx_mps",
-            "ax_mps2",
-            "model",
-            "alpha_rad",
-            "kappa",
-            "fz_n",
-            "fx_n",
-            "fy_n",
-        ],
+        &["mu", "vx_mps", "ax_mps2", "model", "alpha_rad", "kappa", "fz_n", "fx_n", "fy_n"],
     )?;
     // Front-left wheel: static load for the longitudinal curves, with load transfer for the lateral.
     let fz0 = wheel_loads(v, 0.0, 0.0)[0];
@@ -182,7 +169,9 @@ pub fn write_tire_curves(p: &Params, mus: &[f64], dir: &Path) -> Result<Vec<Path
             lat_series.push(Series::dashed("", PALETTE[i], modi));
         }
         panels.push(Panel {
-            title: format!("Lateral force, {LATERAL_SPEED_KMH:.0} km/h, mu = {mu}: LuGre solid, modified (5) dashed"),
+            title: format!(
+                "Lateral force, {LATERAL_SPEED_KMH:.0} km/h, mu = {mu}: LuGre solid, modified (5) dashed"
+            ),
             x_label: "slip angle −α [deg]".into(),
             y_label: "Fy [N]".into(),
             series: lat_series,

@@ -1,11 +1,16 @@
 //! One module per subcommand, plus the arguments they share.
 
+pub mod compare;
 pub mod params;
+pub mod scenarios;
+pub mod simulate;
 pub mod tire_curves;
 
-use anyhow::Result;
-use evsc_core::params::Params;
-use std::path::PathBuf;
+use anyhow::{Context, Result};
+use evsc_core::control::{Controller, Off};
+use evsc_sim::params::SimParams;
+use evsc_sim::scenario::Scenario;
+use std::path::{Path, PathBuf};
 
 /// `--params FILE`, shared by every command that uses the parameter set.
 #[derive(clap::Args, Debug, Clone)]
@@ -16,8 +21,8 @@ pub struct ParamsArg {
 }
 
 impl ParamsArg {
-    pub fn load(&self) -> Result<Params> {
-        Ok(evsc_config::load_params(self.params.as_deref())?)
+    pub fn load(&self) -> Result<SimParams> {
+        Ok(evsc_sim::params::load(self.params.as_deref())?)
     }
 }
 
@@ -29,4 +34,79 @@ pub fn check_mu(option: &str, mu: f64) -> Result<()> {
         "{option} {mu} is outside the allowed range [{lo}, {hi}]"
     );
     Ok(())
+}
+
+/// Names accepted by `--controller` / `--controllers`.
+pub const CONTROLLERS: [&str; 1] = ["off"];
+
+/// A controller by name.
+pub fn make_controller(name: &str, _p: &SimParams) -> Result<Box<dyn Controller>> {
+    match name {
+        "off" => Ok(Box::new(Off)),
+        _ => anyhow::bail!("unknown controller `{name}`; available: {}", CONTROLLERS.join(", ")),
+    }
+}
+
+/// Overrides shared by `simulate` and `compare`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RunArgs {
+    /// Road friction for the whole road, replacing the scenario's (a split or patched road becomes uniform).
+    #[arg(long)]
+    pub mu: Option<f64>,
+    /// Initial speed [km/h], replacing the scenario's.
+    #[arg(long, value_name = "KMH")]
+    pub speed: Option<f64>,
+    #[command(flatten)]
+    pub params: ParamsArg,
+    /// Parent directory of the run folder (a new numbered folder is made in it for every run).
+    #[arg(long, value_name = "DIR", default_value = "out")]
+    pub out: PathBuf,
+    /// Print the summary JSON to stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl RunArgs {
+    /// The scenario with the command-line overrides applied, and the parameters.
+    pub fn resolve(&self, scenario: &str) -> Result<(Scenario, SimParams)> {
+        let params = self.params.load()?;
+        let mut s = Scenario::resolve(scenario)?;
+        if let Some(mu) = self.mu {
+            check_mu("--mu", mu)?;
+            s.road = s.road.with_mu(mu);
+        }
+        if let Some(v) = self.speed {
+            anyhow::ensure!(
+                v.is_finite() && (1.0..=250.0).contains(&v),
+                "--speed {v} is outside the allowed range [1, 250] km/h"
+            );
+            s.speed.initial_kmh = v;
+        }
+        Ok((s, params))
+    }
+}
+
+/// A new folder `<parent>/<stem>-NNN`, numbered after the existing ones: runs never overwrite.
+pub fn new_run_dir(parent: &Path, stem: &str) -> Result<PathBuf> {
+    std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
+    for n in 1..10_000 {
+        let d = parent.join(format!("{stem}-{n:03}"));
+        match std::fs::create_dir(&d) {
+            Ok(()) => return Ok(d),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e).with_context(|| format!("cannot create {}", d.display())),
+        }
+    }
+    anyhow::bail!("{} holds too many runs named {stem}-NNN", parent.display())
+}
+
+/// A progress bar on stderr (drawn only on a terminal).
+pub fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    let style = indicatif::ProgressStyle::with_template("{msg:>18} [{bar:40}] {percent:>3}% {elapsed}")
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> ");
+    bar.set_style(style);
+    bar.set_message(what.to_string());
+    bar
 }

@@ -14,7 +14,9 @@ pub fn run(c: ParamsCommand) -> Result<()> {
         ParamsCommand::Show(a) => {
             let p = a.load()?;
             println!("# evsc parameter set, SI units (docs/parameters.md explains every value).");
-            println!("# Save it, edit it, and pass it back with --params FILE; left-out keys keep their defaults.");
+            println!(
+                "# Save it, edit it, and pass it back with --params FILE; left-out keys keep their defaults."
+            );
             print!("{}", evsc_config::to_toml(&p));
             Ok(())
         }

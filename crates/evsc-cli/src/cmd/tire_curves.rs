@@ -7,12 +7,7 @@ use std::path::PathBuf;
 #[derive(clap::Args)]
 pub struct Args {
     /// Friction coefficients, one row of plots each.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "0.35,0.85",
-        allow_negative_numbers = true
-    )]
+    #[arg(long, value_delimiter = ',', default_value = "0.35,0.85", allow_negative_numbers = true)]
     mu: Vec<f64>,
     /// Output directory (created if missing).
     #[arg(long, default_value = "out/tire-curves")]
@@ -26,12 +21,10 @@ pub fn run(a: Args) -> Result<()> {
     for &mu in &a.mu {
         check_mu("--mu", mu)?;
     }
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let p = p.core();
     let files = evsc_report::tire::write_tire_curves(&p, &a.mu, &a.out)?;
-    println!(
-        "Peak friction of the LuGre tire, pure slip, as force over vertical load (Fx/Fz, |Fy|/Fz):"
-    );
+    println!("Peak friction of the LuGre tire, pure slip, as force over vertical load (Fx/Fz, |Fy|/Fz):");
     println!("  mu    speed    drive peak   at kappa   brake peak   at kappa   lateral peak   at alpha     locked   C_alpha/Fz");
     for r in evsc_report::tire::peaks(&p, &a.mu) {
         println!(

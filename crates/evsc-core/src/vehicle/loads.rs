@@ -20,8 +20,7 @@ pub fn wheel_loads(v: &Vehicle, ax: f64, ay: f64) -> [f64; 4] {
     let lat_f = lat * v.lr / l;
     let lat_r = lat * v.lf / l;
     // Positive ay (turning left) loads the right-hand wheels.
-    [front - lat_f, front + lat_f, rear - lat_r, rear + lat_r]
-        .map(|f| if f > 0.0 { f } else { 0.0 })
+    [front - lat_f, front + lat_f, rear - lat_r, rear + lat_r].map(|f| if f > 0.0 { f } else { 0.0 })
 }
 
 #[cfg(test)]
@@ -36,10 +35,7 @@ mod tests {
             let f = wheel_loads(&v, ax, ay);
             assert!((f.iter().sum::<f64>() - w).abs() < 1e-9 * w);
             // Pitch moment balance: rear-minus-front transfer equals m ax h / L.
-            let (f0, r0) = (
-                v.mass * G * v.lr / v.wheelbase(),
-                v.mass * G * v.lf / v.wheelbase(),
-            );
+            let (f0, r0) = (v.mass * G * v.lr / v.wheelbase(), v.mass * G * v.lf / v.wheelbase());
             let dr = (f[2] + f[3]) - r0;
             let df = (f[0] + f[1]) - f0;
             assert!((dr - v.mass * ax * v.cg_height / v.wheelbase()).abs() < 1e-9 * w);

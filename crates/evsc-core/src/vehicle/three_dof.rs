@@ -105,13 +105,7 @@ fn wheel_slip(pos: (f64, f64), coeff: f64, steer: f64, x: &Vector3<f64>, kappa: 
 }
 
 /// Right-hand side `f(x, u)` of (11).
-pub fn three_dof(
-    v: &Vehicle,
-    t: &Tire,
-    ctx: &Context,
-    x: &Vector3<f64>,
-    u: &Vector4<f64>,
-) -> Vector3<f64> {
+pub fn three_dof(v: &Vehicle, t: &Tire, ctx: &Context, x: &Vector3<f64>, u: &Vector4<f64>) -> Vector3<f64> {
     let pos = wheel_positions(v);
     let coeffs = wheel_speed_coeffs(v, ctx.delta);
     let map = force_map(v, ctx.delta);
@@ -124,21 +118,11 @@ pub fn three_dof(
             *g += map[i][r][0] * f.fx + map[i][r][1] * f.fy;
         }
     }
-    Vector3::new(
-        x[2] * x[1] + gen[0] / v.mass,
-        -x[2] * x[0] + gen[1] / v.mass,
-        gen[2] / v.yaw_inertia,
-    )
+    Vector3::new(x[2] * x[1] + gen[0] / v.mass, -x[2] * x[0] + gen[1] / v.mass, gen[2] / v.yaw_inertia)
 }
 
 /// `f(x, u)` of (11) with analytic ∂f/∂x and ∂f/∂u.
-pub fn linearize(
-    v: &Vehicle,
-    t: &Tire,
-    ctx: &Context,
-    x: &Vector3<f64>,
-    u: &Vector4<f64>,
-) -> Linearization {
+pub fn linearize(v: &Vehicle, t: &Tire, ctx: &Context, x: &Vector3<f64>, u: &Vector4<f64>) -> Linearization {
     let pos = wheel_positions(v);
     let coeffs = wheel_speed_coeffs(v, ctx.delta);
     let map = force_map(v, ctx.delta);
@@ -182,47 +166,15 @@ mod tests {
         let raw = [
             // (delta, mu, ax, ay, x, u)
             (0.0, 0.85, 0.0, 0.0, [16.7, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]),
-            (
-                0.04,
-                0.85,
-                -1.5,
-                3.0,
-                [23.0, -0.4, 0.3],
-                [-0.02, -0.03, -0.05, -0.04],
-            ),
-            (
-                -0.06,
-                0.35,
-                1.5,
-                -2.0,
-                [8.3, 0.3, -0.35],
-                [0.05, 0.08, 0.12, 0.1],
-            ),
+            (0.04, 0.85, -1.5, 3.0, [23.0, -0.4, 0.3], [-0.02, -0.03, -0.05, -0.04]),
+            (-0.06, 0.35, 1.5, -2.0, [8.3, 0.3, -0.35], [0.05, 0.08, 0.12, 0.1]),
             // Large slip: locked rear, spinning front, big sideslip.
-            (
-                0.12,
-                0.85,
-                -6.0,
-                5.0,
-                [20.0, -3.0, 0.8],
-                [-0.3, -0.15, -0.95, -1.0],
-            ),
-            (
-                -0.2,
-                0.35,
-                2.0,
-                -3.0,
-                [12.0, 2.0, -0.7],
-                [0.6, 0.4, 0.25, 0.9],
-            ),
+            (0.12, 0.85, -6.0, 5.0, [20.0, -3.0, 0.8], [-0.3, -0.15, -0.95, -1.0]),
+            (-0.2, 0.35, 2.0, -3.0, [12.0, 2.0, -0.7], [0.6, 0.4, 0.25, 0.9]),
             (0.3, 0.85, 0.0, 0.0, [1.0, 0.1, 0.2], [0.2, -0.2, 0.0, 0.1]), // near standstill
         ];
         raw.into_iter().map(move |(delta, mu, ax, ay, x, u)| {
-            let ctx = Context {
-                delta,
-                mu,
-                fz: wheel_loads(v, ax, ay),
-            };
+            let ctx = Context { delta, mu, fz: wheel_loads(v, ax, ay) };
             (ctx, Vector3::from(x), Vector4::from(u))
         })
     }
@@ -233,10 +185,7 @@ mod tests {
             let scale = a.iter().fold(1e-9_f64, |m, v| m.max(v.abs()));
             for (k, (ak, nk)) in a.iter().zip(n).enumerate() {
                 let err = (ak - nk).abs() / scale;
-                assert!(
-                    err < 1e-6,
-                    "{name} row {r} col {k}: analytic {ak} vs numeric {nk} (rel {err:e})"
-                );
+                assert!(err < 1e-6, "{name} row {r} col {k}: analytic {ak} vs numeric {nk} (rel {err:e})");
             }
         }
     }
@@ -255,8 +204,7 @@ mod tests {
                 let (mut xp, mut xm) = (x, x);
                 xp[k] += h;
                 xm[k] -= h;
-                let d =
-                    (three_dof(v, t, &ctx, &xp, &u) - three_dof(v, t, &ctx, &xm, &u)) / (2.0 * h);
+                let d = (three_dof(v, t, &ctx, &xp, &u) - three_dof(v, t, &ctx, &xm, &u)) / (2.0 * h);
                 for r in 0..3 {
                     nfx[r][k] = d[r];
                 }
@@ -266,18 +214,13 @@ mod tests {
                 let (mut up, mut um) = (u, u);
                 up[k] += h;
                 um[k] -= h;
-                let d =
-                    (three_dof(v, t, &ctx, &x, &up) - three_dof(v, t, &ctx, &x, &um)) / (2.0 * h);
+                let d = (three_dof(v, t, &ctx, &x, &up) - three_dof(v, t, &ctx, &x, &um)) / (2.0 * h);
                 for r in 0..3 {
                     nfu[r][k] = d[r];
                 }
             }
-            let afx: Vec<Vec<f64>> = (0..3)
-                .map(|r| (0..3).map(|k| lin.fx[(r, k)]).collect())
-                .collect();
-            let afu: Vec<Vec<f64>> = (0..3)
-                .map(|r| (0..4).map(|k| lin.fu[(r, k)]).collect())
-                .collect();
+            let afx: Vec<Vec<f64>> = (0..3).map(|r| (0..3).map(|k| lin.fx[(r, k)]).collect()).collect();
+            let afu: Vec<Vec<f64>> = (0..3).map(|r| (0..4).map(|k| lin.fu[(r, k)]).collect()).collect();
             check_rows("df/dx", &afx, &nfx);
             check_rows("df/du", &afu, &nfu);
         }
@@ -287,11 +230,7 @@ mod tests {
     fn straight_free_rolling_is_an_equilibrium_and_symmetric_slip_drives_straight() {
         let p = Params::default();
         let (v, t) = (&p.vehicle, &p.tire);
-        let ctx = Context {
-            delta: 0.0,
-            mu: 0.85,
-            fz: wheel_loads(v, 0.0, 0.0),
-        };
+        let ctx = Context { delta: 0.0, mu: 0.85, fz: wheel_loads(v, 0.0, 0.0) };
         let x = Vector3::new(20.0, 0.0, 0.0);
         let f0 = three_dof(v, t, &ctx, &x, &Vector4::zeros());
         assert!(f0.norm() < 1e-12);
@@ -307,11 +246,7 @@ mod tests {
         // Newton's second law along x when the car goes straight.
         let p = Params::default();
         let (v, t) = (&p.vehicle, &p.tire);
-        let ctx = Context {
-            delta: 0.0,
-            mu: 0.85,
-            fz: wheel_loads(v, 0.0, 0.0),
-        };
+        let ctx = Context { delta: 0.0, mu: 0.85, fz: wheel_loads(v, 0.0, 0.0) };
         let x = Vector3::new(20.0, 0.0, 0.0);
         let u = Vector4::new(0.02, 0.03, 0.04, 0.05);
         let lin = linearize(v, t, &ctx, &x, &u);

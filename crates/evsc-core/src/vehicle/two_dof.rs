@@ -56,11 +56,7 @@ fn lateral_forces(v: &Vehicle, t: &Tire, op: &Operating, vy: f64, gamma: f64) ->
         let (fy, dfy_dvry, dfy_dvxw) = modified_lateral_partials(t, op.mu, fz[i], fx, vry, vxw);
         // Partials of (vxw, alpha) with respect to (Vy, γ, δf).
         let dvxw = [0.0, -yi, 0.0];
-        let dalpha = [
-            da_dvy,
-            da_dvy * xi - da_dvx * yi,
-            if i < 2 { -1.0 } else { 0.0 },
-        ];
+        let dalpha = [da_dvy, da_dvy * xi - da_dvx * yi, if i < 2 { -1.0 } else { 0.0 }];
         out[i][0] = fy;
         for k in 0..3 {
             let dvry = -dvxw[k] * alpha - vxw * dalpha[k];
@@ -127,9 +123,7 @@ mod tests {
             (23.0, -6.0, 0.08, 0.85, -2.5, 0.6), // far into saturation, braking
             (3.0, 0.0, 0.3, 0.35, 0.5, 0.5),
         ];
-        cases
-            .into_iter()
-            .map(|(vx, ax, delta, mu, vy, g)| (Operating { vx, ax, delta, mu }, vy, g))
+        cases.into_iter().map(|(vx, ax, delta, mu, vy, g)| (Operating { vx, ax, delta, mu }, vy, g))
     }
 
     #[test]
@@ -140,10 +134,7 @@ mod tests {
             let lin = linearize(v, t, &op, vy, g);
             let h = 1e-6;
             let num = |dvy: f64, dg: f64, dd: f64| {
-                let o = Operating {
-                    delta: op.delta + dd,
-                    ..op
-                };
+                let o = Operating { delta: op.delta + dd, ..op };
                 two_dof(v, t, &o, vy + dvy, g + dg)
             };
             let cols = [
@@ -151,11 +142,7 @@ mod tests {
                 (num(0.0, h, 0.0) - num(0.0, -h, 0.0)) / (2.0 * h),
                 (num(0.0, 0.0, h) - num(0.0, 0.0, -h)) / (2.0 * h),
             ];
-            let analytic = [
-                lin.a.column(0).into_owned(),
-                lin.a.column(1).into_owned(),
-                lin.b,
-            ];
+            let analytic = [lin.a.column(0).into_owned(), lin.a.column(1).into_owned(), lin.b];
             for row in 0..2 {
                 let scale = (0..3).map(|k| analytic[k][row].abs()).fold(1e-9, f64::max);
                 for k in 0..3 {
@@ -178,12 +165,7 @@ mod tests {
         let p = Params::default();
         let (v, t) = (&p.vehicle, &p.tire);
         let vx = 20.0;
-        let op = Operating {
-            vx,
-            ax: 0.0,
-            delta: 0.0,
-            mu: 0.85,
-        };
+        let op = Operating { vx, ax: 0.0, delta: 0.0, mu: 0.85 };
         let lin = linearize(v, t, &op, 0.0, 0.0);
         let fz = wheel_loads(v, 0.0, 0.0);
         let c1 = t.sigma0 / t.sigma2 + t.sigma1 * vx;
@@ -198,12 +180,7 @@ mod tests {
         );
         let eb = Vector2::new(cf / m, a * cf / iz);
         // Track width makes the wheel speeds differ with γ; at γ = 0 only the regularizations remain.
-        assert!(
-            (lin.a - expect).norm() / expect.norm() < 1e-3,
-            "{} vs {}",
-            lin.a,
-            expect
-        );
+        assert!((lin.a - expect).norm() / expect.norm() < 1e-3, "{} vs {}", lin.a, expect);
         assert!((lin.b - eb).norm() / eb.norm() < 1e-3);
     }
 }

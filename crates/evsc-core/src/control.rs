@@ -1,0 +1,147 @@
+//! The interface between a vehicle (simulated, co-simulated or real) and a stability controller.
+//!
+//! The simulator, the FMU and an ECU integration all drive a [`Controller`] the same way: every
+//! control period they hand it a [`Measurement`] and apply the additional torques of the returned
+//! [`Output`] on top of the driver's demand.
+
+/// What the controller sees each control period (SI units, ISO 8855 axes).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Measurement {
+    /// Time [s].
+    pub t: f64,
+    /// Longitudinal speed Vx [m/s].
+    pub vx: f64,
+    /// Lateral speed Vy [m/s].
+    pub vy: f64,
+    /// Yaw rate γ [rad/s].
+    pub yaw_rate: f64,
+    /// Longitudinal acceleration Ax [m/s²].
+    pub ax: f64,
+    /// Lateral acceleration Ay [m/s²].
+    pub ay: f64,
+    /// Road-wheel steering angle δf [rad].
+    pub delta_f: f64,
+    /// Wheel spin speeds ω [rad/s], fl, fr, rl, rr.
+    pub omega: [f64; 4],
+    /// Driver torque demand Td per wheel [N·m].
+    pub torque_driver: f64,
+    /// Road friction coefficient the controller is told (or estimates) [-].
+    pub mu: f64,
+}
+
+impl Measurement {
+    /// Name of the first non-finite field, if any.
+    pub fn first_non_finite(&self) -> Option<&'static str> {
+        let scalars = [
+            ("t", self.t),
+            ("vx", self.vx),
+            ("vy", self.vy),
+            ("yaw_rate", self.yaw_rate),
+            ("ax", self.ax),
+            ("ay", self.ay),
+            ("delta_f", self.delta_f),
+            ("torque_driver", self.torque_driver),
+            ("mu", self.mu),
+        ];
+        if let Some((n, _)) = scalars.iter().find(|(_, v)| !v.is_finite()) {
+            return Some(n);
+        }
+        const OMEGA: [&str; 4] = ["omega_fl", "omega_fr", "omega_rl", "omega_rr"];
+        self.omega.iter().position(|v| !v.is_finite()).map(|i| OMEGA[i])
+    }
+}
+
+/// Why a controller's output is what it is.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Status {
+    /// Normal operation.
+    #[default]
+    Ok,
+    /// A solver did not converge and a fallback was applied.
+    Fallback,
+    /// A measurement was not finite; zero additional torque.
+    InvalidInput,
+    /// Below the activation speed; zero additional torque.
+    Inactive,
+}
+
+impl Status {
+    /// Numeric code for logs and the FMU (0 ok, 1 fallback, 2 invalid input, 3 inactive).
+    pub fn code(self) -> u8 {
+        match self {
+            Status::Ok => 0,
+            Status::Fallback => 1,
+            Status::InvalidInput => 2,
+            Status::Inactive => 3,
+        }
+    }
+}
+
+/// What a controller reports beside its torques; `None` where it has no such quantity.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Diagnostics {
+    pub status: Status,
+    /// Yaw-rate reference the controller tracks [rad/s].
+    pub yaw_rate_ref: Option<f64>,
+    /// Desired slip ratios from the upper layer [-].
+    pub slip_ref: Option<[f64; 4]>,
+    /// Slip-ratio limits, front and rear [-].
+    pub slip_limit: Option<[f64; 2]>,
+    /// Stability index ξ [-].
+    pub stability_index: Option<f64>,
+    /// Time spent in the upper and lower layers [s].
+    pub upper_time: Option<f64>,
+    pub lower_time: Option<f64>,
+}
+
+/// Additional torques and diagnostics of one control step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Output {
+    /// Additional torque ΔT per wheel [N·m], added to the driver's demand.
+    pub torque_add: [f64; 4],
+    pub diag: Diagnostics,
+}
+
+/// A stability controller, called once per control period with a zero-order hold in between.
+pub trait Controller {
+    /// Short name used on the command line and in logs (`off`, `fixed`, `adaptive`, …).
+    fn name(&self) -> &'static str;
+    /// Forget all internal state (warm starts, filters).
+    fn reset(&mut self);
+    /// One control step.
+    fn step(&mut self, m: &Measurement) -> Output;
+}
+
+/// No stability control: zero additional torque.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Off;
+
+impl Controller for Off {
+    fn name(&self) -> &'static str {
+        "off"
+    }
+
+    fn reset(&mut self) {}
+
+    fn step(&mut self, m: &Measurement) -> Output {
+        let status = if m.first_non_finite().is_some() { Status::InvalidInput } else { Status::Ok };
+        Output { torque_add: [0.0; 4], diag: Diagnostics { status, ..Diagnostics::default() } }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn off_gives_zero_torque_and_flags_bad_input() {
+        let mut c = Off;
+        let mut m = Measurement { vx: 20.0, mu: 0.8, ..Measurement::default() };
+        let o = c.step(&m);
+        assert_eq!(o.torque_add, [0.0; 4]);
+        assert_eq!(o.diag.status, Status::Ok);
+        m.omega[2] = f64::NAN;
+        assert_eq!(m.first_non_finite(), Some("omega_rl"));
+        assert_eq!(c.step(&m).diag.status, Status::InvalidInput);
+    }
+}

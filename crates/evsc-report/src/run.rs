@@ -1,0 +1,205 @@
+//! Files of a closed-loop run: `timeseries.csv`, `summary.json` and the figures of `evsc simulate`
+//! and `evsc compare`.
+
+use crate::csv::CsvWriter;
+use crate::plot::{Figure, Legend, Panel, Series, PALETTE};
+use crate::radar::{self, RadarSeries};
+use anyhow::{Context, Result};
+use evsc_core::WHEEL_NAMES;
+use evsc_sim::indices::{Summary, EVAL_SLIP_LIMIT};
+use evsc_sim::log::Sample;
+use evsc_sim::runner::RunOutput;
+use plotters::style::RGBColor;
+use std::path::{Path, PathBuf};
+
+const GREY: RGBColor = RGBColor(110, 110, 110);
+const CONE: RGBColor = RGBColor(255, 127, 14);
+
+/// Writes a run's log as CSV.
+pub fn write_timeseries(out: &RunOutput, path: &Path) -> Result<PathBuf> {
+    let header = Sample::header();
+    let refs: Vec<&str> = header.iter().map(String::as_str).collect();
+    let mut w = CsvWriter::create(path, &refs)?;
+    let mut row = Vec::with_capacity(header.len());
+    for s in &out.log {
+        s.values(&mut row);
+        w.nums(&row)?;
+    }
+    w.finish()
+}
+
+/// Writes pretty JSON.
+pub fn write_json(value: &impl serde::Serialize, path: &Path) -> Result<PathBuf> {
+    let text = serde_json::to_string_pretty(value)?;
+    std::fs::write(path, text + "\n").with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(path.to_path_buf())
+}
+
+fn series(log: &[Sample], f: impl Fn(&Sample) -> f64) -> Vec<(f64, f64)> {
+    log.iter().map(|s| (s.t, f(s))).collect()
+}
+
+fn panel(title: &str, y: &str, series: Vec<Series>) -> Panel {
+    Panel { title: title.into(), x_label: "time [s]".into(), y_label: y.into(), series, ..Panel::default() }
+}
+
+/// The path with the cones and the reference line.
+fn path_panel(runs: &[&RunOutput]) -> Panel {
+    let mut s = Vec::new();
+    let first = runs[0];
+    if !first.course.cones.is_empty() {
+        s.push(Series::points("cones", CONE, first.course.cones.clone()));
+        let xs: Vec<f64> = first.log.iter().map(|l| l.x).collect();
+        s.push(Series::dashed(
+            "reference line",
+            GREY,
+            xs.iter().map(|&x| (x, first.course.reference(x).0)).collect(),
+        ));
+    }
+    for (k, r) in runs.iter().enumerate() {
+        let label = if runs.len() > 1 { r.controller.clone() } else { "CG path".into() };
+        s.push(Series::solid(
+            label,
+            PALETTE[if runs.len() > 1 { k } else { 0 }],
+            r.log.iter().map(|l| (l.x, l.y)).collect(),
+        ));
+        let hits: Vec<(f64, f64)> = r.cones_hit.iter().map(|&i| r.course.cones[i]).collect();
+        if !hits.is_empty() {
+            s.push(Series::points(format!("cones hit ({})", r.controller), RGBColor(214, 39, 40), hits));
+        }
+    }
+    Panel {
+        title: "Path".into(),
+        x_label: "X [m]".into(),
+        y_label: "Y [m]".into(),
+        series: s,
+        legend: Legend::LowerRight,
+        ..Panel::default()
+    }
+}
+
+/// `run.png` / `run.svg`: one run in eight panels.
+pub fn plot_run(out: &RunOutput, base: &Path) -> Result<Vec<PathBuf>> {
+    let log = &out.log;
+    let mut slip = Vec::new();
+    let mut torque = vec![Series::dashed("Td (each wheel)", GREY, series(log, |s| s.torque_driver))];
+    for i in 0..4 {
+        slip.push(Series::solid(WHEEL_NAMES[i], PALETTE[i], series(log, |s| s.slip[i])));
+        torque.push(Series::solid(
+            format!("ΔT {}", WHEEL_NAMES[i]),
+            PALETTE[i],
+            series(log, |s| s.torque_add[i]),
+        ));
+    }
+    if log.iter().any(|s| s.slip_limit_front.is_finite()) {
+        slip.push(Series::dashed("limit front", PALETTE[4], series(log, |s| s.slip_limit_front)));
+        slip.push(Series::dashed("limit rear", PALETTE[5], series(log, |s| s.slip_limit_rear)));
+    }
+    let mut slip_panel = panel("Slip ratios", "κ [-]", slip);
+    // A locked or spinning wheel reaches |κ| ≥ 1; beyond that the scale would hide the rest.
+    let (lo, hi) =
+        log.iter().flat_map(|s| s.slip).fold((-0.12_f64, 0.12_f64), |(a, b), k| (a.min(k), b.max(k)));
+    slip_panel.y_range = Some((lo.max(-1.1), hi.min(1.1)));
+    slip_panel.hlines = vec![(EVAL_SLIP_LIMIT, "±0.1 (Pκ)".into()), (-EVAL_SLIP_LIMIT, String::new())];
+    let panels = vec![
+        path_panel(&[out]),
+        panel(
+            "Yaw rate",
+            "γ [rad/s]",
+            vec![
+                Series::solid("γ", PALETTE[0], series(log, |s| s.yaw_rate)),
+                Series::dashed("γref", GREY, series(log, |s| s.yaw_rate_ref)),
+            ],
+        ),
+        panel("Lateral speed", "Vy [m/s]", vec![Series::solid("Vy", PALETTE[0], series(log, |s| s.vy))]),
+        slip_panel,
+        panel("Torques", "T [N·m]", torque),
+        panel(
+            "Steering",
+            "handwheel [deg]",
+            vec![Series::solid("handwheel", PALETTE[0], series(log, |s| s.handwheel.to_degrees()))],
+        ),
+        panel("Speed", "Vx [km/h]", vec![Series::solid("Vx", PALETTE[0], series(log, |s| s.vx * 3.6))]),
+        panel(
+            "Accelerations",
+            "[m/s²]",
+            vec![
+                Series::solid("Ax", PALETTE[0], series(log, |s| s.ax)),
+                Series::solid("Ay", PALETTE[1], series(log, |s| s.ay)),
+            ],
+        ),
+    ];
+    Figure {
+        title: format!("{} — controller {} — μ = {}", out.scenario.name, out.controller, out.mu),
+        columns: 2,
+        panels,
+        panel_size: (760, 360),
+    }
+    .save(base)
+}
+
+/// `compare.png` / `.svg`: several controllers on one scenario, overlaid.
+pub fn plot_compare(runs: &[&RunOutput], base: &Path) -> Result<Vec<PathBuf>> {
+    let over = |title: &str, y: &str, f: &dyn Fn(&Sample) -> f64| {
+        let s = runs
+            .iter()
+            .enumerate()
+            .map(|(k, r)| Series::solid(r.controller.clone(), PALETTE[k], series(&r.log, f)))
+            .collect();
+        panel(title, y, s)
+    };
+    let mut yaw = Vec::new();
+    for (k, r) in runs.iter().enumerate() {
+        yaw.push(Series::solid(format!("γ {}", r.controller), PALETTE[k], series(&r.log, |s| s.yaw_rate)));
+    }
+    yaw.push(Series::dashed("γref", GREY, series(&runs[0].log, |s| s.yaw_rate_ref)));
+    let panels = vec![
+        path_panel(runs),
+        panel("Yaw rate tracking", "γ [rad/s]", yaw),
+        over("Lateral speed", "Vy [m/s]", &|s| s.vy),
+        over("Largest slip ratio", "max |κ| [-]", &|s| s.slip.iter().fold(0.0_f64, |m, k| m.max(k.abs()))),
+        over("Additional torque", "Σ|ΔT| [N·m]", &|s| s.torque_add.iter().map(|t| t.abs()).sum()),
+        over("Steering", "handwheel [deg]", &|s| s.handwheel.to_degrees()),
+        over("Speed", "Vx [km/h]", &|s| s.vx * 3.6),
+        over("Longitudinal acceleration", "Ax [m/s²]", &|s| s.ax),
+    ];
+    Figure {
+        title: format!(
+            "{} — μ = {} — {}",
+            runs[0].scenario.name,
+            runs[0].mu,
+            runs.iter().map(|r| r.controller.as_str()).collect::<Vec<_>>().join(" vs ")
+        ),
+        columns: 2,
+        panels,
+        panel_size: (760, 360),
+    }
+    .save(base)
+}
+
+/// Indices normalized by the largest value among the runs (1 = worst of them, lower is better).
+pub fn normalized_indices(summaries: &[Summary]) -> Vec<[f64; 4]> {
+    let raw: Vec<[f64; 4]> = summaries
+        .iter()
+        .map(|s| [s.indices.p_gamma, s.indices.p_vy, s.indices.p_t, s.indices.p_kappa])
+        .collect();
+    let mut max = [0.0_f64; 4];
+    for r in &raw {
+        for i in 0..4 {
+            max[i] = max[i].max(r[i]);
+        }
+    }
+    raw.iter().map(|r| std::array::from_fn(|i| if max[i] > 0.0 { r[i] / max[i] } else { 0.0 })).collect()
+}
+
+/// `radar.png` / `.svg` of the four normalized indices.
+pub fn plot_radar(summaries: &[Summary], base: &Path) -> Result<Vec<PathBuf>> {
+    let norm = normalized_indices(summaries);
+    let polys: Vec<RadarSeries> = summaries
+        .iter()
+        .zip(norm)
+        .map(|(s, v)| RadarSeries { name: s.controller.clone(), values: v.to_vec() })
+        .collect();
+    let title = format!("{}: indices / largest (smaller is better)", summaries[0].scenario);
+    radar::save(base, &title, &["Pγ", "PVy", "PT", "Pκ"], &polys)
+}

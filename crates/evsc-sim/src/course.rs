@@ -1,0 +1,165 @@
+//! Test courses: the ISO 3888-1 double lane change (cones, lanes, the driver's reference line) and
+//! the straight road. The course runs along +X; the lane change moves to the left (+Y).
+//!
+//! ISO 3888-1, w the vehicle width: section 1 is 15 m long and 1.1 w + 0.25 m wide; a 30 m gap;
+//! section 3 (the offset lane) 25 m long and 1.2 w + 0.25 m wide; a 25 m gap; section 5 15 m long
+//! and 1.3 w + 0.25 m wide. The offset is taken between the lane centre lines (3.5 m by default;
+//! sources differ on the reference line). Cones stand on both lane edges every 2.5 m.
+
+use serde::{Deserialize, Serialize};
+
+/// Spacing of the cones along a lane edge [m].
+pub const CONE_SPACING: f64 = 2.5;
+/// Radius of a cone's base [m]: a cone is hit when the body comes this close.
+pub const CONE_RADIUS: f64 = 0.15;
+
+/// How the course is described in a scenario file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum CourseSpec {
+    /// A straight road along Y = 0.
+    Straight,
+    /// ISO 3888-1 double lane change starting at `start_x` [m], centre lines `offset` [m] apart.
+    /// The reference line leaves lane 1 `lead` [m] before its end and reaches lane 3 `lead` [m]
+    /// after its start (and the same on the way back): drivers use the lane width.
+    Iso3888_1 {
+        start_x: f64,
+        #[serde(default = "default_offset")]
+        offset: f64,
+        #[serde(default = "default_lead")]
+        lead: f64,
+    },
+}
+
+fn default_offset() -> f64 {
+    3.5
+}
+
+fn default_lead() -> f64 {
+    1.0
+}
+
+/// A section between cones: the body must stay within `y_center ± width/2` for `x_from..x_to`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lane {
+    pub x_from: f64,
+    pub x_to: f64,
+    pub y_center: f64,
+    pub width: f64,
+}
+
+/// A course built for a vehicle of a given width.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Course {
+    pub lanes: Vec<Lane>,
+    pub cones: Vec<(f64, f64)>,
+    /// Reference line: `(x_from, x_to, y_from, y_to)` transitions, constant in between.
+    transitions: Vec<(f64, f64, f64, f64)>,
+}
+
+/// Quintic smooth step with zero slope and curvature at both ends, and its derivatives.
+fn smoothstep(u: f64) -> (f64, f64, f64) {
+    let u = u.clamp(0.0, 1.0);
+    let s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u);
+    let ds = 30.0 * u * u * (1.0 - u) * (1.0 - u);
+    let dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u);
+    (s, ds, dds)
+}
+
+impl Course {
+    pub fn build(spec: &CourseSpec, vehicle_width: f64) -> Course {
+        match *spec {
+            CourseSpec::Straight => Course { lanes: vec![], cones: vec![], transitions: vec![] },
+            CourseSpec::Iso3888_1 { start_x: x0, offset, lead } => {
+                let w = vehicle_width;
+                let lanes = vec![
+                    Lane { x_from: x0, x_to: x0 + 15.0, y_center: 0.0, width: 1.1 * w + 0.25 },
+                    Lane { x_from: x0 + 45.0, x_to: x0 + 70.0, y_center: offset, width: 1.2 * w + 0.25 },
+                    Lane { x_from: x0 + 95.0, x_to: x0 + 110.0, y_center: 0.0, width: 1.3 * w + 0.25 },
+                ];
+                let mut cones = Vec::new();
+                for l in &lanes {
+                    let n = ((l.x_to - l.x_from) / CONE_SPACING).round() as usize;
+                    for k in 0..=n {
+                        let x = l.x_from + (l.x_to - l.x_from) * k as f64 / n as f64;
+                        cones.push((x, l.y_center - 0.5 * l.width));
+                        cones.push((x, l.y_center + 0.5 * l.width));
+                    }
+                }
+                let transitions = vec![
+                    (x0 + 15.0 - lead, x0 + 45.0 + lead, 0.0, offset),
+                    (x0 + 70.0 - lead, x0 + 95.0 + lead, offset, 0.0),
+                ];
+                Course { lanes, cones, transitions }
+            }
+        }
+    }
+
+    /// Reference line at `x`: lateral position, slope and second derivative.
+    pub fn reference(&self, x: f64) -> (f64, f64, f64) {
+        let mut y = self.transitions.first().map_or(0.0, |t| t.2);
+        for &(a, b, y0, y1) in &self.transitions {
+            if x <= a {
+                return (y, 0.0, 0.0);
+            }
+            if x < b {
+                let l = b - a;
+                let (s, ds, dds) = smoothstep((x - a) / l);
+                let h = y1 - y0;
+                return (y0 + h * s, h * ds / l, h * dds / (l * l));
+            }
+            y = y1;
+        }
+        (y, 0.0, 0.0)
+    }
+
+    /// X at which the course is complete (end of the last lane), if it has lanes.
+    pub fn exit_x(&self) -> Option<f64> {
+        self.lanes.last().map(|l| l.x_to)
+    }
+
+    /// Indices of the cones inside the vehicle's footprint (a `length` × `width` rectangle at
+    /// (x, y) with heading psi), inflated by the cone radius.
+    pub fn cones_hit(
+        &self,
+        x: f64,
+        y: f64,
+        psi: f64,
+        length: f64,
+        width: f64,
+    ) -> impl Iterator<Item = usize> + '_ {
+        let (s, c) = psi.sin_cos();
+        let (hl, hw) = (0.5 * length + CONE_RADIUS, 0.5 * width + CONE_RADIUS);
+        self.cones.iter().enumerate().filter_map(move |(i, &(cx, cy))| {
+            let (dx, dy) = (cx - x, cy - y);
+            let (lx, ly) = (dx * c + dy * s, -dx * s + dy * c);
+            (lx.abs() <= hl && ly.abs() <= hw).then_some(i)
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn iso_geometry_and_reference_line() {
+        let spec = CourseSpec::Iso3888_1 { start_x: 100.0, offset: 3.5, lead: 2.0 };
+        let c = Course::build(&spec, 1.725);
+        assert_eq!(c.lanes.len(), 3);
+        assert!((c.lanes[0].width - 2.1475).abs() < 1e-12);
+        assert!((c.lanes[2].width - (1.3 * 1.725 + 0.25)).abs() < 1e-12);
+        assert_eq!(c.exit_x(), Some(210.0));
+        // Reference line: in lane 1, the offset lane and the exit lane.
+        assert_eq!(c.reference(105.0).0, 0.0);
+        assert!((c.reference(160.0).0 - 3.5).abs() < 1e-12);
+        assert_eq!(c.reference(205.0).0, 0.0);
+        // Slope from a finite difference.
+        let (y0, dy, _) = c.reference(130.0);
+        let (y1, _, _) = c.reference(130.0 + 1e-6);
+        assert!(((y1 - y0) / 1e-6 - dy).abs() < 1e-5);
+        // A car centred in lane 1 touches nothing; one 0.3 m off does.
+        assert_eq!(c.cones_hit(107.0, 0.0, 0.0, 4.7, 1.725).count(), 0);
+        assert!(c.cones_hit(107.0, 0.3, 0.0, 4.7, 1.725).count() > 0);
+    }
+}

@@ -1,0 +1,302 @@
+//! The driver: a path-following steering model and a speed controller.
+//!
+//! **Steering** is a preview (pure-pursuit) driver with a human's delay, the kind of model used
+//! for closed-loop lane-change simulation since MacAdam (1981):
+//!
+//! 1. the driver anticipates where the car will be when his action takes effect (after his delay
+//!    and lag, at the current speed and yaw rate), looks from there at the reference line a preview distance `max(preview_min, preview_time ·
+//!    Vx)` ahead and computes the path curvature that would bring the car onto that point from its
+//!    current position and heading (`κ = 2 e / d²`, e the lateral offset of the point in the car's
+//!    frame and d its distance);
+//! 2. turns it into a road-wheel angle with an internal bicycle model, `δ = L κ + K_us Vx² κ`
+//!    (`K_us` the understeer gradient the driver has learnt, rad per m/s²);
+//! 3. acts after a reaction delay (0.12 s: a trained test driver who knows the course) through a
+//!    first-order neuromuscular lag (0.1 s), with the handwheel's angle and rate limited.
+//!
+//! Why this model: it needs only the reference line, its few parameters have physical meaning
+//! (how far the driver looks, how late and how smoothly the hands act), and with a delay it
+//! reproduces the phase lag that makes real drivers struggle in fast lane changes.
+//!
+//! **Speed**: the driver demand Td, the same on all four wheels as in the paper, follows a speed
+//! profile (hold, then a constant acceleration) with a feedforward from the car's mass,
+//! drag and rolling resistance plus a PI correction; or coasts (Td = 0).
+
+use crate::params::SimParams;
+use evsc_core::G;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// Steering-driver parameters (`[driver]` in a scenario file).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DriverParams {
+    /// Preview time [s].
+    pub preview_time: f64,
+    /// Shortest preview distance [m].
+    pub preview_min: f64,
+    /// Reaction delay [s].
+    pub delay: f64,
+    /// Neuromuscular time constant [s].
+    pub lag: f64,
+    /// Understeer gradient of the driver's internal model [rad/(m/s²)].
+    pub understeer_gradient: f64,
+    /// Handwheel angle limit [deg].
+    pub max_angle_deg: f64,
+    /// Handwheel rate limit [deg/s].
+    pub max_rate_degps: f64,
+}
+
+impl Default for DriverParams {
+    fn default() -> Self {
+        DriverParams {
+            preview_time: 0.5,
+            preview_min: 6.0,
+            delay: 0.12,
+            lag: 0.1,
+            understeer_gradient: 0.002,
+            max_angle_deg: 540.0,
+            max_rate_degps: 1000.0,
+        }
+    }
+}
+
+impl DriverParams {
+    pub fn fields(&self) -> [evsc_core::params::Field; 7] {
+        use evsc_core::params::Field;
+        [
+            Field::new("driver.preview_time", self.preview_time, 0.1, 5.0, "s"),
+            Field::new("driver.preview_min", self.preview_min, 0.5, 50.0, "m"),
+            Field::new("driver.delay", self.delay, 0.0, 1.0, "s"),
+            Field::new("driver.lag", self.lag, 0.0, 1.0, "s"),
+            Field::new("driver.understeer_gradient", self.understeer_gradient, -0.05, 0.05, "rad/(m/s²)"),
+            Field::new("driver.max_angle_deg", self.max_angle_deg, 1.0, 1080.0, "deg"),
+            Field::new("driver.max_rate_degps", self.max_rate_degps, 1.0, 5000.0, "deg/s"),
+        ]
+    }
+}
+
+/// What the steering driver sees of the car.
+#[derive(Clone, Copy, Debug)]
+pub struct Pose {
+    pub x: f64,
+    pub y: f64,
+    pub psi: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub yaw_rate: f64,
+}
+
+impl Pose {
+    /// Where the car will be after `tau` seconds at its current speed and yaw rate (a driver's
+    /// anticipation of his own delay).
+    pub fn predict(&self, tau: f64) -> Pose {
+        let heading = self.psi + self.vy.atan2(self.vx.abs().max(0.1)) + 0.5 * self.yaw_rate * tau;
+        let speed = self.vx.hypot(self.vy);
+        Pose {
+            x: self.x + speed * tau * heading.cos(),
+            y: self.y + speed * tau * heading.sin(),
+            psi: self.psi + self.yaw_rate * tau,
+            ..*self
+        }
+    }
+}
+
+/// The steering driver with its delay line and lag state.
+#[derive(Clone, Debug)]
+pub struct SteeringDriver {
+    p: DriverParams,
+    wheelbase: f64,
+    ratio: f64,
+    period: f64,
+    delay_line: VecDeque<f64>,
+    handwheel: f64,
+}
+
+impl SteeringDriver {
+    pub fn new(p: DriverParams, sim: &SimParams, period: f64) -> Self {
+        let n = (p.delay / period).round() as usize;
+        SteeringDriver {
+            p,
+            wheelbase: sim.vehicle.wheelbase(),
+            ratio: sim.vehicle.steering_ratio,
+            period,
+            delay_line: VecDeque::from(vec![0.0; n]),
+            handwheel: 0.0,
+        }
+    }
+
+    /// The handwheel angle the driver wants now, before delay and lag [rad]: pure pursuit from
+    /// the pose the car will have when the action takes effect.
+    pub fn intent(&self, pose: &Pose, reference: impl Fn(f64) -> f64) -> f64 {
+        let pose = &pose.predict(self.p.delay + self.p.lag);
+        let d = (self.p.preview_time * pose.vx.abs()).max(self.p.preview_min);
+        let (s, c) = pose.psi.sin_cos();
+        // Aim point on the reference line about d ahead.
+        let tx = pose.x + d * c;
+        let ty = reference(tx);
+        let (dx, dy) = (tx - pose.x, ty - pose.y);
+        let lx = dx * c + dy * s;
+        let ly = -dx * s + dy * c;
+        let curvature = 2.0 * ly / (lx * lx + ly * ly);
+        let delta = (self.wheelbase + self.p.understeer_gradient * pose.vx * pose.vx) * curvature;
+        delta * self.ratio
+    }
+
+    /// One control period: returns the handwheel angle applied [rad].
+    pub fn step(&mut self, pose: &Pose, reference: impl Fn(f64) -> f64) -> f64 {
+        let want = self.intent(pose, reference);
+        self.delay_line.push_back(want);
+        let delayed = self.delay_line.pop_front().unwrap_or(want);
+        let a = if self.p.lag > 0.0 { 1.0 - (-self.period / self.p.lag).exp() } else { 1.0 };
+        let target = self.handwheel + a * (delayed - self.handwheel);
+        let max_step = self.p.max_rate_degps.to_radians() * self.period;
+        let max = self.p.max_angle_deg.to_radians();
+        self.handwheel =
+            (self.handwheel + (target - self.handwheel).clamp(-max_step, max_step)).clamp(-max, max);
+        self.handwheel
+    }
+
+    /// Starts with the handwheel at `angle` and the delay line full of it.
+    pub fn settle(&mut self, angle: f64) {
+        self.handwheel = angle;
+        for v in self.delay_line.iter_mut() {
+            *v = angle;
+        }
+    }
+}
+
+/// How the driver's torque demand is set (`[speed]` in a scenario file).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SpeedMode {
+    /// Follow the speed profile.
+    Track,
+    /// Hold the initial speed until `t_start`, then release (Td = 0).
+    Coast,
+}
+
+/// Speed profile: hold `initial_kmh`, then from `t_start` change speed at `ax` until `limit_kmh`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedProfile {
+    pub initial_kmh: f64,
+    #[serde(default = "track")]
+    pub mode: SpeedMode,
+    #[serde(default)]
+    pub t_start: f64,
+    /// Acceleration after `t_start` [m/s²].
+    #[serde(default)]
+    pub ax: f64,
+    /// Speed at which the acceleration phase ends (a floor when braking, a ceiling when
+    /// accelerating) [km/h].
+    #[serde(default)]
+    pub limit_kmh: Option<f64>,
+}
+
+fn track() -> SpeedMode {
+    SpeedMode::Track
+}
+
+impl SpeedProfile {
+    /// Reference speed [m/s] and acceleration [m/s²] at time t.
+    pub fn reference(&self, t: f64) -> (f64, f64) {
+        let v0 = self.initial_kmh / 3.6;
+        if t < self.t_start || self.ax == 0.0 {
+            return (v0, 0.0);
+        }
+        let v = v0 + self.ax * (t - self.t_start);
+        match self.limit_kmh.map(|k| k / 3.6) {
+            Some(lim) if (self.ax < 0.0 && v <= lim) || (self.ax > 0.0 && v >= lim) => (lim, 0.0),
+            _ if v <= 0.0 => (0.0, 0.0),
+            _ => (v, self.ax),
+        }
+    }
+}
+
+/// PI speed controller with feedforward; output Td per wheel [N·m].
+#[derive(Clone, Debug)]
+pub struct SpeedController {
+    profile: SpeedProfile,
+    sim: SimParams,
+    integral: f64,
+    period: f64,
+}
+
+/// Proportional and integral gains of the speed loop [1/s], [1/s²].
+const SPEED_KP: f64 = 2.0;
+const SPEED_KI: f64 = 0.5;
+
+impl SpeedController {
+    pub fn new(profile: SpeedProfile, sim: &SimParams, period: f64) -> Self {
+        SpeedController { profile, sim: *sim, integral: 0.0, period }
+    }
+
+    /// Torque per wheel that holds speed `vx` against drag and rolling resistance, plus `ax`.
+    pub fn feedforward(&self, vx: f64, ax: f64) -> f64 {
+        let v = &self.sim.vehicle;
+        let m_eff = v.mass + 4.0 * v.wheel_inertia / (v.wheel_radius * v.wheel_radius);
+        let drag = 0.5 * self.sim.plant.air_density * v.drag_coefficient * v.drag_area * vx * vx.abs();
+        (m_eff * ax + drag + v.rolling_resistance * v.mass * G) * v.wheel_radius / 4.0
+    }
+
+    /// One control period at time `t` and speed `vx`: Td per wheel [N·m].
+    pub fn step(&mut self, t: f64, vx: f64) -> f64 {
+        if self.profile.mode == SpeedMode::Coast && t >= self.profile.t_start {
+            return 0.0;
+        }
+        let (vref, aref) = self.profile.reference(t);
+        let v = &self.sim.vehicle;
+        let err = vref - vx;
+        let k = v.mass * v.wheel_radius / 4.0;
+        let limit = self.sim.plant.motor_torque_max;
+        let ff = self.feedforward(vref, aref);
+        let unclamped = ff + k * (SPEED_KP * err + SPEED_KI * self.integral);
+        // Integrate only while the demand is within the motor limit (anti-windup).
+        if unclamped.abs() < limit {
+            self.integral += err * self.period;
+        }
+        unclamped.clamp(-limit, limit)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn speed_profile_shapes() {
+        let p = SpeedProfile {
+            initial_kmh: 72.0,
+            mode: SpeedMode::Track,
+            t_start: 2.0,
+            ax: -2.0,
+            limit_kmh: Some(36.0),
+        };
+        assert_eq!(p.reference(1.0), (20.0, 0.0));
+        assert_eq!(p.reference(3.0), (18.0, -2.0));
+        assert_eq!(p.reference(100.0), (10.0, 0.0));
+        let q = SpeedProfile { limit_kmh: None, ..p };
+        assert_eq!(q.reference(100.0), (0.0, 0.0));
+    }
+
+    #[test]
+    fn driver_steers_towards_the_line_and_respects_limits() {
+        let sim = SimParams::default();
+        let mut d = SteeringDriver::new(DriverParams::default(), &sim, 0.01);
+        let pose = Pose { x: 0.0, y: 0.0, psi: 0.0, vx: 20.0, vy: 0.0, yaw_rate: 0.0 };
+        assert!(d.intent(&pose, |_| 1.0) > 0.0);
+        assert!(d.intent(&pose, |_| -1.0) < 0.0);
+        // Nothing happens before the reaction delay has passed.
+        let n = (DriverParams::default().delay / 0.01).round() as usize;
+        for _ in 0..n {
+            assert_eq!(d.step(&pose, |_| 1.0), 0.0);
+        }
+        let mut last = 0.0;
+        for _ in 0..300 {
+            let a = d.step(&pose, |_| 100.0);
+            assert!(a - last <= 1000f64.to_radians() * 0.01 + 1e-12);
+            last = a;
+        }
+        assert!(last <= 540f64.to_radians() + 1e-12);
+    }
+}

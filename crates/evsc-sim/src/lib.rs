@@ -1,0 +1,27 @@
+//! # evsc-sim
+//!
+//! The test bench every controller is judged on:
+//!
+//! * [`params`] — the simulator's parameter file: the controller-side sets of `evsc-core` plus the
+//!   plant's own `[plant]` section;
+//! * [`magic_formula`] — the plant's tires: Pacejka Magic Formula, combined slip;
+//! * [`plant`] — the plant vehicle (two-track body, wheel spins, tire relaxation, lagged load
+//!   transfer, motors, resistances), a deliberately different and richer model than the
+//!   controller's;
+//! * [`road`] — friction per wheel: uniform, μ-split, patches along the path;
+//! * [`course`] — ISO 3888-1 lane-change geometry, cones and cone hits;
+//! * [`driver`] — the path-following driver and the speed controller;
+//! * [`scenario`] — maneuvers as TOML files, the built-in ones embedded;
+//! * [`runner`] — the closed loop: plant, driver and a [`evsc_core::control::Controller`];
+//! * [`log`] and [`indices`] — what is recorded and how a run is scored.
+
+pub mod course;
+pub mod driver;
+pub mod indices;
+pub mod log;
+pub mod magic_formula;
+pub mod params;
+pub mod plant;
+pub mod road;
+pub mod runner;
+pub mod scenario;

@@ -1,0 +1,120 @@
+//! The simulator's parameter file: `[vehicle]`, `[tire]` and `[road]` as in `evsc-core` (the
+//! controller's view of the car), plus `[plant]`, what only the simulated vehicle has.
+
+use evsc_core::params::{Field, ParamError, Params, Road, Tire, Vehicle};
+use serde::{Deserialize, Serialize};
+
+/// Plant-only parameters. The plant uses `[vehicle]` for mass, geometry, inertias, motors and
+/// resistances; its tires are the Magic Formula set of [`crate::magic_formula`], not `[tire]`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Plant {
+    /// Fixed integration step [s] (classic Runge–Kutta 4).
+    pub step: f64,
+    /// Longitudinal relaxation length of the tires [m].
+    pub relaxation_long: f64,
+    /// Lateral relaxation length of the tires [m].
+    pub relaxation_lat: f64,
+    /// Share of the lateral load transfer taken by the front axle (roll-stiffness distribution) [-].
+    pub roll_stiffness_front: f64,
+    /// Time constant of the load transfer's lag behind the accelerations (pitch and roll) [s].
+    pub load_transfer_lag: f64,
+    /// Peak torque of one in-wheel motor [N·m]; the total of driver demand and additional torque
+    /// is clipped to it.
+    pub motor_torque_max: f64,
+    /// Air density [kg/m³].
+    pub air_density: f64,
+}
+
+impl Default for Plant {
+    fn default() -> Self {
+        Plant {
+            step: 0.0025,
+            relaxation_long: 0.15,
+            relaxation_lat: 0.6,
+            roll_stiffness_front: 0.55,
+            load_transfer_lag: 0.05,
+            motor_torque_max: 1200.0,
+            air_density: 1.204,
+        }
+    }
+}
+
+impl Plant {
+    pub fn fields(&self) -> [Field; 7] {
+        [
+            Field::new("plant.step", self.step, 1e-5, 0.01, "s"),
+            Field::new("plant.relaxation_long", self.relaxation_long, 0.01, 2.0, "m"),
+            Field::new("plant.relaxation_lat", self.relaxation_lat, 0.05, 3.0, "m"),
+            Field::new("plant.roll_stiffness_front", self.roll_stiffness_front, 0.0, 1.0, "-"),
+            Field::new("plant.load_transfer_lag", self.load_transfer_lag, 0.001, 1.0, "s"),
+            Field::new("plant.motor_torque_max", self.motor_torque_max, 0.0, 10_000.0, "N·m"),
+            Field::new("plant.air_density", self.air_density, 0.5, 2.0, "kg/m³"),
+        ]
+    }
+}
+
+/// Everything `evsc` commands read from `--params FILE`.
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimParams {
+    pub vehicle: Vehicle,
+    pub tire: Tire,
+    pub road: Road,
+    pub plant: Plant,
+}
+
+impl SimParams {
+    /// The controller-side part.
+    pub fn core(&self) -> Params {
+        Params { vehicle: self.vehicle, tire: self.tire, road: self.road }
+    }
+
+    pub fn validate(&self) -> Result<(), ParamError> {
+        self.core().validate()?;
+        for f in self.plant.fields() {
+            f.check()?;
+        }
+        Ok(())
+    }
+}
+
+impl evsc_config::Validate for SimParams {
+    fn validate(&self) -> Result<(), ParamError> {
+        SimParams::validate(self)
+    }
+}
+
+/// Loads the parameter file over the defaults, or the defaults when `path` is `None`.
+pub fn load(path: Option<&std::path::Path>) -> Result<SimParams, evsc_config::ConfigError> {
+    match path {
+        Some(p) => evsc_config::from_toml_file(p),
+        None => Ok(SimParams::default()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_and_documented() {
+        let p = SimParams::default();
+        let text = evsc_config::to_toml(&p);
+        let back: SimParams = evsc_config::from_toml_str(&text, "t").unwrap();
+        assert_eq!(back, p);
+        let doc = include_str!("../../../docs/parameters.md");
+        for f in p.plant.fields() {
+            let key = f.key.split_once('.').unwrap().1;
+            assert!(doc.contains(&format!("| `{key}` |")), "docs/parameters.md lacks {}", f.key);
+        }
+        let table: toml::Table = toml::from_str(&text).unwrap();
+        assert_eq!(table["plant"].as_table().unwrap().len(), p.plant.fields().len());
+    }
+
+    #[test]
+    fn plant_values_are_checked() {
+        let e = evsc_config::from_toml_str::<SimParams>("[plant]\nstep = 0.5\n", "p.toml").unwrap_err();
+        assert_eq!(e.to_string(), "p.toml: plant.step = 0.5 is outside the allowed range [0.00001, 0.01] s");
+    }
+}
