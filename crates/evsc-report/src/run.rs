@@ -203,3 +203,49 @@ pub fn plot_radar(summaries: &[Summary], base: &Path) -> Result<Vec<PathBuf>> {
     let title = format!("{}: indices / largest (smaller is better)", summaries[0].scenario);
     radar::save(base, &title, &["Pγ", "PVy", "PT", "Pκ"], &polys)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use evsc_sim::indices::Indices;
+    use serde_json::Map;
+
+    fn summary(name: &str, ix: [f64; 4]) -> Summary {
+        Summary {
+            scenario: "s".into(),
+            controller: name.into(),
+            mu: 0.5,
+            duration_s: 1.0,
+            completed: true,
+            spun: false,
+            indices: Indices { p_gamma: ix[0], p_vy: ix[1], p_t: ix[2], p_kappa: ix[3] },
+            max_abs_beta_deg: 0.0,
+            max_abs_vy_mps: 0.0,
+            max_abs_yaw_err_radps: 0.0,
+            max_abs_slip: 0.0,
+            cone_hits: 0,
+            min_stability_index: None,
+            wall_time_s: 0.0,
+            realtime_factor: 1.0,
+            failure: None,
+            maneuver: Map::new(),
+        }
+    }
+
+    #[test]
+    fn indices_are_normalized_by_the_worst_run() {
+        let n = normalized_indices(&[summary("a", [0.2, 4.0, 0.0, 1.0]), summary("b", [0.1, 8.0, 0.0, 0.0])]);
+        assert_eq!(n[0], [1.0, 0.5, 0.0, 1.0]);
+        assert_eq!(n[1], [0.5, 1.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn radar_chart_is_written() {
+        let d = std::env::temp_dir().join(format!("evsc-radar-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let files = plot_radar(&[summary("a", [0.2, 4.0, 1.0, 1.0])], &d.join("radar")).unwrap();
+        for f in files {
+            assert!(std::fs::metadata(&f).unwrap().len() > 1000);
+        }
+    }
+}
