@@ -29,6 +29,8 @@ enum Command {
     Compare(cmd::compare::Args),
     /// List the built-in scenarios.
     Scenarios(cmd::scenarios::Args),
+    /// The stability space of the paper's Fig. 2: slices, 3-D view, CSV and JSON.
+    StabilitySpace(cmd::stability_space::Args),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +45,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => cmd::simulate::run(a),
         Command::Compare(a) => cmd::compare::run(a),
         Command::Scenarios(a) => cmd::scenarios::run(a),
+        Command::StabilitySpace(a) => cmd::stability_space::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -171,7 +171,8 @@ fn simulate_json_prints_the_summary_and_writes_a_new_folder_each_run() {
     check_summary(&v);
     assert_eq!(v["scenario"], "dlc-accel");
     assert_eq!(v["controller"], "off");
-    assert!(v["min_stability_index"].is_null());
+    let xi = v["min_stability_index"].as_f64().unwrap();
+    assert!((-2.0..=1.0).contains(&xi));
     let run = d.join("dlc-accel-off-001");
     for f in ["timeseries.csv", "summary.json", "run.png", "run.svg", "scenario.toml"] {
         assert!(run.join(f).exists(), "{f} missing");
@@ -259,4 +260,46 @@ fn scenarios_lists_the_built_in_ones() {
         assert!(out.contains(n), "{n}");
     }
     assert_eq!(out.lines().count(), 5);
+}
+
+#[test]
+fn stability_space_json_shows_the_shrinking_and_the_asymmetry() {
+    let d = tmp_dir("space");
+    let o = evsc(&["stability-space", "--json", "--ax=-3,0,3", "--out", d.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!((v["vx_mps"].as_f64().unwrap() - 60.0 / 3.6).abs() < 1e-9);
+    assert_eq!(v["mu"], 0.85);
+    let s = v["slices"].as_array().unwrap();
+    assert_eq!(s.len(), 3);
+    for sl in s {
+        for k in ["ax_mps2", "area", "area_in", "vy_min", "vy_max", "gamma_min", "gamma_max"] {
+            assert!(sl[k].is_number(), "{k}");
+        }
+        assert!(sl["area_in"].as_f64().unwrap() < sl["area"].as_f64().unwrap());
+    }
+    let f = |i: usize, k: &str| s[i][k].as_f64().unwrap();
+    assert!(f(0, "area") < f(1, "area") && f(2, "area") < f(1, "area"));
+    assert!(
+        f(0, "oversteer_extent_rad") / f(1, "oversteer_extent_rad")
+            < f(0, "understeer_extent_rad") / f(1, "understeer_extent_rad")
+    );
+    assert!(
+        f(2, "understeer_extent_rad") / f(1, "understeer_extent_rad")
+            < f(2, "oversteer_extent_rad") / f(1, "oversteer_extent_rad")
+    );
+    for file in
+        ["stability_slices.png", "stability_3d.svg", "stability_boundaries.csv", "stability_slices.csv"]
+    {
+        assert!(d.join(file).exists(), "{file}");
+    }
+}
+
+#[test]
+fn stability_space_refuses_bad_input() {
+    for args in [["--vx", "1"], ["--mu", "0"], ["--ax", "nan"]] {
+        let o = evsc(&["stability-space", args[0], args[1], "--out", "/tmp/evsc-bad"]);
+        assert!(!o.status.success());
+        assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
+    }
 }

@@ -12,10 +12,12 @@
 #[cfg(test)]
 extern crate std;
 
+pub mod adaptive;
 pub mod control;
 pub mod math;
 pub mod params;
 pub mod reference;
+pub mod stability;
 pub mod tire;
 pub mod vehicle;
 

@@ -73,13 +73,102 @@ pub struct Road {
     pub mu: f64,
 }
 
-/// The whole parameter set, as one TOML file: `[vehicle]`, `[tire]`, `[road]`.
+/// Stability space and index (paper Section II, `docs/stability.md`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Stability {
+    /// A tire is in its linear range while its local cornering stiffness is at least this share of
+    /// its small-slip, free-rolling value at the same load [-].
+    pub linear_stiffness_ratio: f64,
+    /// Controllable while det[Bo, Ao Bo] is at least this share of its value for the car running
+    /// straight at the same speed [-].
+    pub controllability_ratio: f64,
+    /// Below this speed the index is not evaluated (reported as 1, region "inactive") [m/s].
+    pub vx_min: f64,
+}
+
+impl Default for Stability {
+    fn default() -> Self {
+        Stability { linear_stiffness_ratio: 0.5, controllability_ratio: 0.05, vx_min: 3.0 }
+    }
+}
+
+impl Stability {
+    pub fn fields(&self) -> [Field; 3] {
+        [
+            Field::new("stability.linear_stiffness_ratio", self.linear_stiffness_ratio, 0.01, 0.99, "-"),
+            Field::new("stability.controllability_ratio", self.controllability_ratio, 1e-6, 0.9, "-"),
+            Field::new("stability.vx_min", self.vx_min, 0.1, 30.0, "m/s"),
+        ]
+    }
+}
+
+/// Safety-requirements adaptive strategy, paper eqs. (19)–(21).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Adaptive {
+    /// Γy = S1 ξ² + S2 for ξ ≤ 0 [-].
+    pub s1: f64,
+    /// Γy = S2 for ξ > 0 [-].
+    pub s2: f64,
+    /// Γγ = S3 − S4 Γy for ξ ≤ 0, S3 − S2 for ξ > 0 [-].
+    pub s3: f64,
+    /// See `s3`; Γγ is continuous at ξ = 0 only when S4 = 1 [-].
+    pub s4: f64,
+    /// Height ν of the slip-limit relaxation ζ [-].
+    pub nu: f64,
+    /// Steepness τ of the slip-limit relaxation ζ [-].
+    pub tau: f64,
+    /// Nominal slip-ratio limit κup [-].
+    pub kappa_up: f64,
+    /// No slip limit goes below this [-].
+    pub kappa_floor: f64,
+    /// No weight goes below this [-].
+    pub weight_floor: f64,
+}
+
+impl Default for Adaptive {
+    fn default() -> Self {
+        Adaptive {
+            s1: 20.0,
+            s2: 1.0,
+            s3: 100.0,
+            s4: 1.0,
+            nu: 0.06,
+            tau: 6.0,
+            kappa_up: 0.10,
+            kappa_floor: 0.02,
+            weight_floor: 0.1,
+        }
+    }
+}
+
+impl Adaptive {
+    pub fn fields(&self) -> [Field; 9] {
+        [
+            Field::new("adaptive.s1", self.s1, 0.0, 1e6, "-"),
+            Field::new("adaptive.s2", self.s2, 0.0, 1e6, "-"),
+            Field::new("adaptive.s3", self.s3, 0.0, 1e6, "-"),
+            Field::new("adaptive.s4", self.s4, 0.0, 10.0, "-"),
+            Field::new("adaptive.nu", self.nu, 0.0, 0.5, "-"),
+            Field::new("adaptive.tau", self.tau, 0.0, 100.0, "-"),
+            Field::new("adaptive.kappa_up", self.kappa_up, 0.005, 1.0, "-"),
+            Field::new("adaptive.kappa_floor", self.kappa_floor, 0.001, 0.5, "-"),
+            Field::new("adaptive.weight_floor", self.weight_floor, 0.0, 1e6, "-"),
+        ]
+    }
+}
+
+/// The whole parameter set, as one TOML file: `[vehicle]`, `[tire]`, `[road]`, `[stability]`,
+/// `[adaptive]`.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Params {
     pub vehicle: Vehicle,
     pub tire: Tire,
     pub road: Road,
+    pub stability: Stability,
+    pub adaptive: Adaptive,
 }
 
 impl Default for Vehicle {

@@ -10,4 +10,5 @@ pub mod csv;
 pub mod plot;
 pub mod radar;
 pub mod run;
+pub mod stability;
 pub mod tire;

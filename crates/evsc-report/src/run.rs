@@ -78,7 +78,24 @@ fn path_panel(runs: &[&RunOutput]) -> Panel {
     }
 }
 
-/// `run.png` / `run.svg`: one run in eight panels.
+/// Stability index panel (paper Figs. 15, 21) with the Θin (0) and stability (−1) lines.
+fn xi_panel(runs: &[&RunOutput]) -> Panel {
+    let s = runs
+        .iter()
+        .enumerate()
+        .map(|(k, r)| {
+            let label = if runs.len() > 1 { r.controller.clone() } else { "ξ".into() };
+            Series::solid(label, PALETTE[k], series(&r.log, |s| s.stability_index))
+        })
+        .collect();
+    let mut p = panel("Stability index (0: leaves Θin, −1: leaves the space)", "ξ [-]", s);
+    p.hlines = vec![(0.0, "Θin boundary".into()), (-1.0, "stability boundary".into())];
+    p.y_range = Some((-2.1, 1.1));
+    p.legend = Legend::LowerLeft;
+    p
+}
+
+/// `run.png` / `run.svg`: one run in ten panels.
 pub fn plot_run(out: &RunOutput, base: &Path) -> Result<Vec<PathBuf>> {
     let log = &out.log;
     let mut slip = Vec::new();
@@ -128,6 +145,12 @@ pub fn plot_run(out: &RunOutput, base: &Path) -> Result<Vec<PathBuf>> {
                 Series::solid("Ay", PALETTE[1], series(log, |s| s.ay)),
             ],
         ),
+        xi_panel(&[out]),
+        panel(
+            "Sideslip",
+            "β [deg]",
+            vec![Series::solid("β", PALETTE[0], series(log, |s| s.beta.to_degrees()))],
+        ),
     ];
     Figure {
         title: format!("{} — controller {} — μ = {}", out.scenario.name, out.controller, out.mu),
@@ -162,6 +185,8 @@ pub fn plot_compare(runs: &[&RunOutput], base: &Path) -> Result<Vec<PathBuf>> {
         over("Steering", "handwheel [deg]", &|s| s.handwheel.to_degrees()),
         over("Speed", "Vx [km/h]", &|s| s.vx * 3.6),
         over("Longitudinal acceleration", "Ax [m/s²]", &|s| s.ax),
+        xi_panel(runs),
+        over("Sideslip", "β [deg]", &|s| s.beta.to_degrees()),
     ];
     Figure {
         title: format!(

@@ -42,7 +42,10 @@ pub struct Sample {
     pub slip_ref: [f64; 4],
     pub slip_limit_front: f64,
     pub slip_limit_rear: f64,
+    /// The bench's stability index ξ (the same function for every controller) [-].
     pub stability_index: f64,
+    /// Subspace code: 0 Θin, 1 Θmid, 2 Θout, 3 below the index's speed.
+    pub subspace: f64,
     pub upper_time: f64,
     pub lower_time: f64,
     /// The course's reference line at the car's X [m].
@@ -93,12 +96,13 @@ impl Sample {
                 f(n, Some(i), u, *x);
             }
         }
-        let tail: [(&str, &str, f64); 9] = [
+        let tail: [(&str, &str, f64); 10] = [
             ("status", "", self.status),
             ("ctrl_yaw_rate_ref", "_radps", self.ctrl_yaw_rate_ref),
             ("slip_limit_front", "", self.slip_limit_front),
             ("slip_limit_rear", "", self.slip_limit_rear),
             ("stability_index", "", self.stability_index),
+            ("subspace", "", self.subspace),
             ("upper_time", "_s", self.upper_time),
             ("lower_time", "_s", self.lower_time),
             ("y_ref", "_m", self.y_ref),

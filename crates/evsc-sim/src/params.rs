@@ -1,7 +1,7 @@
 //! The simulator's parameter file: `[vehicle]`, `[tire]` and `[road]` as in `evsc-core` (the
 //! controller's view of the car), plus `[plant]`, what only the simulated vehicle has.
 
-use evsc_core::params::{Field, ParamError, Params, Road, Tire, Vehicle};
+use evsc_core::params::{Adaptive, Field, ParamError, Params, Road, Stability, Tire, Vehicle};
 use serde::{Deserialize, Serialize};
 
 /// Plant-only parameters. The plant uses `[vehicle]` for mass, geometry, inertias, motors and
@@ -61,13 +61,21 @@ pub struct SimParams {
     pub vehicle: Vehicle,
     pub tire: Tire,
     pub road: Road,
+    pub stability: Stability,
+    pub adaptive: Adaptive,
     pub plant: Plant,
 }
 
 impl SimParams {
     /// The controller-side part.
     pub fn core(&self) -> Params {
-        Params { vehicle: self.vehicle, tire: self.tire, road: self.road }
+        Params {
+            vehicle: self.vehicle,
+            tire: self.tire,
+            road: self.road,
+            stability: self.stability,
+            adaptive: self.adaptive,
+        }
     }
 
     pub fn validate(&self) -> Result<(), ParamError> {

@@ -13,6 +13,7 @@ use crate::plant::{Input, Outputs, Plant};
 use crate::scenario::{Scenario, Steering};
 use evsc_core::control::{Controller, Measurement};
 use evsc_core::reference::{Bicycle, YawReference};
+use evsc_core::stability::stability_index;
 use evsc_core::G;
 use std::collections::BTreeSet;
 use std::time::Instant;
@@ -153,6 +154,23 @@ pub fn run(
 
     let start = Instant::now();
     let steps = (scenario.duration / period).round() as usize;
+    // The bench's stability index at the plant's state, for every controller alike.
+    let index = |plant: &Plant, o: &Outputs| {
+        let s = &plant.state;
+        let mu = o.mu.iter().copied().fold(f64::INFINITY, f64::min);
+        stability_index(
+            &core.vehicle,
+            &core.tire,
+            &core.stability,
+            s.vx,
+            o.ax,
+            o.delta_f,
+            mu,
+            s.vy,
+            s.yaw_rate,
+        )
+        .map_or((f64::NAN, f64::NAN), |i| (i.xi, i.region.code() as f64))
+    };
     let sample = |plant: &Plant,
                   o: &Outputs,
                   input: &Input,
@@ -160,6 +178,7 @@ pub fn run(
                   add: [f64; 4],
                   diag: &evsc_core::control::Diagnostics,
                   hits: usize| {
+        let (xi, region) = index(plant, o);
         let s = &plant.state;
         let opt = |x: Option<f64>| x.unwrap_or(f64::NAN);
         Sample {
@@ -191,7 +210,8 @@ pub fn run(
             slip_ref: diag.slip_ref.unwrap_or([f64::NAN; 4]),
             slip_limit_front: diag.slip_limit.map_or(f64::NAN, |l| l[0]),
             slip_limit_rear: diag.slip_limit.map_or(f64::NAN, |l| l[1]),
-            stability_index: opt(diag.stability_index),
+            stability_index: xi,
+            subspace: region,
             upper_time: opt(diag.upper_time),
             lower_time: opt(diag.lower_time),
             y_ref: course.reference(s.x).0,

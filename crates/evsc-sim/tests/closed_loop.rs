@@ -41,6 +41,22 @@ fn the_uncontrolled_car_fails_dlc_decel_at_its_default_friction() {
     let first_big_error = out.log.iter().find(|l| (l.yaw_rate - l.yaw_rate_ref).abs() > 0.15).map(|l| l.t);
     let t = first_big_error.expect("tracking is lost");
     assert!((5.0..=7.5).contains(&t), "tracking lost at {t} s");
+    // It leaves the stability space, and the bench's index says so.
+    assert!(sum.min_stability_index.unwrap() < -1.0);
+    let out_at = out.log.iter().find(|l| l.stability_index < -1.0).map(|l| l.t).unwrap();
+    assert!((4.5..=7.0).contains(&out_at), "left the space at {out_at} s");
+    assert!(out.log.iter().all(|l| l.stability_index.is_finite()));
+}
+
+#[test]
+fn a_gentle_lane_change_stays_in_the_stable_subspace_most_of_the_time() {
+    let mut s = lane_change_60();
+    s.speed.initial_kmh = 40.0;
+    let out = simulate(&s, &SimParams::default());
+    let sum = summarize(&out);
+    assert!(sum.min_stability_index.unwrap() > -1.0, "{sum:?}");
+    let inside = out.log.iter().filter(|l| l.subspace == 0.0).count();
+    assert!(inside as f64 > 0.8 * out.log.len() as f64);
 }
 
 #[test]

@@ -4,6 +4,7 @@ pub mod compare;
 pub mod params;
 pub mod scenarios;
 pub mod simulate;
+pub mod stability_space;
 pub mod tire_curves;
 
 use anyhow::{Context, Result};

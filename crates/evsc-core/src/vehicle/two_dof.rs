@@ -40,12 +40,14 @@ pub struct Linearization {
     pub b: Vector2<f64>,
 }
 
-/// Lateral forces of the four tires and their partials with respect to (Vy, γ, δf).
-fn lateral_forces(v: &Vehicle, t: &Tire, op: &Operating, vy: f64, gamma: f64) -> [[f64; 4]; 4] {
+/// Lateral forces of the four tires and their partials with respect to (Vy, γ, δf), and each
+/// tire's local slope ∂Fy/∂vry.
+fn lateral_forces(v: &Vehicle, t: &Tire, op: &Operating, vy: f64, gamma: f64) -> ([[f64; 4]; 4], [f64; 4]) {
     let fz = wheel_loads(v, op.ax, 0.0);
     let fx = v.mass * op.ax / 4.0;
     let pos = wheel_positions(v);
     let mut out = [[0.0; 4]; 4];
+    let mut slope = [0.0; 4];
     for i in 0..4 {
         let (xi, yi) = pos[i];
         let steer = if i < 2 { op.delta } else { 0.0 };
@@ -58,12 +60,13 @@ fn lateral_forces(v: &Vehicle, t: &Tire, op: &Operating, vy: f64, gamma: f64) ->
         let dvxw = [0.0, -yi, 0.0];
         let dalpha = [da_dvy, da_dvy * xi - da_dvx * yi, if i < 2 { -1.0 } else { 0.0 }];
         out[i][0] = fy;
+        slope[i] = dfy_dvry;
         for k in 0..3 {
             let dvry = -dvxw[k] * alpha - vxw * dalpha[k];
             out[i][k + 1] = dfy_dvry * dvry + dfy_dvxw * dvxw[k];
         }
     }
-    out
+    (out, slope)
 }
 
 /// The model's right-hand side `(Vy', γ')`.
@@ -73,7 +76,19 @@ pub fn two_dof(v: &Vehicle, t: &Tire, op: &Operating, vy: f64, gamma: f64) -> Ve
 
 /// The model's right-hand side with its analytic Jacobians.
 pub fn linearize(v: &Vehicle, t: &Tire, op: &Operating, vy: f64, gamma: f64) -> Linearization {
-    let w = lateral_forces(v, t, op, vy, gamma);
+    linearize_with_slopes(v, t, op, vy, gamma).0
+}
+
+/// [`linearize`], plus each tire's local slope ∂Fy/∂vry [N·s/m] (the cornering stiffness per unit
+/// slip velocity; ∂Fy/∂α = −Vx_i ∂Fy/∂vry), attenuation by Ax included.
+pub fn linearize_with_slopes(
+    v: &Vehicle,
+    t: &Tire,
+    op: &Operating,
+    vy: f64,
+    gamma: f64,
+) -> (Linearization, [f64; 4]) {
+    let (w, slopes) = lateral_forces(v, t, op, vy, gamma);
     let (s, c) = libm::sincos(op.delta);
     let h = 0.5 * v.track;
     // Column k of each sum: k = 0 the value, k = 1..3 its partials by (Vy, γ, δf).
@@ -101,11 +116,12 @@ pub fn linearize(v: &Vehicle, t: &Tire, op: &Operating, vy: f64, gamma: f64) -> 
     // Kinematic term −γ Vx.
     f[0] -= gamma * op.vx;
     jac[0][1] -= op.vx;
-    Linearization {
+    let lin = Linearization {
         f: Vector2::new(f[0], f[1]),
         a: Matrix2::new(jac[0][0], jac[0][1], jac[1][0], jac[1][1]),
         b: Vector2::new(jac[0][2], jac[1][2]),
-    }
+    };
+    (lin, slopes)
 }
 
 #[cfg(test)]
