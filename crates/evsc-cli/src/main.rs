@@ -31,6 +31,9 @@ enum Command {
     Scenarios(cmd::scenarios::Args),
     /// The stability space of the paper's Fig. 2: slices, 3-D view, CSV and JSON.
     StabilitySpace(cmd::stability_space::Args),
+    /// Benchmarks measured side by side in one run.
+    #[command(subcommand)]
+    Bench(cmd::bench::BenchCommand),
 }
 
 fn main() -> ExitCode {
@@ -46,6 +49,7 @@ fn main() -> ExitCode {
         Command::Compare(a) => cmd::compare::run(a),
         Command::Scenarios(a) => cmd::scenarios::run(a),
         Command::StabilitySpace(a) => cmd::stability_space::run(a),
+        Command::Bench(c) => cmd::bench::run(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

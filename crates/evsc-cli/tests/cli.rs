@@ -303,3 +303,44 @@ fn stability_space_refuses_bad_input() {
         assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
     }
 }
+
+#[test]
+fn bench_upper_json_has_the_schema() {
+    let d = tmp_dir("bench");
+    let o = evsc(&[
+        "bench",
+        "upper",
+        "--json",
+        "--every",
+        "60",
+        "--horizons",
+        "5,10",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!(v["instances"].as_u64().unwrap() >= 5);
+    assert!(v["machine"].is_string());
+    let rows = v["rows"].as_array().unwrap();
+    assert!(rows.len() >= 4);
+    for r in rows {
+        for k in [
+            "solver",
+            "horizon",
+            "median_us",
+            "p95_us",
+            "max_us",
+            "median_iters",
+            "converged_frac",
+            "median_cost_gap",
+            "p95_cost_gap",
+        ] {
+            assert!(r.get(k).is_some(), "row lacks {k}");
+        }
+        assert!(r["median_us"].as_f64().unwrap() > 0.0);
+        assert!(r["p95_us"].as_f64().unwrap() >= r["median_us"].as_f64().unwrap());
+    }
+    assert!(rows.iter().any(|r| r["solver"] == "pmp") && rows.iter().any(|r| r["solver"] == "pmp-newton"));
+    assert!(d.join("upper_bench.png").exists());
+}

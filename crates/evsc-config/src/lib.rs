@@ -177,7 +177,8 @@ mod tests {
             .chain(p.tire.fields())
             .chain(p.road.fields())
             .chain(p.stability.fields())
-            .chain(p.adaptive.fields());
+            .chain(p.adaptive.fields())
+            .chain(p.upper.fields());
         let mut n = 0;
         for f in keys {
             let (sec, key) = f.key.split_once('.').unwrap();

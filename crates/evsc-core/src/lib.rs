@@ -19,6 +19,7 @@ pub mod params;
 pub mod reference;
 pub mod stability;
 pub mod tire;
+pub mod upper;
 pub mod vehicle;
 
 /// Standard gravity [m/s²].

@@ -159,8 +159,73 @@ impl Adaptive {
     }
 }
 
+/// Upper-layer NMPC (paper Section III-B1, IV-A).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Upper {
+    /// Discretization step Ts [s].
+    pub ts: f64,
+    /// Horizon N (5–50).
+    pub horizon: f64,
+    /// Γu: slip-ratio effort weight.
+    pub gamma_u: f64,
+    /// Γdu: slip-ratio rate weight.
+    pub gamma_du: f64,
+    /// Fixed Γγ and Γy of controller B.
+    pub gamma_r_fixed: f64,
+    pub gamma_y_fixed: f64,
+    /// Lateral-speed bound V̄y = Vx tan(atan(beta_factor μ g)) (the friction limit on sideslip).
+    pub beta_factor: f64,
+    /// Barrier height ν̃ as a multiple of V̄y² [-].
+    pub barrier_height: f64,
+    /// Barrier steepness τ̃ [-].
+    pub barrier_steepness: f64,
+    /// PMP: most iterations, tolerance on ‖λ(N+1)‖ relative to 1 + ‖λ(1)‖, time cap [s].
+    pub max_iter: f64,
+    pub tol: f64,
+    pub max_time: f64,
+}
+
+impl Default for Upper {
+    fn default() -> Self {
+        Upper {
+            ts: 0.01,
+            horizon: 10.0,
+            gamma_u: 50.0,
+            gamma_du: 100.0,
+            gamma_r_fixed: 99.0,
+            gamma_y_fixed: 1.0,
+            beta_factor: 0.02,
+            barrier_height: 1.0,
+            barrier_steepness: 10.0,
+            max_iter: 30.0,
+            tol: 1e-8,
+            max_time: 0.002,
+        }
+    }
+}
+
+impl Upper {
+    pub fn fields(&self) -> [Field; 12] {
+        [
+            Field::new("upper.ts", self.ts, 1e-3, 0.1, "s"),
+            Field::new("upper.horizon", self.horizon, 5.0, 50.0, "-"),
+            Field::new("upper.gamma_u", self.gamma_u, 1e-3, 1e6, "-"),
+            Field::new("upper.gamma_du", self.gamma_du, 0.0, 1e6, "-"),
+            Field::new("upper.gamma_r_fixed", self.gamma_r_fixed, 0.0, 1e6, "-"),
+            Field::new("upper.gamma_y_fixed", self.gamma_y_fixed, 0.0, 1e6, "-"),
+            Field::new("upper.beta_factor", self.beta_factor, 1e-3, 1.0, "s²/m"),
+            Field::new("upper.barrier_height", self.barrier_height, 0.0, 1e3, "-"),
+            Field::new("upper.barrier_steepness", self.barrier_steepness, 0.1, 100.0, "-"),
+            Field::new("upper.max_iter", self.max_iter, 1.0, 1000.0, "-"),
+            Field::new("upper.tol", self.tol, 1e-14, 1e-2, "-"),
+            Field::new("upper.max_time", self.max_time, 1e-5, 1.0, "s"),
+        ]
+    }
+}
+
 /// The whole parameter set, as one TOML file: `[vehicle]`, `[tire]`, `[road]`, `[stability]`,
-/// `[adaptive]`.
+/// `[adaptive]`, `[upper]`.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Params {
@@ -169,6 +234,7 @@ pub struct Params {
     pub road: Road,
     pub stability: Stability,
     pub adaptive: Adaptive,
+    pub upper: Upper,
 }
 
 impl Default for Vehicle {

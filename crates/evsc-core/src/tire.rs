@@ -19,7 +19,7 @@
 //! which keeps the model smooth (so Jacobians exist everywhere) and finite at standstill. The change
 //! in force is below 0.1 % of Fz at any slip.
 
-use crate::math::{smooth_abs, smooth_abs_d};
+use crate::math::smooth_abs;
 use crate::params::Tire;
 
 /// Regularization of the slip-velocity norm [m/s].
@@ -61,7 +61,8 @@ pub fn lugre(t: &Tire, mu: f64, fz: f64, vrx: f64, vry: f64, re_omega: f64) -> F
     Forces { fx: fz * vrx * a, fy: fz * vry * a }
 }
 
-/// Combined-slip LuGre forces (2) with their partial derivatives.
+/// Combined-slip LuGre forces (2) with their partial derivatives (written with few divisions:
+/// it runs for every tire at every prediction step).
 pub fn lugre_partials(
     t: &Tire,
     mu: f64,
@@ -71,16 +72,26 @@ pub fn lugre_partials(
     re_omega: f64,
 ) -> (Forces, ForcePartials) {
     let n = libm::sqrt(vrx * vrx + vry * vry + SLIP_EPS * SLIP_EPS);
-    let (g, dg_dn) = stribeck(t, n);
+    let inv_n = 1.0 / n;
+    // Stribeck curve and its slope: s = sqrt(n / C3), g = C2 + (C1 − C2) e^{−s}.
+    let inv_c3 = 1.0 / t.stribeck_c3;
+    let sq = libm::sqrt(n * inv_c3);
+    let e = libm::exp(-sq);
+    let dc = t.stribeck_c1 - t.stribeck_c2;
+    let g = t.stribeck_c2 + dc * e;
+    let dg_dn = -0.5 * dc * e * inv_c3 / sq;
     let w = smooth_abs(re_omega, ROLL_EPS);
-    let d = t.sigma0 * n / (mu * g) + t.sigma2 * w;
-    let a = t.sigma0 / d + t.sigma1;
+    let k = t.sigma0 / (mu * g); // σ0 / (μ g)
+    let d = k * n + t.sigma2 * w;
+    let inv_d = 1.0 / d;
+    let a = t.sigma0 * inv_d + t.sigma1;
     // A = σ0 / D + σ1,  D = σ0 n / (μ g(n)) + σ2 w
-    let dd_dn = t.sigma0 / (mu * g) - t.sigma0 * n * dg_dn / (mu * g * g);
-    let da_dd = -t.sigma0 / (d * d);
-    let da_dvrx = da_dd * dd_dn * vrx / n;
-    let da_dvry = da_dd * dd_dn * vry / n;
-    let da_dw = da_dd * t.sigma2 * smooth_abs_d(re_omega, ROLL_EPS);
+    let dd_dn = k * (1.0 - n * dg_dn / g);
+    let da_dd = -t.sigma0 * inv_d * inv_d;
+    let da_dn_over_n = da_dd * dd_dn * inv_n;
+    let da_dvrx = da_dn_over_n * vrx;
+    let da_dvry = da_dn_over_n * vry;
+    let da_dw = da_dd * t.sigma2 * re_omega / w;
     let forces = Forces { fx: fz * vrx * a, fy: fz * vry * a };
     let partials = ForcePartials {
         fx: [fz * (a + vrx * da_dvrx), fz * vrx * da_dvry, fz * vrx * da_dw],

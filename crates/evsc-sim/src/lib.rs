@@ -13,7 +13,8 @@
 //! * [`driver`] — the path-following driver and the speed controller;
 //! * [`scenario`] — maneuvers as TOML files, the built-in ones embedded;
 //! * [`runner`] — the closed loop: plant, driver and a [`evsc_core::control::Controller`];
-//! * [`log`] and [`indices`] — what is recorded and how a run is scored.
+//! * [`log`] and [`indices`] — what is recorded and how a run is scored;
+//! * [`record`] — upper-layer OCP instances from a run, for the solver benchmark.
 
 pub mod course;
 pub mod driver;
@@ -22,6 +23,7 @@ pub mod log;
 pub mod magic_formula;
 pub mod params;
 pub mod plant;
+pub mod record;
 pub mod road;
 pub mod runner;
 pub mod scenario;

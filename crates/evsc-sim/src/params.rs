@@ -1,7 +1,7 @@
 //! The simulator's parameter file: `[vehicle]`, `[tire]` and `[road]` as in `evsc-core` (the
 //! controller's view of the car), plus `[plant]`, what only the simulated vehicle has.
 
-use evsc_core::params::{Adaptive, Field, ParamError, Params, Road, Stability, Tire, Vehicle};
+use evsc_core::params::{Adaptive, Field, ParamError, Params, Road, Stability, Tire, Upper, Vehicle};
 use serde::{Deserialize, Serialize};
 
 /// Plant-only parameters. The plant uses `[vehicle]` for mass, geometry, inertias, motors and
@@ -63,6 +63,7 @@ pub struct SimParams {
     pub road: Road,
     pub stability: Stability,
     pub adaptive: Adaptive,
+    pub upper: Upper,
     pub plant: Plant,
 }
 
@@ -75,6 +76,7 @@ impl SimParams {
             road: self.road,
             stability: self.stability,
             adaptive: self.adaptive,
+            upper: self.upper,
         }
     }
 

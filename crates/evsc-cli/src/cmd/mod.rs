@@ -1,5 +1,6 @@
 //! One module per subcommand, plus the arguments they share.
 
+pub mod bench;
 pub mod compare;
 pub mod params;
 pub mod scenarios;

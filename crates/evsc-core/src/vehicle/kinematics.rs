@@ -1,6 +1,6 @@
 //! Wheel kinematics: where the wheels are, how fast their centres move, and their slip angles.
 
-use crate::math::{smooth_abs, smooth_abs_d};
+use crate::math::smooth_abs;
 use crate::params::Vehicle;
 
 /// Regularization of the longitudinal speed in the slip-angle's arctangent [m/s]: keeps α finite
@@ -37,10 +37,12 @@ pub fn wheel_speed_coeffs(v: &Vehicle, delta: f64) -> [f64; 4] {
 #[inline]
 pub fn slip_angle(vxb: f64, vyb: f64, steer: f64) -> (f64, f64, f64) {
     let r = smooth_abs(vxb, SLIP_ANGLE_VX_EPS);
-    let den = r * r + vyb * vyb;
-    let alpha = libm::atan(vyb / r) - steer;
-    let da_dvyb = r / den;
-    let da_dvxb = -vyb / den * smooth_abs_d(vxb, SLIP_ANGLE_VX_EPS);
+    let inv_r = 1.0 / r;
+    let inv_den = 1.0 / (r * r + vyb * vyb);
+    let alpha = libm::atan(vyb * inv_r) - steer;
+    let da_dvyb = r * inv_den;
+    // d|vxb|_ε/dvxb = vxb / r.
+    let da_dvxb = -vyb * inv_den * vxb * inv_r;
     (alpha, da_dvxb, da_dvyb)
 }
 

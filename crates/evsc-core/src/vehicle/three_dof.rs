@@ -104,55 +104,100 @@ fn wheel_slip(pos: (f64, f64), coeff: f64, steer: f64, x: &Vector3<f64>, kappa: 
     s
 }
 
-/// Right-hand side `f(x, u)` of (11).
-pub fn three_dof(v: &Vehicle, t: &Tire, ctx: &Context, x: &Vector3<f64>, u: &Vector4<f64>) -> Vector3<f64> {
-    let pos = wheel_positions(v);
-    let coeffs = wheel_speed_coeffs(v, ctx.delta);
-    let map = force_map(v, ctx.delta);
-    let mut gen = [0.0; 3];
-    for i in 0..4 {
-        let steer = if i < 2 { ctx.delta } else { 0.0 };
-        let s = wheel_slip(pos[i], coeffs[i], steer, x, u[i]);
-        let f = lugre(t, ctx.mu, ctx.fz[i], s.vrx, s.vry, s.re_omega);
-        for (r, g) in gen.iter_mut().enumerate() {
-            *g += map[i][r][0] * f.fx + map[i][r][1] * f.fy;
+/// The model prepared for one context: what does not change over a prediction (wheel geometry,
+/// the steer-dependent force map and wheel-speed coefficients) is computed once.
+#[derive(Clone, Copy, Debug)]
+pub struct Model<'a> {
+    t: &'a Tire,
+    ctx: Context,
+    pos: [(f64, f64); 4],
+    coeffs: [f64; 4],
+    /// Rows of M(δf) divided by m, m, Iz.
+    map: [[[f64; 2]; 3]; 4],
+}
+
+impl<'a> Model<'a> {
+    pub fn new(v: &'a Vehicle, t: &'a Tire, ctx: &Context) -> Self {
+        let inv = [1.0 / v.mass, 1.0 / v.mass, 1.0 / v.yaw_inertia];
+        let mut map = force_map(v, ctx.delta);
+        for wheel in map.iter_mut() {
+            for (r, row) in wheel.iter_mut().enumerate() {
+                row[0] *= inv[r];
+                row[1] *= inv[r];
+            }
+        }
+        Model { t, ctx: *ctx, pos: wheel_positions(v), coeffs: wheel_speed_coeffs(v, ctx.delta), map }
+    }
+
+    fn steer(&self, i: usize) -> f64 {
+        if i < 2 {
+            self.ctx.delta
+        } else {
+            0.0
         }
     }
-    Vector3::new(x[2] * x[1] + gen[0] / v.mass, -x[2] * x[0] + gen[1] / v.mass, gen[2] / v.yaw_inertia)
+
+    /// Right-hand side `f(x, u)`.
+    pub fn f(&self, x: &Vector3<f64>, u: &Vector4<f64>) -> Vector3<f64> {
+        let mut f = Vector3::new(x[2] * x[1], -x[2] * x[0], 0.0);
+        for i in 0..4 {
+            let s = wheel_slip(self.pos[i], self.coeffs[i], self.steer(i), x, u[i]);
+            let fw = lugre(self.t, self.ctx.mu, self.ctx.fz[i], s.vrx, s.vry, s.re_omega);
+            for r in 0..3 {
+                f[r] += self.map[i][r][0] * fw.fx + self.map[i][r][1] * fw.fy;
+            }
+        }
+        f
+    }
+
+    /// `f(x, u)` with analytic ∂f/∂x and ∂f/∂u.
+    pub fn linearize(&self, x: &Vector3<f64>, u: &Vector4<f64>) -> Linearization {
+        let mut f = [x[2] * x[1], -x[2] * x[0], 0.0];
+        let mut fx = [[0.0, x[2], x[1]], [-x[2], 0.0, -x[0]], [0.0; 3]];
+        let mut fu = [[0.0; 4]; 3];
+        let mut forces = [Forces::default(); 4];
+        for i in 0..4 {
+            let s = wheel_slip(self.pos[i], self.coeffs[i], self.steer(i), x, u[i]);
+            let (fw, p) = lugre_partials(self.t, self.ctx.mu, self.ctx.fz[i], s.vrx, s.vry, s.re_omega);
+            forces[i] = fw;
+            // Chain rule: d(Fx, Fy)/d(Vx, Vy, γ, κ_i).
+            let mut dfx = [0.0; 4];
+            let mut dfy = [0.0; 4];
+            for k in 0..4 {
+                dfx[k] = p.fx[0] * s.d_vrx[k] + p.fx[1] * s.d_vry[k] + p.fx[2] * s.d_re_omega[k];
+                dfy[k] = p.fy[0] * s.d_vrx[k] + p.fy[1] * s.d_vry[k] + p.fy[2] * s.d_re_omega[k];
+            }
+            for r in 0..3 {
+                let [mx, my] = self.map[i][r];
+                f[r] += mx * fw.fx + my * fw.fy;
+                for k in 0..3 {
+                    fx[r][k] += mx * dfx[k] + my * dfy[k];
+                }
+                fu[r][i] = mx * dfx[3] + my * dfy[3];
+            }
+        }
+        Linearization {
+            f: Vector3::from(f),
+            fx: Matrix3::new(
+                fx[0][0], fx[0][1], fx[0][2], fx[1][0], fx[1][1], fx[1][2], fx[2][0], fx[2][1], fx[2][2],
+            ),
+            fu: Matrix3x4::new(
+                fu[0][0], fu[0][1], fu[0][2], fu[0][3], fu[1][0], fu[1][1], fu[1][2], fu[1][3], fu[2][0],
+                fu[2][1], fu[2][2], fu[2][3],
+            ),
+            forces,
+        }
+    }
+}
+
+/// Right-hand side `f(x, u)` of (11).
+pub fn three_dof(v: &Vehicle, t: &Tire, ctx: &Context, x: &Vector3<f64>, u: &Vector4<f64>) -> Vector3<f64> {
+    Model::new(v, t, ctx).f(x, u)
 }
 
 /// `f(x, u)` of (11) with analytic ∂f/∂x and ∂f/∂u.
 pub fn linearize(v: &Vehicle, t: &Tire, ctx: &Context, x: &Vector3<f64>, u: &Vector4<f64>) -> Linearization {
-    let pos = wheel_positions(v);
-    let coeffs = wheel_speed_coeffs(v, ctx.delta);
-    let map = force_map(v, ctx.delta);
-    let inv = [1.0 / v.mass, 1.0 / v.mass, 1.0 / v.yaw_inertia];
-    let mut f = Vector3::new(x[2] * x[1], -x[2] * x[0], 0.0);
-    let mut fx = Matrix3::new(0.0, x[2], x[1], -x[2], 0.0, -x[0], 0.0, 0.0, 0.0);
-    let mut fu = Matrix3x4::zeros();
-    let mut forces = [Forces::default(); 4];
-    for i in 0..4 {
-        let steer = if i < 2 { ctx.delta } else { 0.0 };
-        let s = wheel_slip(pos[i], coeffs[i], steer, x, u[i]);
-        let (fw, p) = lugre_partials(t, ctx.mu, ctx.fz[i], s.vrx, s.vry, s.re_omega);
-        forces[i] = fw;
-        // Chain rule: d(Fx, Fy)/d(Vx, Vy, γ, κ_i).
-        let mut dfx = [0.0; 4];
-        let mut dfy = [0.0; 4];
-        for k in 0..4 {
-            dfx[k] = p.fx[0] * s.d_vrx[k] + p.fx[1] * s.d_vry[k] + p.fx[2] * s.d_re_omega[k];
-            dfy[k] = p.fy[0] * s.d_vrx[k] + p.fy[1] * s.d_vry[k] + p.fy[2] * s.d_re_omega[k];
-        }
-        for r in 0..3 {
-            let (mx, my) = (map[i][r][0] * inv[r], map[i][r][1] * inv[r]);
-            f[r] += mx * fw.fx + my * fw.fy;
-            for k in 0..3 {
-                fx[(r, k)] += mx * dfx[k] + my * dfy[k];
-            }
-            fu[(r, i)] = mx * dfx[3] + my * dfy[3];
-        }
-    }
-    Linearization { f, fx, fu, forces }
+    Model::new(v, t, ctx).linearize(x, u)
 }
 
 #[cfg(test)]

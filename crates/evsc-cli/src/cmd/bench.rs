@@ -1,0 +1,313 @@
+//! `evsc bench`: solver benchmarks measured side by side in one run.
+
+use anyhow::{Context, Result};
+use evsc_core::upper::newton::NewtonSolver;
+use evsc_core::upper::pmp::PmpSolver;
+use evsc_core::upper::UpperSolver;
+use evsc_ipopt::IpoptSolver;
+use evsc_report::plot::{Figure, Legend, Panel, Series, PALETTE};
+use evsc_sim::record::{self, RecordedInstance, RecordedSet};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(clap::Subcommand)]
+pub enum BenchCommand {
+    /// Upper-layer OCP solvers on recorded closed-loop instances: PMP (the paper's shooting),
+    /// PMP-Newton (the improved variant) and IPOPT (when built with --features ipopt).
+    Upper(UpperArgs),
+    /// Record upper-layer instances from a closed-loop run (regenerates the shipped set).
+    RecordUpper(RecordArgs),
+}
+
+#[derive(clap::Args)]
+pub struct UpperArgs {
+    /// Horizons N to benchmark.
+    #[arg(long, value_delimiter = ',', default_value = "5,10,20,30,40,50")]
+    horizons: Vec<usize>,
+    /// A recorded set (JSON from `evsc bench record-upper`); the shipped dlc-decel set by default.
+    #[arg(long, value_name = "FILE")]
+    instances: Option<PathBuf>,
+    /// Use every K-th instance only.
+    #[arg(long, default_value_t = 1)]
+    every: usize,
+    /// Output directory for the plots.
+    #[arg(long, default_value = "out/bench-upper")]
+    out: PathBuf,
+    /// Print the JSON instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+pub struct RecordArgs {
+    /// Scenario to record (built-in name or file).
+    #[arg(long, default_value = "dlc-decel")]
+    scenario: String,
+    /// Record from this time [s].
+    #[arg(long, default_value_t = 4.0)]
+    from: f64,
+    /// Output file.
+    #[arg(long, default_value = "crates/evsc-sim/data/upper_instances.json")]
+    out: PathBuf,
+    #[command(flatten)]
+    params: super::ParamsArg,
+}
+
+#[derive(Serialize)]
+struct Row {
+    solver: String,
+    horizon: usize,
+    median_us: f64,
+    p95_us: f64,
+    max_us: f64,
+    median_iters: f64,
+    converged_frac: f64,
+    median_cost_gap: Option<f64>,
+    p95_cost_gap: Option<f64>,
+    /// IPOPT's median time over this solver's, at the same horizon.
+    speedup_vs_ipopt: Option<f64>,
+    mean_us: f64,
+}
+
+#[derive(Serialize)]
+struct Report {
+    instances: usize,
+    machine: String,
+    source: String,
+    rows: Vec<Row>,
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!("{cpu}, {cores} cores, one core used")
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[i]
+}
+
+struct Trace {
+    times_us: Vec<f64>,
+    iters: Vec<f64>,
+    converged: usize,
+    costs: Vec<f64>,
+}
+
+fn run_solver(
+    solver: &mut dyn UpperSolver,
+    set: &[&RecordedInstance],
+    n: usize,
+    p: &evsc_core::params::Params,
+) -> Trace {
+    solver.reset();
+    let mut tr = Trace { times_us: vec![], iters: vec![], converged: 0, costs: vec![] };
+    for ri in set {
+        let mut ocp = ri.ocp;
+        ocp.horizon = n;
+        let t0 = Instant::now();
+        let st = solver.solve(&ocp, &p.vehicle, &p.tire, &|| t0.elapsed().as_secs_f64());
+        let dt = t0.elapsed().as_secs_f64();
+        tr.times_us.push(dt * 1e6);
+        tr.iters.push(st.iterations as f64);
+        tr.converged += st.converged as usize;
+        tr.costs.push(st.cost);
+    }
+    tr
+}
+
+pub fn run(c: BenchCommand) -> Result<()> {
+    match c {
+        BenchCommand::Upper(a) => upper(a),
+        BenchCommand::RecordUpper(a) => record_upper(a),
+    }
+}
+
+fn record_upper(a: RecordArgs) -> Result<()> {
+    let params = a.params.load()?;
+    let scenario = evsc_sim::scenario::Scenario::resolve(&a.scenario)?;
+    let inst = record::record(&scenario, &params, a.from);
+    let set = RecordedSet {
+        source: format!(
+            "{} with the uncontrolled car, every control step from {} s until it spins; weights and limits from the adaptive strategy",
+            scenario.name, a.from
+        ),
+        instances: inst.into_iter().map(|(t, ocp)| RecordedInstance { t, ocp }).collect(),
+    };
+    std::fs::write(&a.out, serde_json::to_string(&set)? + "\n")
+        .with_context(|| format!("cannot write {}", a.out.display()))?;
+    println!("Wrote {} instances to {}", set.instances.len(), a.out.display());
+    Ok(())
+}
+
+fn upper(a: UpperArgs) -> Result<()> {
+    for &n in &a.horizons {
+        anyhow::ensure!((5..=50).contains(&n), "--horizons {n} is outside the allowed range [5, 50]");
+    }
+    anyhow::ensure!(a.every >= 1, "--every must be at least 1");
+    let text = match &a.instances {
+        Some(f) => std::fs::read_to_string(f).with_context(|| format!("cannot read {}", f.display()))?,
+        None => record::SHIPPED.to_string(),
+    };
+    let origin = a.instances.as_ref().map_or("the shipped set".to_string(), |f| f.display().to_string());
+    let set = record::parse(&text).with_context(|| format!("{origin} is not a recorded instance set"))?;
+    let chosen: Vec<&RecordedInstance> = set.instances.iter().step_by(a.every).collect();
+    anyhow::ensure!(!chosen.is_empty(), "{origin} holds no instances");
+    let p = evsc_core::params::Params::default();
+
+    let mut solvers: Vec<Box<dyn UpperSolver>> =
+        vec![Box::new(PmpSolver::default()), Box::new(NewtonSolver::default())];
+    if IpoptSolver::available() {
+        solvers.push(Box::new(IpoptSolver::default()));
+    }
+    let bar = super::progress_bar((a.horizons.len() * solvers.len()) as u64, "solvers");
+    let mut rows = Vec::new();
+    let mut traces_n10: Vec<(String, Vec<f64>)> = Vec::new();
+    let mut mean_vs_n: Vec<(String, Vec<(f64, f64)>)> =
+        solvers.iter().map(|s| (s.name().to_string(), vec![])).collect();
+    for &n in &a.horizons {
+        let traces: Vec<Trace> = solvers
+            .iter_mut()
+            .map(|s| {
+                let t = run_solver(s.as_mut(), &chosen, n, &p);
+                bar.inc(1);
+                t
+            })
+            .collect();
+        let reference = solvers.iter().position(|s| s.name() == "ipopt").map(|k| &traces[k]);
+        let ipopt_median = reference.map(|t| {
+            let mut v = t.times_us.clone();
+            v.sort_by(f64::total_cmp);
+            quantile(&v, 0.5)
+        });
+        for (k, (s, t)) in solvers.iter().zip(&traces).enumerate() {
+            let mut times = t.times_us.clone();
+            times.sort_by(f64::total_cmp);
+            let mut iters = t.iters.clone();
+            iters.sort_by(f64::total_cmp);
+            let gaps = reference.map(|r| {
+                let mut g: Vec<f64> =
+                    t.costs.iter().zip(&r.costs).map(|(c, rc)| (c - rc) / rc.abs().max(1e-12)).collect();
+                g.sort_by(f64::total_cmp);
+                g
+            });
+            let median = quantile(&times, 0.5);
+            rows.push(Row {
+                solver: s.name().to_string(),
+                horizon: n,
+                median_us: median,
+                p95_us: quantile(&times, 0.95),
+                max_us: *times.last().unwrap_or(&f64::NAN),
+                median_iters: quantile(&iters, 0.5),
+                converged_frac: t.converged as f64 / chosen.len() as f64,
+                median_cost_gap: gaps.as_ref().map(|g| quantile(g, 0.5)),
+                p95_cost_gap: gaps.as_ref().map(|g| quantile(g, 0.95)),
+                speedup_vs_ipopt: ipopt_median.map(|m| m / median),
+                mean_us: t.times_us.iter().sum::<f64>() / t.times_us.len() as f64,
+            });
+            mean_vs_n[k]
+                .1
+                .push((n as f64, (t.times_us.iter().sum::<f64>() / t.times_us.len() as f64).log10()));
+            if n == 10 {
+                traces_n10.push((s.name().to_string(), t.times_us.clone()));
+            }
+        }
+    }
+    bar.finish_and_clear();
+
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let times: Vec<f64> = chosen.iter().map(|r| r.t).collect();
+    let per_step = Panel {
+        title: "Solve time per control step, N = 10".into(),
+        x_label: "time in the run [s]".into(),
+        y_label: "log10 solve time [µs]".into(),
+        series: traces_n10
+            .iter()
+            .enumerate()
+            .map(|(k, (name, v))| {
+                Series::solid(
+                    name.clone(),
+                    PALETTE[k],
+                    times.iter().zip(v).map(|(t, us)| (*t, us.log10())).collect(),
+                )
+            })
+            .collect(),
+        legend: Legend::UpperRight,
+        ..Panel::default()
+    };
+    let vs_n = Panel {
+        title: "Mean solve time against the horizon".into(),
+        x_label: "horizon N".into(),
+        y_label: "log10 mean solve time [µs]".into(),
+        series: mean_vs_n
+            .iter()
+            .enumerate()
+            .map(|(k, (name, pts))| Series::solid(name.clone(), PALETTE[k], pts.clone()))
+            .collect(),
+        legend: Legend::LowerRight,
+        ..Panel::default()
+    };
+    let fig = Figure {
+        title: format!("Upper-layer solvers on {} instances (paper Fig. 7)", chosen.len()),
+        columns: 2,
+        panels: vec![per_step, vs_n],
+        panel_size: (720, 460),
+    };
+    let files = fig.save(&a.out.join("upper_bench"))?;
+    let report = Report { instances: chosen.len(), machine: machine(), source: set.source.clone(), rows };
+    evsc_report::run::write_json(&report, &a.out.join("upper_bench.json"))?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!("Upper-layer solvers on {} instances ({}); {}", report.instances, report.source, report.machine);
+    println!(
+        "{:<11} {:>3} {:>10} {:>10} {:>10} {:>6} {:>9} {:>11} {:>11} {:>9}",
+        "solver",
+        "N",
+        "median µs",
+        "p95 µs",
+        "max µs",
+        "iters",
+        "converged",
+        "gap median",
+        "gap p95",
+        "vs IPOPT"
+    );
+    for r in &report.rows {
+        let opt = |x: Option<f64>, f: &dyn Fn(f64) -> String| x.map_or("-".to_string(), f);
+        println!(
+            "{:<11} {:>3} {:>10.1} {:>10.1} {:>10.1} {:>6.1} {:>8.1}% {:>11} {:>11} {:>9}",
+            r.solver,
+            r.horizon,
+            r.median_us,
+            r.p95_us,
+            r.max_us,
+            r.median_iters,
+            100.0 * r.converged_frac,
+            opt(r.median_cost_gap, &|g| format!("{:.2e}", g)),
+            opt(r.p95_cost_gap, &|g| format!("{:.2e}", g)),
+            opt(r.speedup_vs_ipopt, &|s| format!("{s:.0}×")),
+        );
+    }
+    if !IpoptSolver::available() {
+        println!("(built without IPOPT: rebuild with --features ipopt for the baseline and the cost gaps)");
+    }
+    println!(
+        "Wrote {} and upper_bench.json",
+        files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", ")
+    );
+    Ok(())
+}

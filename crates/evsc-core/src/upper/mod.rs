@@ -1,0 +1,310 @@
+//! Upper layer: the NMPC that chooses four desired slip ratios (paper Section III-B1, IV-A).
+//!
+//! The optimal-control problem (11), (14), (24), (25), Euler-discretized at Ts over N steps:
+//!
+//! ```text
+//! x(i+1) = x(i) + Ts f(x(i), u(i))                 x = [Vx, Vy, γ], u = [κ1 … κ4], i = 0 … N−1
+//! J = Σ_{i=1..N} Γγ (γ(i) − γref)² + Γy ((Vy(i) − Vy,ref)² + ζ̃(Vy(i)))
+//!   + Σ_{i=0..N−1} Γu ‖u(i)‖² + Γdu ‖u(i) − u(i−1)‖²        u(−1) = the input applied last
+//! u_low ≤ u(i) ≤ u_up
+//! ζ̃(Vy) = ν̃ / (1 + exp(τ̃ (1 + Vy/V̄y))) + ν̃ / (1 + exp(τ̃ (1 − Vy/V̄y)))   (the soft |Vy| ≤ V̄y)
+//! ```
+//!
+//! f is the 3-DoF model (11) with the vertical loads from the measured Ax held over the horizon.
+//! [`Ocp`] is one instance as plain data (JSON-serializable); [`evaluate`] gives its cost and,
+//! by the adjoint recursion, its gradient — the reference every solver is measured against.
+
+pub mod newton;
+pub mod pmp;
+
+/// A solver of the upper-layer OCP, as the controllers and the benchmark use it.
+pub trait UpperSolver {
+    /// Short name for reports (`pmp`, `ipopt`).
+    fn name(&self) -> &'static str;
+    /// Forget warm starts.
+    fn reset(&mut self);
+    /// Solves `ocp` warm-started from the previous call; `clock` returns seconds.
+    fn solve(&mut self, ocp: &Ocp, v: &Vehicle, t: &Tire, clock: &dyn Fn() -> f64) -> pmp::Status;
+    /// The inputs u(0..N) of the last solve.
+    fn inputs(&self) -> &[Vector4<f64>];
+}
+
+use crate::params::{Tire, Vehicle};
+use crate::vehicle::loads::wheel_loads;
+use crate::vehicle::three_dof::{linearize, three_dof, Context};
+use nalgebra::{Vector3, Vector4};
+use serde::{Deserialize, Serialize};
+
+/// Longest horizon the fixed-size workspaces hold.
+pub const MAX_HORIZON: usize = 50;
+
+/// Cost weights.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Weights {
+    /// Γγ: yaw-rate tracking.
+    pub gamma_r: f64,
+    /// Γy: lateral speed.
+    pub gamma_y: f64,
+    /// Γu: slip-ratio effort.
+    pub gamma_u: f64,
+    /// Γdu: slip-ratio rate.
+    pub gamma_du: f64,
+}
+
+/// One instance of the upper-layer OCP.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Ocp {
+    /// Initial state [Vx, Vy, γ].
+    pub x0: [f64; 3],
+    /// Road-wheel angle δf, held [rad].
+    pub delta: f64,
+    /// Friction μ.
+    pub mu: f64,
+    /// Measured Ax, sets the vertical loads [m/s²].
+    pub ax: f64,
+    /// References γref [rad/s] and Vy,ref [m/s], held.
+    pub gamma_ref: f64,
+    pub vy_ref: f64,
+    pub weights: Weights,
+    /// Input bounds.
+    pub u_low: [f64; 4],
+    pub u_up: [f64; 4],
+    /// Barrier ζ̃: height ν̃ [m²/s²], steepness τ̃, bound V̄y [m/s].
+    pub barrier_height: f64,
+    pub barrier_steepness: f64,
+    pub vy_bound: f64,
+    /// Input applied in the previous control step.
+    pub u_prev: [f64; 4],
+    /// Step Ts [s] and horizon N.
+    pub ts: f64,
+    pub horizon: usize,
+}
+
+impl Ocp {
+    /// The instance a controller builds from a measurement: state, steering, friction and Ax
+    /// measured; the yaw-rate reference; weights Γγ, Γy (fixed or adaptive) and slip limits
+    /// (front, rear); the previous input.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_measurement(
+        m: &crate::control::Measurement,
+        cfg: &crate::params::Upper,
+        gamma_ref: f64,
+        gamma_r: f64,
+        gamma_y: f64,
+        kappa_limits: [f64; 2],
+        u_prev: [f64; 4],
+    ) -> Ocp {
+        let vy_bound = m.vx.abs().max(1.0) * (cfg.beta_factor * m.mu * crate::G);
+        let [f, r] = kappa_limits;
+        Ocp {
+            x0: [m.vx, m.vy, m.yaw_rate],
+            delta: m.delta_f,
+            mu: m.mu,
+            ax: m.ax,
+            gamma_ref,
+            vy_ref: 0.0,
+            weights: Weights { gamma_r, gamma_y, gamma_u: cfg.gamma_u, gamma_du: cfg.gamma_du },
+            u_low: [-f, -f, -r, -r],
+            u_up: [f, f, r, r],
+            barrier_height: cfg.barrier_height * vy_bound * vy_bound,
+            barrier_steepness: cfg.barrier_steepness,
+            vy_bound,
+            u_prev,
+            ts: cfg.ts,
+            horizon: cfg.horizon as usize,
+        }
+    }
+
+    /// The model context held over the horizon.
+    pub fn context(&self, v: &Vehicle) -> Context {
+        Context { delta: self.delta, mu: self.mu, fz: wheel_loads(v, self.ax, 0.0) }
+    }
+
+    pub fn horizon(&self) -> usize {
+        self.horizon.clamp(1, MAX_HORIZON)
+    }
+
+    /// Stage cost ℓ(x) on the states and its gradient.
+    pub fn stage(&self, x: &Vector3<f64>) -> (f64, Vector3<f64>) {
+        let w = &self.weights;
+        let ey = x[1] - self.vy_ref;
+        let eg = x[2] - self.gamma_ref;
+        let (z, dz) = self.barrier(x[1]);
+        let cost = w.gamma_r * eg * eg + w.gamma_y * (ey * ey + z);
+        (cost, Vector3::new(0.0, w.gamma_y * (2.0 * ey + dz), 2.0 * w.gamma_r * eg))
+    }
+
+    /// ζ̃(Vy) and its derivative.
+    pub fn barrier(&self, vy: f64) -> (f64, f64) {
+        let (z, dz, _) = self.barrier2(vy);
+        (z, dz)
+    }
+
+    /// ζ̃(Vy) with its first and second derivatives.
+    pub fn barrier2(&self, vy: f64) -> (f64, f64, f64) {
+        let (h, t, b) = (self.barrier_height, self.barrier_steepness, self.vy_bound.max(1e-6));
+        let k = t / b;
+        // exp(τ̃(1 ± Vy/V̄)) overflows only where the term is zero anyway.
+        let e1 = libm::exp((t * (1.0 + vy / b)).min(700.0));
+        let e2 = libm::exp((t * (1.0 - vy / b)).min(700.0));
+        let (p1, p2) = (1.0 / (1.0 + e1), 1.0 / (1.0 + e2));
+        let z = h * (p1 + p2);
+        let dz = h * k * (e2 * p2 * p2 - e1 * p1 * p1);
+        let d2z = -h * k * k * (e1 * (1.0 - e1) * p1 * p1 * p1 + e2 * (1.0 - e2) * p2 * p2 * p2);
+        (z, dz, d2z)
+    }
+
+    /// ℓ(x), its gradient and its Hessian diagonal (barrier curvature floored at zero) at once.
+    pub fn stage2(&self, x: &Vector3<f64>) -> (f64, Vector3<f64>, Vector3<f64>) {
+        let w = &self.weights;
+        let ey = x[1] - self.vy_ref;
+        let eg = x[2] - self.gamma_ref;
+        let (z, dz, d2z) = self.barrier2(x[1]);
+        (
+            w.gamma_r * eg * eg + w.gamma_y * (ey * ey + z),
+            Vector3::new(0.0, w.gamma_y * (2.0 * ey + dz), 2.0 * w.gamma_r * eg),
+            Vector3::new(0.0, w.gamma_y * (2.0 + d2z.max(0.0)), 2.0 * w.gamma_r),
+        )
+    }
+
+    /// Diagonal of the Hessian of ℓ(x) (the barrier's curvature floored at zero: a convex model).
+    pub fn stage_hessian(&self, x: &Vector3<f64>) -> Vector3<f64> {
+        let w = &self.weights;
+        let (_, _, d2) = self.barrier2(x[1]);
+        Vector3::new(0.0, w.gamma_y * (2.0 + d2.max(0.0)), 2.0 * w.gamma_r)
+    }
+
+    /// Input cost r(u, u_before) and its gradient with respect to u.
+    pub fn input_cost(&self, u: &Vector4<f64>, before: &Vector4<f64>) -> f64 {
+        let w = &self.weights;
+        w.gamma_u * u.norm_squared() + w.gamma_du * (u - before).norm_squared()
+    }
+
+    /// Clips `u` to the bounds.
+    pub fn clip(&self, u: &mut Vector4<f64>) {
+        for j in 0..4 {
+            u[j] = u[j].clamp(self.u_low[j], self.u_up[j]);
+        }
+    }
+}
+
+/// Cost of the input sequence `u[0..N]`, and (when `grad` is given) its gradient by the adjoint
+/// recursion. `states` receives x(0..=N).
+pub fn evaluate(
+    ocp: &Ocp,
+    v: &Vehicle,
+    t: &Tire,
+    u: &[Vector4<f64>],
+    grad: Option<&mut [Vector4<f64>]>,
+    states: &mut [Vector3<f64>],
+) -> f64 {
+    let n = ocp.horizon().min(u.len());
+    let ctx = ocp.context(v);
+    let mut cost = 0.0;
+    states[0] = Vector3::from(ocp.x0);
+    let mut before = Vector4::from(ocp.u_prev);
+    for i in 0..n {
+        states[i + 1] = states[i] + ocp.ts * three_dof(v, t, &ctx, &states[i], &u[i]);
+        cost += ocp.input_cost(&u[i], &before) + ocp.stage(&states[i + 1]).0;
+        before = u[i];
+    }
+    if let Some(g) = grad {
+        // λ(N+1) = 0; λ(i) = ∇ℓ(x(i)) + F_x(x(i), u(i))ᵀ λ(i+1); ∂J/∂u(i) = ∂r/∂u(i) + F_u(x(i), u(i))ᵀ λ(i+1).
+        let w = &ocp.weights;
+        let mut lam = Vector3::zeros(); // λ(i+1) while handling step i
+        for i in (0..n).rev() {
+            lam += ocp.stage(&states[i + 1]).1;
+            let lin = linearize(v, t, &ctx, &states[i], &u[i]);
+            let before = if i == 0 { Vector4::from(ocp.u_prev) } else { u[i - 1] };
+            let mut gi = 2.0 * w.gamma_u * u[i]
+                + 2.0 * w.gamma_du * (u[i] - before)
+                + ocp.ts * lin.fu.transpose() * lam;
+            if i + 1 < n {
+                gi -= 2.0 * w.gamma_du * (u[i + 1] - u[i]);
+            }
+            g[i] = gi;
+            lam += ocp.ts * lin.fx.transpose() * lam;
+        }
+    }
+    cost
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::params::Params;
+
+    pub fn instance() -> Ocp {
+        Ocp {
+            x0: [22.0, -0.3, 0.25],
+            delta: 0.03,
+            mu: 0.6,
+            ax: -1.5,
+            gamma_ref: 0.3,
+            vy_ref: 0.0,
+            weights: Weights { gamma_r: 99.0, gamma_y: 1.0, gamma_u: 50.0, gamma_du: 100.0 },
+            u_low: [-0.1; 4],
+            u_up: [0.1; 4],
+            barrier_height: 8.0,
+            barrier_steepness: 10.0,
+            vy_bound: 2.2,
+            u_prev: [-0.01, -0.01, -0.02, -0.02],
+            ts: 0.01,
+            horizon: 10,
+        }
+    }
+
+    #[test]
+    fn adjoint_gradient_matches_central_differences() {
+        let p = Params::default();
+        let ocp = instance();
+        let n = ocp.horizon;
+        let mut u = [Vector4::zeros(); MAX_HORIZON];
+        for (i, ui) in u.iter_mut().enumerate().take(n) {
+            *ui = Vector4::new(-0.03, 0.02, -0.05 + 0.002 * i as f64, 0.01);
+        }
+        let mut xs = [Vector3::zeros(); MAX_HORIZON + 1];
+        let mut g = [Vector4::zeros(); MAX_HORIZON];
+        evaluate(&ocp, &p.vehicle, &p.tire, &u[..n], Some(&mut g[..n]), &mut xs);
+        let h = 1e-6;
+        let mut scale: f64 = 1e-12;
+        for gi in &g[..n] {
+            scale = scale.max(gi.amax());
+        }
+        for i in 0..n {
+            for j in 0..4 {
+                let (mut up, mut um) = (u, u);
+                up[i][j] += h;
+                um[i][j] -= h;
+                let fd = (evaluate(&ocp, &p.vehicle, &p.tire, &up[..n], None, &mut xs)
+                    - evaluate(&ocp, &p.vehicle, &p.tire, &um[..n], None, &mut xs))
+                    / (2.0 * h);
+                assert!((fd - g[i][j]).abs() < 1e-6 * scale, "u[{i}][{j}]: {} vs {fd}", g[i][j]);
+            }
+        }
+    }
+
+    #[test]
+    fn barrier_is_a_soft_step_at_the_bound() {
+        let o = instance();
+        let (z0, _) = o.barrier(0.0);
+        let (zb, _) = o.barrier(o.vy_bound);
+        let (zf, _) = o.barrier(-3.0 * o.vy_bound);
+        assert!(z0 < 1e-3 * o.barrier_height);
+        assert!((zb - 0.5 * o.barrier_height).abs() < 1e-3 * o.barrier_height);
+        assert!((zf - o.barrier_height).abs() < 1e-3 * o.barrier_height);
+        let h = 1e-6;
+        for vy in [-2.5, -0.5, 1.9, 2.4] {
+            let fd = (o.barrier(vy + h).0 - o.barrier(vy - h).0) / (2.0 * h);
+            assert!((fd - o.barrier(vy).1).abs() < 1e-6 * (1.0 + fd.abs()));
+            let fd2 = (o.barrier(vy + h).1 - o.barrier(vy - h).1) / (2.0 * h);
+            assert!(
+                (fd2 - o.barrier2(vy).2).abs() < 1e-5 * (1.0 + fd2.abs()),
+                "{fd2} vs {}",
+                o.barrier2(vy).2
+            );
+        }
+    }
+}

@@ -1,0 +1,57 @@
+//! IPOPT is the reference optimum: the PMP-Newton solution's cost is close to IPOPT's on the
+//! recorded closed-loop instances, and the paper's PMP is measured against it too.
+#![cfg(feature = "ipopt")]
+
+use evsc_core::params::Params;
+use evsc_core::upper::newton::NewtonSolver;
+use evsc_core::upper::{evaluate, UpperSolver, MAX_HORIZON};
+use evsc_ipopt::IpoptSolver;
+use nalgebra::Vector3;
+
+fn instances() -> Vec<evsc_core::upper::Ocp> {
+    let text = include_str!("../../evsc-sim/data/upper_instances.json");
+    let v: serde_json::Value = serde_json::from_str(text).unwrap();
+    v["instances"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| serde_json::from_value(i["ocp"].clone()).unwrap())
+        .collect()
+}
+
+#[test]
+fn ipopt_reports_the_cost_of_its_inputs_and_respects_the_bounds() {
+    let p = Params::default();
+    let ocp = instances()[100];
+    let mut s = IpoptSolver::default();
+    let st = s.solve(&ocp, &p.vehicle, &p.tire, &|| 0.0);
+    assert!(st.converged);
+    let mut xs = [Vector3::zeros(); MAX_HORIZON + 1];
+    let j = evaluate(&ocp, &p.vehicle, &p.tire, s.inputs(), None, &mut xs);
+    assert!((j - st.cost).abs() <= 1e-9 * j.abs().max(1.0));
+    for u in s.inputs() {
+        for k in 0..4 {
+            assert!(u[k] >= ocp.u_low[k] - 1e-9 && u[k] <= ocp.u_up[k] + 1e-9);
+        }
+    }
+}
+
+#[test]
+fn pmp_newton_cost_is_close_to_ipopt() {
+    let p = Params::default();
+    let all = instances();
+    let mut gaps = Vec::new();
+    let (mut ip, mut nw) = (IpoptSolver::default(), NewtonSolver::default());
+    // Every 8th instance, solved in order so that both warm-start as in closed loop.
+    for ocp in all.iter().step_by(8) {
+        let a = ip.solve(ocp, &p.vehicle, &p.tire, &|| 0.0);
+        let b = nw.solve(ocp, &p.vehicle, &p.tire, &|| 0.0);
+        assert!(a.converged);
+        gaps.push((b.cost - a.cost) / a.cost.abs().max(1e-12));
+    }
+    gaps.sort_by(f64::total_cmp);
+    let median = gaps[gaps.len() / 2];
+    let p95 = gaps[(gaps.len() - 1) * 95 / 100];
+    assert!(median <= 0.01, "median gap {median}");
+    assert!(p95 <= 0.05, "p95 gap {p95}");
+}
