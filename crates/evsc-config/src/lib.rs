@@ -150,15 +150,7 @@ mod tests {
     fn every_key_is_documented() {
         let doc = include_str!("../../../docs/parameters.md");
         let p = Params::default();
-        for f in p
-            .vehicle
-            .fields()
-            .into_iter()
-            .chain(p.tire.fields())
-            .chain(p.road.fields())
-            .chain(p.stability.fields())
-            .chain(p.adaptive.fields())
-        {
+        for f in p.fields() {
             let key = f.key.split_once('.').unwrap().1;
             assert!(doc.contains(&format!("| `{key}` |")), "docs/parameters.md lacks {}", f.key);
         }
@@ -170,15 +162,7 @@ mod tests {
         let text = to_toml(&Params::default());
         let table: toml::Table = toml::from_str(&text).unwrap();
         let p = Params::default();
-        let keys = p
-            .vehicle
-            .fields()
-            .into_iter()
-            .chain(p.tire.fields())
-            .chain(p.road.fields())
-            .chain(p.stability.fields())
-            .chain(p.adaptive.fields())
-            .chain(p.upper.fields());
+        let keys = p.fields();
         let mut n = 0;
         for f in keys {
             let (sec, key) = f.key.split_once('.').unwrap();

@@ -345,11 +345,21 @@ pub const MU_RANGE: (f64, f64) = (0.05, 1.5);
 pub const RHO_RANGE: (f64, f64) = (0.0, 2.0);
 
 impl Params {
+    /// Every numeric parameter with its range, section by section.
+    pub fn fields(&self) -> impl Iterator<Item = Field> {
+        self.vehicle
+            .fields()
+            .into_iter()
+            .chain(self.tire.fields())
+            .chain(self.road.fields())
+            .chain(self.stability.fields())
+            .chain(self.adaptive.fields())
+            .chain(self.upper.fields())
+    }
+
     /// Checks every value for finiteness and range, then the relations between values.
     pub fn validate(&self) -> Result<(), ParamError> {
-        for f in
-            self.vehicle.fields().iter().chain(self.tire.fields().iter()).chain(self.road.fields().iter())
-        {
+        for f in self.fields() {
             f.check()?;
         }
         let v = &self.vehicle;
@@ -358,6 +368,21 @@ impl Params {
                 key: "vehicle.width",
                 value: v.width,
                 rule: "must be at least vehicle.track",
+            });
+        }
+        if self.upper.horizon.fract() != 0.0 {
+            return Err(ParamError::Relation {
+                key: "upper.horizon",
+                value: self.upper.horizon,
+                rule: "must be a whole number",
+            });
+        }
+        let a = &self.adaptive;
+        if a.kappa_floor > a.kappa_up {
+            return Err(ParamError::Relation {
+                key: "adaptive.kappa_floor",
+                value: a.kappa_floor,
+                rule: "must not exceed adaptive.kappa_up",
             });
         }
         // ρ is linear in μ, so checking both ends of the μ range covers every μ a run may use.
@@ -455,6 +480,25 @@ mod tests {
         assert!(matches!(p.validate(), Err(ParamError::NotFinite { key: "tire.sigma0", .. })));
         p.tire.sigma0 = f64::INFINITY;
         assert!(matches!(p.validate(), Err(ParamError::NotFinite { .. })));
+    }
+
+    #[test]
+    fn every_section_is_checked() {
+        let mut p = Params::default();
+        p.upper.horizon = 80.0;
+        assert!(matches!(p.validate(), Err(ParamError::OutOfRange { key: "upper.horizon", .. })));
+        let mut p = Params::default();
+        p.stability.linear_stiffness_ratio = f64::NAN;
+        assert!(matches!(
+            p.validate(),
+            Err(ParamError::NotFinite { key: "stability.linear_stiffness_ratio", .. })
+        ));
+        let mut p = Params::default();
+        p.adaptive.kappa_up = -1.0;
+        assert!(p.validate().is_err());
+        let mut p = Params::default();
+        p.upper.horizon = 10.5;
+        assert!(matches!(p.validate(), Err(ParamError::Relation { key: "upper.horizon", .. })));
     }
 
     #[test]
