@@ -1,0 +1,179 @@
+//! Lower layer: the linear MPC that turns the upper layer's desired slip ratios into four
+//! additional motor torques (paper Section III-B2, IV-B, eqs. (16)–(18), (36)).
+//!
+//! Per wheel (the wheels are independent in this model once the vehicle speed is given), with the
+//! tire force F̃x held at its current value over the horizon n:
+//!
+//! ```text
+//! ω(k+1) = ω(k) + Ts/Iw (Td + ΔT(k) − Re F̃x)          κ(k) = Re ω(k) / Ṽx − 1
+//! min Σ_{k=1..n} Γκ (κ(k) − κ̃(k−1))² + ΓT (ΔT(k−1)/ΔTmax)² + Γρ ρ(k−1)²
+//! s.t. |ΔT| ≤ ΔTmax,  0 ≤ ρ ≤ ρmax,  −κup − ρ(k−1) ≤ κ(k) ≤ κup + ρ(k−1)
+//! ```
+//!
+//! Condensed over v = ΔT/ΔTmax and ρ into the dense QP `min ½ xᵀPx + qᵀx, Ax ≤ b` (36) of
+//! [`DenseQp`], solved through the [`QpSolver`] trait (Clarabel in `evsc-qp`). ρmax widens to what
+//! the current slip needs, so the QP is always feasible: the slack absorbs what torque cannot fix.
+
+/// Longest lower-layer horizon.
+pub const MAX_LOWER_HORIZON: usize = 10;
+/// Variables of one wheel's QP: v and ρ over the horizon.
+pub const MAX_VARS: usize = 2 * MAX_LOWER_HORIZON;
+/// Constraints of one wheel's QP.
+pub const MAX_CONS: usize = 6 * MAX_LOWER_HORIZON;
+
+/// A dense QP `min ½ xᵀ P x + qᵀ x` subject to `A x ≤ b`, sized `nv` × `nc`, in fixed storage.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DenseQp {
+    pub nv: usize,
+    pub nc: usize,
+    pub p: [[f64; MAX_VARS]; MAX_VARS],
+    pub q: [f64; MAX_VARS],
+    pub a: [[f64; MAX_VARS]; MAX_CONS],
+    pub b: [f64; MAX_CONS],
+}
+
+impl Default for DenseQp {
+    fn default() -> Self {
+        DenseQp {
+            nv: 0,
+            nc: 0,
+            p: [[0.0; MAX_VARS]; MAX_VARS],
+            q: [0.0; MAX_VARS],
+            a: [[0.0; MAX_VARS]; MAX_CONS],
+            b: [0.0; MAX_CONS],
+        }
+    }
+}
+
+/// Why a QP solve failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QpError {
+    Infeasible,
+    NotConverged,
+    Setup,
+}
+
+/// A QP solver: fills the primal `x` (length nv) and the inequality multipliers `z` (length nc,
+/// z ≥ 0, so that `P x + q + Aᵀ z = 0` at the optimum); returns the iteration count.
+pub trait QpSolver {
+    fn solve(&mut self, qp: &DenseQp, x: &mut [f64], z: &mut [f64]) -> Result<u32, QpError>;
+}
+
+/// One wheel's data for the lower layer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WheelProblem {
+    /// Wheel speed ω [rad/s], wheel-centre speed Ṽx [m/s].
+    pub omega: f64,
+    pub vx_wheel: f64,
+    /// Driver torque Td [N·m] and the held tire force F̃x [N].
+    pub torque_driver: f64,
+    pub fx: f64,
+    /// Desired slip ratios κ̃ over the horizon (the upper layer's inputs).
+    pub slip_ref: [f64; MAX_LOWER_HORIZON],
+    /// Slip limit κup [-].
+    pub slip_limit: f64,
+}
+
+/// Lower-layer settings (`[lower]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LowerSettings {
+    pub horizon: usize,
+    pub ts: f64,
+    pub wheel_radius: f64,
+    pub wheel_inertia: f64,
+    pub torque_max: f64,
+    pub gamma_kappa: f64,
+    pub gamma_t: f64,
+    pub gamma_rho: f64,
+    pub slack_max: f64,
+}
+
+/// Builds one wheel's condensed QP. Variables: x = [v(0..n), ρ(0..n)].
+pub fn build_qp(s: &LowerSettings, w: &WheelProblem, qp: &mut DenseQp) {
+    let n = s.horizon.clamp(1, MAX_LOWER_HORIZON);
+    *qp = DenseQp { nv: 2 * n, nc: 6 * n, ..DenseQp::default() };
+    let a = s.wheel_radius / w.vx_wheel.abs().max(crate::vehicle::wheel::SLIP_RATIO_VX_MIN);
+    let c = w.torque_driver - s.wheel_radius * w.fx;
+    let g = a * s.ts * s.torque_max / s.wheel_inertia;
+    // κ(k) = κfree(k) + g Σ_{j<k} v(j), k = 1..n.
+    let mut kfree = [0.0; MAX_LOWER_HORIZON];
+    let mut worst: f64 = 0.0;
+    for (k, kf) in kfree.iter_mut().enumerate().take(n) {
+        *kf = a * (w.omega + (k + 1) as f64 * s.ts * c / s.wheel_inertia) - 1.0;
+        worst = worst.max(kf.abs() - w.slip_limit + g * n as f64);
+    }
+    let rho_max = s.slack_max.max(worst);
+    for (k, &kf) in kfree.iter().enumerate().take(n) {
+        // Tracking term Γκ (κfree + g Σ_{j≤k} v − κ̃)².
+        let e = kf - w.slip_ref[k];
+        for i in 0..=k {
+            qp.q[i] += 2.0 * s.gamma_kappa * g * e;
+            for j in 0..=k {
+                qp.p[i][j] += 2.0 * s.gamma_kappa * g * g;
+            }
+        }
+        qp.p[k][k] += 2.0 * s.gamma_t;
+        qp.p[n + k][n + k] += 2.0 * s.gamma_rho;
+        // Bounds on v and ρ.
+        let r = 6 * k;
+        qp.a[r][k] = 1.0;
+        qp.b[r] = 1.0;
+        qp.a[r + 1][k] = -1.0;
+        qp.b[r + 1] = 1.0;
+        qp.a[r + 2][n + k] = 1.0;
+        qp.b[r + 2] = rho_max;
+        qp.a[r + 3][n + k] = -1.0;
+        qp.b[r + 3] = 0.0;
+        // Softened slip limits: ±κ(k+1) − ρ(k) ≤ κup ∓ κfree.
+        for i in 0..=k {
+            qp.a[r + 4][i] = g;
+            qp.a[r + 5][i] = -g;
+        }
+        qp.a[r + 4][n + k] = -1.0;
+        qp.a[r + 5][n + k] = -1.0;
+        qp.b[r + 4] = w.slip_limit - kf;
+        qp.b[r + 5] = w.slip_limit + kf;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn condensed_model_matches_the_wheel_recursion() {
+        let s = LowerSettings {
+            horizon: 5,
+            ts: 0.01,
+            wheel_radius: 0.31,
+            wheel_inertia: 1.2,
+            torque_max: 600.0,
+            gamma_kappa: 1e4,
+            gamma_t: 1.0,
+            gamma_rho: 1e6,
+            slack_max: 0.05,
+        };
+        let w = WheelProblem {
+            omega: 70.0,
+            vx_wheel: 21.0,
+            torque_driver: -150.0,
+            fx: -800.0,
+            slip_ref: [-0.03; MAX_LOWER_HORIZON],
+            slip_limit: 0.1,
+        };
+        let mut qp = DenseQp::default();
+        build_qp(&s, &w, &mut qp);
+        // Row 6k+4 gives g Σ v − ρ ≤ κup − κfree: evaluate κ(k+1) for some v and compare with
+        // stepping the wheel.
+        let v = [0.3, -0.2, 0.5, 0.0, 0.1];
+        let mut omega = w.omega;
+        for k in 0..5 {
+            omega += s.ts / s.wheel_inertia * (w.torque_driver + s.torque_max * v[k] - s.wheel_radius * w.fx);
+            let kappa = s.wheel_radius * omega / w.vx_wheel - 1.0;
+            let row = &qp.a[6 * k + 4];
+            let lhs: f64 = (0..5).map(|i| row[i] * v[i]).sum();
+            // lhs = κ − κfree, and b = κup − κfree.
+            assert!(((lhs + w.slip_limit - qp.b[6 * k + 4]) - kappa).abs() < 1e-12, "k {k}");
+        }
+    }
+}
