@@ -16,6 +16,7 @@ pub mod adaptive;
 pub mod control;
 pub mod lower;
 pub mod math;
+pub mod nmpc;
 pub mod params;
 pub mod reference;
 pub mod stability;

@@ -224,6 +224,50 @@ impl Upper {
     }
 }
 
+/// Lower-layer LMPC (paper Section III-B2, IV-B).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Lower {
+    /// Horizon n (1–10).
+    pub horizon: f64,
+    /// Γκ: slip-ratio tracking.
+    pub gamma_kappa: f64,
+    /// ΓT: additional torque, per (ΔT / ΔTmax)².
+    pub gamma_t: f64,
+    /// Γρ: slack.
+    pub gamma_rho: f64,
+    /// Slack bound ρmax [-] (widened when the current slip needs more).
+    pub slack_max: f64,
+    /// Below this speed the controllers hand back zero additional torque [m/s].
+    pub vx_active: f64,
+}
+
+impl Default for Lower {
+    fn default() -> Self {
+        Lower {
+            horizon: 5.0,
+            gamma_kappa: 1e4,
+            gamma_t: 1.0,
+            gamma_rho: 1e6,
+            slack_max: 0.05,
+            vx_active: 5.0,
+        }
+    }
+}
+
+impl Lower {
+    pub fn fields(&self) -> [Field; 6] {
+        [
+            Field::new("lower.horizon", self.horizon, 1.0, 10.0, "-"),
+            Field::new("lower.gamma_kappa", self.gamma_kappa, 0.0, 1e9, "-"),
+            Field::new("lower.gamma_t", self.gamma_t, 1e-6, 1e9, "-"),
+            Field::new("lower.gamma_rho", self.gamma_rho, 1e-6, 1e12, "-"),
+            Field::new("lower.slack_max", self.slack_max, 0.0, 1.0, "-"),
+            Field::new("lower.vx_active", self.vx_active, 0.1, 30.0, "m/s"),
+        ]
+    }
+}
+
 /// The whole parameter set, as one TOML file: `[vehicle]`, `[tire]`, `[road]`, `[stability]`,
 /// `[adaptive]`, `[upper]`.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
@@ -235,6 +279,7 @@ pub struct Params {
     pub stability: Stability,
     pub adaptive: Adaptive,
     pub upper: Upper,
+    pub lower: Lower,
 }
 
 impl Default for Vehicle {
@@ -355,6 +400,7 @@ impl Params {
             .chain(self.stability.fields())
             .chain(self.adaptive.fields())
             .chain(self.upper.fields())
+            .chain(self.lower.fields())
     }
 
     /// Checks every value for finiteness and range, then the relations between values.
@@ -370,7 +416,14 @@ impl Params {
                 rule: "must be at least vehicle.track",
             });
         }
-        if self.upper.horizon.fract() != 0.0 {
+        if libm::trunc(self.lower.horizon) != self.lower.horizon {
+            return Err(ParamError::Relation {
+                key: "lower.horizon",
+                value: self.lower.horizon,
+                rule: "must be a whole number",
+            });
+        }
+        if libm::trunc(self.upper.horizon) != self.upper.horizon {
             return Err(ParamError::Relation {
                 key: "upper.horizon",
                 value: self.upper.horizon,

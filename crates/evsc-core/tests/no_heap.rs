@@ -43,6 +43,7 @@ fn instance(k: usize, n: usize) -> Ocp {
         barrier_steepness: 10.0,
         vy_bound: 2.2,
         u_prev: [-0.01, -0.01, -0.02, -0.02],
+        u_nominal: [-0.005; 4],
         ts: 0.01,
         horizon: n,
     }

@@ -252,6 +252,8 @@ mod tests {
             min_stability_index: None,
             wall_time_s: 0.0,
             realtime_factor: 1.0,
+            step_us: Default::default(),
+            fallbacks: 0,
             failure: None,
             maneuver: Map::new(),
         }

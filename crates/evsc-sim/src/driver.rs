@@ -4,10 +4,10 @@
 //! for closed-loop lane-change simulation since MacAdam (1981):
 //!
 //! 1. the driver anticipates where the car will be when his action takes effect (after his delay
-//!    and lag, at the current speed and yaw rate), looks from there at the reference line a preview distance `max(preview_min, preview_time ·
-//!    Vx)` ahead and computes the path curvature that would bring the car onto that point from its
-//!    current position and heading (`κ = 2 e / d²`, e the lateral offset of the point in the car's
-//!    frame and d its distance);
+//!    and lag, at the current speed and yaw rate) and, from that predicted pose, looks at the
+//!    reference line a preview distance `max(preview_min, preview_time · Vx)` ahead and computes
+//!    the path curvature that would bring the car onto that point (`κ = 2 e / d²`, e the lateral
+//!    offset of the point in the car's frame and d its distance);
 //! 2. turns it into a road-wheel angle with an internal bicycle model, `δ = L κ + K_us Vx² κ`
 //!    (`K_us` the understeer gradient the driver has learnt, rad per m/s²);
 //! 3. acts after a reaction delay (0.12 s: a trained test driver who knows the course) through a

@@ -24,6 +24,24 @@ pub struct Indices {
     pub p_kappa: f64,
 }
 
+/// Step-time statistics [µs].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StepTimes {
+    pub median: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+fn step_times(log: &[Sample]) -> StepTimes {
+    let mut v: Vec<f64> = log.iter().map(|s| s.step_time * 1e6).filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return StepTimes::default();
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    StepTimes { median: at(0.5), p99: at(0.99), max: v[v.len() - 1] }
+}
+
 /// The summary of one run (`summary.json`; fields are added over time, never renamed).
 #[derive(Clone, Debug, Serialize)]
 pub struct Summary {
@@ -42,6 +60,10 @@ pub struct Summary {
     pub min_stability_index: Option<f64>,
     pub wall_time_s: f64,
     pub realtime_factor: f64,
+    /// Wall time of the controller's step [µs]: median, 99th percentile, largest.
+    pub step_us: StepTimes,
+    /// Control steps in which the controller fell back (a solver did not converge).
+    pub fallbacks: usize,
     /// Why the run stopped early, if a fault stopped it.
     pub failure: Option<String>,
     /// Figures of the maneuver (sine with dwell, step steer, lane change, μ-split).
@@ -178,8 +200,7 @@ pub fn summarize(out: &RunOutput) -> Summary {
         Steering::Driver if out.course.exit_x().is_some() => lane_change(log, &out.course),
         Steering::Driver => straight(log, out.scenario.speed.t_start),
     };
-    let min_xi = out
-        .log
+    let min_xi = log
         .iter()
         .map(|s| s.stability_index)
         .filter(|v| v.is_finite())
@@ -200,6 +221,8 @@ pub fn summarize(out: &RunOutput) -> Summary {
         min_stability_index: min_xi,
         wall_time_s: out.wall_time,
         realtime_factor: if out.wall_time > 0.0 { out.sim_time / out.wall_time } else { f64::INFINITY },
+        step_us: step_times(&out.log),
+        fallbacks: out.log.iter().filter(|s| s.status == 1.0).count(),
         failure: out.failure.clone(),
         maneuver,
     }

@@ -48,6 +48,8 @@ pub struct Sample {
     pub subspace: f64,
     pub upper_time: f64,
     pub lower_time: f64,
+    /// Wall time of the whole controller step [s].
+    pub step_time: f64,
     /// The course's reference line at the car's X [m].
     pub y_ref: f64,
     /// Distinct cones hit so far.
@@ -96,7 +98,7 @@ impl Sample {
                 f(n, Some(i), u, *x);
             }
         }
-        let tail: [(&str, &str, f64); 10] = [
+        let tail: [(&str, &str, f64); 11] = [
             ("status", "", self.status),
             ("ctrl_yaw_rate_ref", "_radps", self.ctrl_yaw_rate_ref),
             ("slip_limit_front", "", self.slip_limit_front),
@@ -105,6 +107,7 @@ impl Sample {
             ("subspace", "", self.subspace),
             ("upper_time", "_s", self.upper_time),
             ("lower_time", "_s", self.lower_time),
+            ("step_time", "_s", self.step_time),
             ("y_ref", "_m", self.y_ref),
             ("cone_hits", "", self.cone_hits),
         ];

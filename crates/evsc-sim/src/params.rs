@@ -1,7 +1,7 @@
 //! The simulator's parameter file: `[vehicle]`, `[tire]` and `[road]` as in `evsc-core` (the
 //! controller's view of the car), plus `[plant]`, what only the simulated vehicle has.
 
-use evsc_core::params::{Adaptive, Field, ParamError, Params, Road, Stability, Tire, Upper, Vehicle};
+use evsc_core::params::{Adaptive, Field, Lower, ParamError, Params, Road, Stability, Tire, Upper, Vehicle};
 use serde::{Deserialize, Serialize};
 
 /// Plant-only parameters. The plant uses `[vehicle]` for mass, geometry, inertias, motors and
@@ -64,6 +64,7 @@ pub struct SimParams {
     pub stability: Stability,
     pub adaptive: Adaptive,
     pub upper: Upper,
+    pub lower: Lower,
     pub plant: Plant,
 }
 
@@ -77,6 +78,7 @@ impl SimParams {
             stability: self.stability,
             adaptive: self.adaptive,
             upper: self.upper,
+            lower: self.lower,
         }
     }
 

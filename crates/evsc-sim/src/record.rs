@@ -65,6 +65,7 @@ impl Controller for Recorder {
             req.gamma_y,
             [req.kappa_front, req.kappa_rear],
             self.u_prev,
+            evsc_core::nmpc::driver_slip(p, m),
         );
         self.solver.solve(&ocp, &p.vehicle, &p.tire, &|| 0.0);
         if let Some(u) = self.solver.inputs(ocp.horizon()).first() {

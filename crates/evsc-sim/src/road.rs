@@ -58,7 +58,7 @@ impl Road {
         Road::Uniform { mu }
     }
 
-    /// Every friction value with its key, for validation.
+    /// Every friction value on the road with a key naming it.
     pub fn values(&self) -> Vec<(String, f64)> {
         match self {
             Road::Uniform { mu } => vec![("road.mu".into(), *mu)],
@@ -75,8 +75,8 @@ impl Road {
         }
     }
 
-    /// The friction a controller is told when it asks for "the" μ: the lower of the values under
-    /// the vehicle's wheels.
+    /// The lowest friction anywhere on this road (the summary's `mu`; during a run the controller is
+    /// told the lowest μ under the four wheels at that moment).
     pub fn nominal(&self) -> f64 {
         self.values().iter().map(|(_, m)| *m).fold(f64::INFINITY, f64::min)
     }

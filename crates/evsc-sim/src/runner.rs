@@ -49,6 +49,12 @@ pub struct RunOutput {
     pub spun_at: Option<f64>,
 }
 
+/// Seconds since the first call: the clock handed to controllers and solvers.
+pub fn wall_clock() -> f64 {
+    static START: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    START.get_or_init(Instant::now).elapsed().as_secs_f64()
+}
+
 /// Open-loop handwheel angle [rad] of the scenario at time `t`.
 fn open_loop_handwheel(steering: &Steering, amplitude_deg: f64, t: f64) -> f64 {
     match *steering {
@@ -81,7 +87,7 @@ fn open_loop_handwheel(steering: &Steering, amplitude_deg: f64, t: f64) -> f64 {
 /// at the scenario's initial speed, speed held, on its road.
 pub fn slowly_increasing_steer_a(scenario: &Scenario, params: &SimParams) -> f64 {
     let mut p = *params;
-    let period = 0.01;
+    let period = scenario.control_period;
     p.plant.step = period / (period / p.plant.step).round().max(1.0);
     let v0 = scenario.speed.initial_kmh / 3.6;
     let mut plant = Plant::new(&p, scenario.road.clone(), v0);
@@ -214,6 +220,7 @@ pub fn run(
             subspace: region,
             upper_time: opt(diag.upper_time),
             lower_time: opt(diag.lower_time),
+            step_time: f64::NAN,
             y_ref: course.reference(s.x).0,
             cone_hits: hits as f64,
         }
@@ -246,7 +253,9 @@ pub fn run(
             torque_driver: td,
             mu,
         };
+        let t_step = Instant::now();
         let out = controller.step(&meas);
+        let step_time = t_step.elapsed().as_secs_f64();
         let add = out.torque_add.map(|t| {
             if t.is_finite() {
                 t.clamp(-v.torque_add_max, v.torque_add_max)
@@ -261,7 +270,7 @@ pub fn run(
             plant.step(&input);
         }
         plant.t = (k + 1) as f64 * period;
-        let bike = Bicycle::from_params(&core.vehicle, &core.tire, plant.state.vx);
+        let bike = Bicycle::from_params(&core.vehicle, &core.tire, s.vx);
         let yaw_ref = reference.step(&bike, s.vx, mu, handwheel / v.steering_ratio);
 
         let s = plant.state;
@@ -275,7 +284,9 @@ pub fn run(
         cones_hit.extend(course.cones_hit(s.x, s.y, s.psi, vehicle_length, v.width));
         // Outputs at the new state, logged now and measured at the start of the next period.
         o = plant.outputs(&input);
-        log.push(sample(&plant, &o, &input, yaw_ref, add, &last_diag, cones_hit.len()));
+        let mut smp = sample(&plant, &o, &input, yaw_ref, add, &last_diag, cones_hit.len());
+        smp.step_time = step_time;
+        log.push(smp);
         if k % 50 == 0 {
             progress(plant.t / scenario.duration);
         }

@@ -37,6 +37,8 @@ pub struct UpperArgs {
     /// Print the JSON instead of the table.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    params: super::ParamsArg,
 }
 
 #[derive(clap::Args)]
@@ -76,6 +78,23 @@ struct Report {
     machine: String,
     source: String,
     rows: Vec<Row>,
+}
+
+/// The paper's PMP shooting with the `[upper]` iteration, tolerance and time caps.
+pub fn pmp_solver(p: &evsc_core::params::Params) -> PmpSolver {
+    let mut s = PmpSolver::default();
+    s.settings.max_iter = p.upper.max_iter as u32;
+    s.settings.tol = p.upper.tol;
+    s.settings.max_time = p.upper.max_time;
+    s
+}
+
+/// The Newton–Riccati PMP with the `[upper]` iteration and time caps.
+pub fn newton_solver(p: &evsc_core::params::Params) -> NewtonSolver {
+    let mut s = NewtonSolver::default();
+    s.settings.max_iter = p.upper.max_iter as u32;
+    s.settings.max_time = p.upper.max_time;
+    s
 }
 
 fn machine() -> String {
@@ -165,10 +184,9 @@ fn upper(a: UpperArgs) -> Result<()> {
     let set = record::parse(&text).with_context(|| format!("{origin} is not a recorded instance set"))?;
     let chosen: Vec<&RecordedInstance> = set.instances.iter().step_by(a.every).collect();
     anyhow::ensure!(!chosen.is_empty(), "{origin} holds no instances");
-    let p = evsc_core::params::Params::default();
+    let p = a.params.load()?.core();
 
-    let mut solvers: Vec<Box<dyn UpperSolver>> =
-        vec![Box::new(PmpSolver::default()), Box::new(NewtonSolver::default())];
+    let mut solvers: Vec<Box<dyn UpperSolver>> = vec![Box::new(pmp_solver(&p)), Box::new(newton_solver(&p))];
     if IpoptSolver::available() {
         solvers.push(Box::new(IpoptSolver::default()));
     }
@@ -289,13 +307,13 @@ fn upper(a: UpperArgs) -> Result<()> {
     for r in &report.rows {
         let opt = |x: Option<f64>, f: &dyn Fn(f64) -> String| x.map_or("-".to_string(), f);
         println!(
-            "{:<11} {:>3} {:>10.1} {:>10.1} {:>10.1} {:>6.1} {:>8.1}% {:>11} {:>11} {:>9}",
+            "{:<11} {:>3} {:>10.1} {:>10.1} {:>10.1} {:>6} {:>8.1}% {:>11} {:>11} {:>9}",
             r.solver,
             r.horizon,
             r.median_us,
             r.p95_us,
             r.max_us,
-            r.median_iters,
+            if r.solver == "ipopt" { "-".to_string() } else { format!("{:.1}", r.median_iters) },
             100.0 * r.converged_frac,
             opt(r.median_cost_gap, &|g| format!("{:.2e}", g)),
             opt(r.p95_cost_gap, &|g| format!("{:.2e}", g)),

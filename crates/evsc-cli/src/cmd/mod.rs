@@ -39,12 +39,28 @@ pub fn check_mu(option: &str, mu: f64) -> Result<()> {
 }
 
 /// Names accepted by `--controller` / `--controllers`.
-pub const CONTROLLERS: [&str; 1] = ["off"];
+pub const CONTROLLERS: [&str; 3] = ["off", "fixed", "adaptive"];
 
-/// A controller by name.
-pub fn make_controller(name: &str, _p: &SimParams) -> Result<Box<dyn Controller>> {
+/// A controller by name: `off`, `fixed` (the paper's controller B) or `adaptive` (controller A),
+/// the two-layer NMPC with the Newton–Riccati PMP upper layer and the Clarabel lower layer.
+pub fn make_controller(name: &str, p: &SimParams) -> Result<Box<dyn Controller>> {
+    use evsc_core::nmpc::{Mode, Nmpc};
+    let core = p.core();
+    let upper = || bench::newton_solver(&core);
+    let clock = evsc_sim::runner::wall_clock;
     match name {
         "off" => Ok(Box::new(Off)),
+        "fixed" => {
+            Ok(Box::new(Nmpc::new(&core, Mode::Fixed, "fixed", upper(), evsc_qp::Clarabel::default(), clock)))
+        }
+        "adaptive" => Ok(Box::new(Nmpc::new(
+            &core,
+            Mode::Adaptive,
+            "adaptive",
+            upper(),
+            evsc_qp::Clarabel::default(),
+            clock,
+        ))),
         _ => anyhow::bail!("unknown controller `{name}`; available: {}", CONTROLLERS.join(", ")),
     }
 }

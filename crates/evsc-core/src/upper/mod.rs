@@ -5,7 +5,8 @@
 //! ```text
 //! x(i+1) = x(i) + Ts f(x(i), u(i))                 x = [Vx, Vy, γ], u = [κ1 … κ4], i = 0 … N−1
 //! J = Σ_{i=1..N} Γγ (γ(i) − γref)² + Γy ((Vy(i) − Vy,ref)² + ζ̃(Vy(i)))
-//!   + Σ_{i=0..N−1} Γu ‖u(i)‖² + Γdu ‖u(i) − u(i−1)‖²        u(−1) = the input applied last
+//!   + Σ_{i=0..N−1} Γu ‖u(i) − u_d‖² + Γdu ‖u(i) − u(i−1)‖²   u(−1) = the input applied last,
+//!                                                             u_d = the driver's slip ratios
 //! u_low ≤ u(i) ≤ u_up
 //! ζ̃(Vy) = ν̃ / (1 + exp(τ̃ (1 + Vy/V̄y))) + ν̃ / (1 + exp(τ̃ (1 − Vy/V̄y)))   (the soft |Vy| ≤ V̄y)
 //! ```
@@ -77,6 +78,10 @@ pub struct Ocp {
     pub vy_bound: f64,
     /// Input applied in the previous control step.
     pub u_prev: [f64; 4],
+    /// The slip ratios the driver's torque alone would produce: Γu penalizes the departure from
+    /// them, so the controller corrects the driver rather than replacing the demand.
+    #[serde(default)]
+    pub u_nominal: [f64; 4],
     /// Step Ts [s] and horizon N.
     pub ts: f64,
     pub horizon: usize,
@@ -95,6 +100,7 @@ impl Ocp {
         gamma_y: f64,
         kappa_limits: [f64; 2],
         u_prev: [f64; 4],
+        u_nominal: [f64; 4],
     ) -> Ocp {
         let vy_bound = m.vx.abs().max(1.0) * (cfg.beta_factor * m.mu * crate::G);
         let [f, r] = kappa_limits;
@@ -112,6 +118,7 @@ impl Ocp {
             barrier_steepness: cfg.barrier_steepness,
             vy_bound,
             u_prev,
+            u_nominal,
             ts: cfg.ts,
             horizon: cfg.horizon as usize,
         }
@@ -169,17 +176,11 @@ impl Ocp {
         )
     }
 
-    /// Diagonal of the Hessian of ℓ(x) (the barrier's curvature floored at zero: a convex model).
-    pub fn stage_hessian(&self, x: &Vector3<f64>) -> Vector3<f64> {
-        let w = &self.weights;
-        let (_, _, d2) = self.barrier2(x[1]);
-        Vector3::new(0.0, w.gamma_y * (2.0 + d2.max(0.0)), 2.0 * w.gamma_r)
-    }
-
-    /// Input cost r(u, u_before) and its gradient with respect to u.
+    /// Input cost r(u, u_before).
     pub fn input_cost(&self, u: &Vector4<f64>, before: &Vector4<f64>) -> f64 {
         let w = &self.weights;
-        w.gamma_u * u.norm_squared() + w.gamma_du * (u - before).norm_squared()
+        w.gamma_u * (u - Vector4::from(self.u_nominal)).norm_squared()
+            + w.gamma_du * (u - before).norm_squared()
     }
 
     /// Clips `u` to the bounds.
@@ -218,7 +219,7 @@ pub fn evaluate(
             lam += ocp.stage(&states[i + 1]).1;
             let lin = linearize(v, t, &ctx, &states[i], &u[i]);
             let before = if i == 0 { Vector4::from(ocp.u_prev) } else { u[i - 1] };
-            let mut gi = 2.0 * w.gamma_u * u[i]
+            let mut gi = 2.0 * w.gamma_u * (u[i] - Vector4::from(ocp.u_nominal))
                 + 2.0 * w.gamma_du * (u[i] - before)
                 + ocp.ts * lin.fu.transpose() * lam;
             if i + 1 < n {
@@ -251,6 +252,7 @@ pub(crate) mod tests {
             barrier_steepness: 10.0,
             vy_bound: 2.2,
             u_prev: [-0.01, -0.01, -0.02, -0.02],
+            u_nominal: [-0.005; 4],
             ts: 0.01,
             horizon: 10,
         }

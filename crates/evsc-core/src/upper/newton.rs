@@ -11,8 +11,9 @@
 //! feedback. The state-cost Hessian is the Gauss–Newton one (the barrier's curvature floored at
 //! zero). The rollout uses the full model with a backtracking line search on the cost.
 //!
-//! Warm-started from the previous solution, one or two iterations converge; each costs N
-//! linearizations and N Riccati steps, so the time is linear in N. No heap.
+//! Warm-started from the previous solution, one or two iterations converge; each costs about 2N
+//! linearizations (the second for the slip curvature) and N Riccati steps, so the time is linear
+//! in N. No heap.
 
 use super::pmp::{Settings, Status};
 use super::{Ocp, MAX_HORIZON};
@@ -150,7 +151,10 @@ impl NewtonSolver {
             let vx = vz.fixed_view::<3, 1>(0, 0).into_owned();
             let vu = vz.fixed_view::<4, 1>(3, 0).into_owned();
             // Q over (z = [δx; δu_prev], δu).
-            let qu = 2.0 * w.gamma_u * self.u[i] + 2.0 * w.gamma_du * e + b.transpose() * vx + vu;
+            let qu = 2.0 * w.gamma_u * (self.u[i] - Vector4::from(ocp.u_nominal))
+                + 2.0 * w.gamma_du * e
+                + b.transpose() * vx
+                + vu;
             // λᵀ ∂²F/∂u² (diagonal), with the value gradient as the costate; floored so that the
             // stage stays convex in u.
             let curv = (ts * self.fuu[i]).transpose() * vx;

@@ -5,13 +5,13 @@
 //! and costates over the whole horizon:
 //!
 //! ```text
-//! u(i)   = clip( (2 Γdu u(i−1) − F_u(i)ᵀ λ(i+1)) / (2 (Γu + Γdu)) )      (33), (34)
+//! u(i)   = clip( (2 Γu u_d + 2 Γdu u(i−1) − F_u(i)ᵀ λ(i+1)) / (2 (Γu + Γdu)) )   (33), (34)
 //! x(i+1) = x(i) + Ts f(x(i), u(i))
 //! λ(i+2) = (I + Ts f_x)⁻ᵀ (λ(i+1) − ∇ℓ(x(i+1)))                         (27), run forward
 //! ```
 //!
-//! where, as in the paper, the Hamiltonian is linearized in u about the previous input, so F_u and
-//! f_x are evaluated at (x(i), u(i−1)) and the minimizer is explicit. The optimal λ(1) makes the
+//! where, as in the paper ("|ki−1"), the Hamiltonian is linearized in u about the previous step, so
+//! F_u and f_x are those of (x(i−1), u(i−1)) and the minimizer is explicit. The optimal λ(1) makes the
 //! terminal costate vanish, `λ(N+1) = 0` (28): three equations in three unknowns (35), solved here
 //! by a damped Broyden method started from a finite-difference Jacobian, both warm-started from the
 //! previous control step. Each iteration costs one forward pass, so the solve time is linear in N.
@@ -140,7 +140,9 @@ impl PmpSolver {
             if i > 0 {
                 lam = propagate(&lin.fx, ts, &(lam - ocp.stage(&self.x[i]).1));
             }
-            let mut u = (2.0 * w.gamma_du * before - ts * lin.fu.transpose() * lam) / denom;
+            let mut u = (2.0 * w.gamma_u * Vector4::from(ocp.u_nominal) + 2.0 * w.gamma_du * before
+                - ts * lin.fu.transpose() * lam)
+                / denom;
             ocp.clip(&mut u);
             self.u[i] = u;
             lin = m.linearize(&self.x[i], &u);

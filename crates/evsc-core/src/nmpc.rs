@@ -1,0 +1,198 @@
+//! The paper's two-layer controller on the [`Controller`] trait: yaw-rate reference, stability
+//! index and adaptive strategy, upper NMPC (desired slip ratios), lower LMPC (additional torques).
+//!
+//! * controller **A** (`adaptive`): Γγ, Γy and the slip limits from ξ and Ax by (19)–(21);
+//! * controller **B** (`fixed`): `upper.gamma_r_fixed`, `upper.gamma_y_fixed` and `adaptive.kappa_up`.
+//!
+//! Generic over the upper solver and the QP solver; no heap in `step` beyond what the solvers do
+//! (the PMP solvers allocate nothing). Below `lower.vx_active` it hands back zero torque (status
+//! inactive); a non-finite measurement gives zero torque (status invalid input).
+
+use crate::adaptive::requirements;
+use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
+use crate::lower::{
+    build_qp, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_CONS, MAX_LOWER_HORIZON, MAX_VARS,
+};
+use crate::params::Params;
+use crate::reference::{Bicycle, YawReference};
+use crate::stability::stability_index;
+use crate::upper::{Ocp, UpperSolver};
+use crate::vehicle::kinematics::wheel_speed_coeffs;
+use crate::vehicle::loads::wheel_loads;
+use crate::vehicle::three_dof::{Context, Model};
+use nalgebra::{Vector3, Vector4};
+
+/// The slip ratios the driver's torque alone would hold on each wheel: Fx = Td / Re against the
+/// tire's small-slip stiffness at the current loads (`σ0/σ2 Fz` per unit slip).
+pub fn driver_slip(p: &Params, m: &Measurement) -> [f64; 4] {
+    let fz = wheel_loads(&p.vehicle, m.ax, 0.0);
+    let k = p.tire.sigma0 / p.tire.sigma2;
+    core::array::from_fn(|i| {
+        let s = m.torque_driver / p.vehicle.wheel_radius / (k * fz[i].max(1.0));
+        s.clamp(-0.5, 0.5)
+    })
+}
+
+/// Which weights and limits the controller uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    Fixed,
+    Adaptive,
+}
+
+/// The two-layer NMPC controller.
+pub struct Nmpc<U: UpperSolver, Q: QpSolver> {
+    p: Params,
+    mode: Mode,
+    name: &'static str,
+    upper: U,
+    qp: Q,
+    reference: YawReference,
+    u_prev: [f64; 4],
+    buf: DenseQp,
+    x: [f64; MAX_VARS],
+    z: [f64; MAX_CONS],
+    clock: fn() -> f64,
+    /// Control steps that fell back (upper not converged or a QP failed).
+    pub fallbacks: u64,
+}
+
+impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
+    /// `clock` returns seconds (for the solvers' time caps and the step times).
+    pub fn new(p: &Params, mode: Mode, name: &'static str, upper: U, qp: Q, clock: fn() -> f64) -> Self {
+        Nmpc {
+            p: *p,
+            mode,
+            name,
+            upper,
+            qp,
+            reference: YawReference::new(p.upper.ts),
+            u_prev: [0.0; 4],
+            buf: DenseQp::default(),
+            x: [0.0; MAX_VARS],
+            z: [0.0; MAX_CONS],
+            clock,
+            fallbacks: 0,
+        }
+    }
+
+    fn lower_settings(&self) -> LowerSettings {
+        let (v, l) = (&self.p.vehicle, &self.p.lower);
+        LowerSettings {
+            horizon: l.horizon as usize,
+            ts: self.p.upper.ts,
+            wheel_radius: v.wheel_radius,
+            wheel_inertia: v.wheel_inertia,
+            torque_max: v.torque_add_max,
+            gamma_kappa: l.gamma_kappa,
+            gamma_t: l.gamma_t,
+            gamma_rho: l.gamma_rho,
+            slack_max: l.slack_max,
+        }
+    }
+}
+
+impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
+    fn name(&self) -> &'static str {
+        self.name
+    }
+
+    fn reset(&mut self) {
+        self.reference.reset();
+        self.upper.reset();
+        self.u_prev = [0.0; 4];
+    }
+
+    fn step(&mut self, m: &Measurement) -> Output {
+        let p = self.p;
+        let (v, t) = (&p.vehicle, &p.tire);
+        if m.first_non_finite().is_some() || m.mu <= 0.0 {
+            return Output {
+                torque_add: [0.0; 4],
+                diag: Diagnostics { status: Status::InvalidInput, ..Diagnostics::default() },
+            };
+        }
+        let bike = Bicycle::from_params(v, t, m.vx);
+        let gamma_ref = self.reference.step(&bike, m.vx, m.mu, m.delta_f);
+        if m.vx < p.lower.vx_active {
+            self.upper.reset();
+            self.u_prev = [0.0; 4];
+            let diag = Diagnostics {
+                status: Status::Inactive,
+                yaw_rate_ref: Some(gamma_ref),
+                ..Diagnostics::default()
+            };
+            return Output { torque_add: [0.0; 4], diag };
+        }
+        let xi = stability_index(v, t, &p.stability, m.vx, m.ax, m.delta_f, m.mu, m.vy, m.yaw_rate)
+            .map_or(-2.0, |i| i.xi);
+        let (gr, gy, limits) = match self.mode {
+            Mode::Adaptive => {
+                let r = requirements(&p.adaptive, xi, m.ax, m.mu);
+                (r.gamma_r, r.gamma_y, [r.kappa_front, r.kappa_rear])
+            }
+            Mode::Fixed => (p.upper.gamma_r_fixed, p.upper.gamma_y_fixed, [p.adaptive.kappa_up; 2]),
+        };
+        let t0 = (self.clock)();
+        let ocp =
+            Ocp::from_measurement(m, &p.upper, gamma_ref, gr, gy, limits, self.u_prev, driver_slip(&p, m));
+        let st = self.upper.solve(&ocp, v, t, &self.clock);
+        let t1 = (self.clock)();
+        let n = ocp.horizon();
+        let inputs = self.upper.inputs();
+        let mut slip_ref = [[0.0; MAX_LOWER_HORIZON]; 4];
+        for k in 0..MAX_LOWER_HORIZON {
+            let u = inputs.get(k.min(n.saturating_sub(1))).copied().unwrap_or_else(Vector4::zeros);
+            for (w, s) in slip_ref.iter_mut().enumerate() {
+                s[k] = u[w];
+            }
+        }
+        // Tire forces held over the lower horizon: the controller's model at the measured slips.
+        let ctx = Context { delta: m.delta_f, mu: m.mu, fz: wheel_loads(v, m.ax, 0.0) };
+        let x = Vector3::new(m.vx, m.vy, m.yaw_rate);
+        let coeffs = wheel_speed_coeffs(v, m.delta_f);
+        let vxw: [f64; 4] = core::array::from_fn(|i| m.vx + coeffs[i] * m.yaw_rate);
+        let kappa = Vector4::from(core::array::from_fn::<f64, 4, _>(|i| {
+            crate::vehicle::wheel::slip_ratio(v.wheel_radius * m.omega[i], vxw[i])
+        }));
+        let forces = Model::new(v, t, &ctx).linearize(&x, &kappa).forces;
+        let settings = self.lower_settings();
+        let mut torque = [0.0; 4];
+        let mut status = if st.converged { Status::Ok } else { Status::Fallback };
+        for i in 0..4 {
+            let w = WheelProblem {
+                omega: m.omega[i],
+                vx_wheel: vxw[i],
+                torque_driver: m.torque_driver,
+                fx: forces[i].fx,
+                slip_ref: slip_ref[i],
+                slip_limit: limits[i / 2],
+            };
+            build_qp(&settings, &w, &mut self.buf);
+            match self.qp.solve(&self.buf, &mut self.x, &mut self.z) {
+                Ok(_) => {
+                    torque[i] = (self.x[0] * v.torque_add_max).clamp(-v.torque_add_max, v.torque_add_max)
+                }
+                Err(_) => status = Status::Fallback,
+            }
+        }
+        let t2 = (self.clock)();
+        if status == Status::Fallback {
+            self.fallbacks += 1;
+        }
+        let first = inputs.first().copied().unwrap_or_else(Vector4::zeros);
+        self.u_prev = [first[0], first[1], first[2], first[3]];
+        Output {
+            torque_add: torque,
+            diag: Diagnostics {
+                status,
+                yaw_rate_ref: Some(gamma_ref),
+                slip_ref: Some(self.u_prev),
+                slip_limit: Some(limits),
+                stability_index: Some(xi),
+                upper_time: Some(t1 - t0),
+                lower_time: Some(t2 - t1),
+            },
+        }
+    }
+}

@@ -1,0 +1,67 @@
+//! The two-layer controllers on the bench: what they must always do, whatever the tuning.
+
+use evsc_core::control::{Controller, Measurement, Status};
+use evsc_core::nmpc::{Mode, Nmpc};
+use evsc_core::upper::newton::NewtonSolver;
+use evsc_qp::Clarabel;
+use evsc_sim::params::SimParams;
+use evsc_sim::runner::{run, wall_clock};
+use evsc_sim::scenario::Scenario;
+
+fn controller(mode: Mode) -> Nmpc<NewtonSolver, Clarabel> {
+    let p = SimParams::default().core();
+    Nmpc::new(&p, mode, "test", NewtonSolver::default(), Clarabel::default(), wall_clock)
+}
+
+fn cruise(vx: f64) -> Measurement {
+    let p = SimParams::default();
+    Measurement {
+        vx,
+        omega: [vx / p.vehicle.wheel_radius; 4],
+        torque_driver: 30.0,
+        mu: 0.8,
+        ..Measurement::default()
+    }
+}
+
+#[test]
+fn slow_or_invalid_input_gives_zero_torque_with_its_status() {
+    for mode in [Mode::Fixed, Mode::Adaptive] {
+        let mut c = controller(mode);
+        let o = c.step(&cruise(2.0));
+        assert_eq!((o.torque_add, o.diag.status), ([0.0; 4], Status::Inactive));
+        let mut m = cruise(20.0);
+        m.yaw_rate = f64::NAN;
+        let o = c.step(&m);
+        assert_eq!((o.torque_add, o.diag.status), ([0.0; 4], Status::InvalidInput));
+    }
+}
+
+#[test]
+fn straight_cruising_needs_almost_no_additional_torque() {
+    let mut c = controller(Mode::Adaptive);
+    let mut last = [0.0; 4];
+    for _ in 0..20 {
+        last = c.step(&cruise(20.0)).torque_add;
+    }
+    for t in last {
+        assert!(t.abs() < 0.1 * SimParams::default().vehicle.torque_add_max, "{last:?}");
+    }
+}
+
+#[test]
+fn in_a_lane_change_torques_stay_within_the_limit_and_the_log_holds_the_internals() {
+    let mut s = Scenario::builtin("dlc-decel").unwrap();
+    s.duration = 7.0;
+    let p = SimParams::default();
+    let mut c = controller(Mode::Adaptive);
+    let out = run(&s, &p, &mut c, &mut |_| {});
+    assert!(out.failure.is_none());
+    let lim = p.vehicle.torque_add_max;
+    assert!(out.log.iter().all(|l| l.torque_add.iter().all(|t| t.abs() <= lim + 1e-9)));
+    let active: Vec<_> = out.log.iter().skip(1).filter(|l| l.status == 0.0).collect();
+    assert!(active.len() > out.log.len() / 2);
+    assert!(active.iter().all(|l| l.slip_limit_front.is_finite() && l.ctrl_yaw_rate_ref.is_finite()));
+    // The controller acts during the lane change.
+    assert!(out.log.iter().any(|l| l.torque_add.iter().any(|t| t.abs() > 50.0)));
+}
