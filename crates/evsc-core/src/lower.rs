@@ -57,6 +57,21 @@ pub enum QpError {
 /// z ≥ 0, so that `P x + q + Aᵀ z = 0` at the optimum); returns the iteration count.
 pub trait QpSolver {
     fn solve(&mut self, qp: &DenseQp, x: &mut [f64], z: &mut [f64]) -> Result<u32, QpError>;
+
+    /// Solves the four wheels' independent QPs; `x[w]` receives wheel w's primal. A backend may
+    /// solve them as one block-diagonal problem; by default they are solved one by one.
+    fn solve_wheels(
+        &mut self,
+        qps: &[DenseQp; 4],
+        x: &mut [[f64; MAX_VARS]; 4],
+    ) -> [Result<u32, QpError>; 4] {
+        let mut z = [0.0; MAX_CONS];
+        let mut out = [Ok(0); 4];
+        for w in 0..4 {
+            out[w] = self.solve(&qps[w], &mut x[w], &mut z);
+        }
+        out
+    }
 }
 
 /// One wheel's data for the lower layer.

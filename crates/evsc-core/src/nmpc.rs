@@ -10,9 +10,7 @@
 
 use crate::adaptive::requirements;
 use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
-use crate::lower::{
-    build_qp, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_CONS, MAX_LOWER_HORIZON, MAX_VARS,
-};
+use crate::lower::{build_qp, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS};
 use crate::params::Params;
 use crate::reference::{Bicycle, YawReference};
 use crate::stability::stability_index;
@@ -49,9 +47,8 @@ pub struct Nmpc<U: UpperSolver, Q: QpSolver> {
     qp: Q,
     reference: YawReference,
     u_prev: [f64; 4],
-    buf: DenseQp,
-    x: [f64; MAX_VARS],
-    z: [f64; MAX_CONS],
+    bufs: [DenseQp; 4],
+    xs: [[f64; MAX_VARS]; 4],
     clock: fn() -> f64,
     /// Control steps that fell back (upper not converged or a QP failed).
     pub fallbacks: u64,
@@ -68,9 +65,8 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
             qp,
             reference: YawReference::new(p.upper.ts),
             u_prev: [0.0; 4],
-            buf: DenseQp::default(),
-            x: [0.0; MAX_VARS],
-            z: [0.0; MAX_CONS],
+            bufs: [DenseQp::default(), DenseQp::default(), DenseQp::default(), DenseQp::default()],
+            xs: [[0.0; MAX_VARS]; 4],
             clock,
             fallbacks: 0,
         }
@@ -168,10 +164,13 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
                 slip_ref: slip_ref[i],
                 slip_limit: limits[i / 2],
             };
-            build_qp(&settings, &w, &mut self.buf);
-            match self.qp.solve(&self.buf, &mut self.x, &mut self.z) {
+            build_qp(&settings, &w, &mut self.bufs[i]);
+        }
+        let results = self.qp.solve_wheels(&self.bufs, &mut self.xs);
+        for (i, r) in results.iter().enumerate() {
+            match r {
                 Ok(_) => {
-                    torque[i] = (self.x[0] * v.torque_add_max).clamp(-v.torque_add_max, v.torque_add_max)
+                    torque[i] = (self.xs[i][0] * v.torque_add_max).clamp(-v.torque_add_max, v.torque_add_max)
                 }
                 Err(_) => status = Status::Fallback,
             }

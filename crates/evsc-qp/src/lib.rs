@@ -46,7 +46,89 @@ fn csc(rows: usize, cols: usize, at: impl Fn(usize, usize) -> f64, upper_only: b
     CscMatrix::new(rows, cols, colptr, rowval, nzval)
 }
 
+impl Clarabel {
+    fn run(
+        &self,
+        p: &CscMatrix<f64>,
+        q: &[f64],
+        a: &CscMatrix<f64>,
+        b: &[f64],
+    ) -> Result<(Vec<f64>, Vec<f64>, u32), QpError> {
+        let cones = [SupportedConeT::NonnegativeConeT(b.len())];
+        let mut s =
+            DefaultSolver::new(p, q, a, b, &cones, self.settings.clone()).map_err(|_| QpError::Setup)?;
+        s.solve();
+        match s.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                Ok((s.solution.x.clone(), s.solution.z.clone(), s.solution.iterations))
+            }
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Err(QpError::Infeasible),
+            _ => Err(QpError::NotConverged),
+        }
+    }
+}
+
 impl QpSolver for Clarabel {
+    /// The four wheels as one block-diagonal problem: one factorization instead of four.
+    fn solve_wheels(
+        &mut self,
+        qps: &[DenseQp; 4],
+        x: &mut [[f64; evsc_core::lower::MAX_VARS]; 4],
+    ) -> [Result<u32, QpError>; 4] {
+        let offs: Vec<usize> = qps
+            .iter()
+            .scan(0, |o, qp| {
+                let r = *o;
+                *o += qp.nv;
+                Some(r)
+            })
+            .collect();
+        let coffs: Vec<usize> = qps
+            .iter()
+            .scan(0, |o, qp| {
+                let r = *o;
+                *o += qp.nc;
+                Some(r)
+            })
+            .collect();
+        let n: usize = qps.iter().map(|q| q.nv).sum();
+        let m: usize = qps.iter().map(|q| q.nc).sum();
+        let (mut pc, mut pr, mut pv) = (vec![0], Vec::new(), Vec::new());
+        let (mut ac, mut ar, mut av) = (vec![0], Vec::new(), Vec::new());
+        let (mut q, mut b) = (Vec::with_capacity(n), Vec::with_capacity(m));
+        for (w, qp) in qps.iter().enumerate() {
+            for j in 0..qp.nv {
+                for i in 0..=j {
+                    if qp.p[i][j] != 0.0 {
+                        pr.push(offs[w] + i);
+                        pv.push(qp.p[i][j]);
+                    }
+                }
+                pc.push(pr.len());
+                for i in 0..qp.nc {
+                    if qp.a[i][j] != 0.0 {
+                        ar.push(coffs[w] + i);
+                        av.push(qp.a[i][j]);
+                    }
+                }
+                ac.push(ar.len());
+            }
+            q.extend_from_slice(&qp.q[..qp.nv]);
+            b.extend_from_slice(&qp.b[..qp.nc]);
+        }
+        let p = CscMatrix::new(n, n, pc, pr, pv);
+        let a = CscMatrix::new(m, n, ac, ar, av);
+        match self.run(&p, &q, &a, &b) {
+            Ok((sol, _, it)) => {
+                for (w, qp) in qps.iter().enumerate() {
+                    x[w][..qp.nv].copy_from_slice(&sol[offs[w]..offs[w] + qp.nv]);
+                }
+                [Ok(it); 4]
+            }
+            Err(e) => [Err(e); 4],
+        }
+    }
+
     fn solve(&mut self, qp: &DenseQp, x: &mut [f64], z: &mut [f64]) -> Result<u32, QpError> {
         let (n, m) = (qp.nv, qp.nc);
         let p = csc(n, n, |i, j| qp.p[i][j], true);
@@ -132,6 +214,34 @@ mod tests {
         // The wheel is at −3 % and asked for −5 %: brake more (negative additional torque).
         assert!(x[0] < 0.0);
         assert!(x[..5].iter().all(|v| v.abs() <= 1.0 + 1e-9));
+    }
+
+    #[test]
+    fn the_block_solve_equals_four_separate_solves() {
+        let s = settings();
+        let mut qps = [DenseQp::default(), DenseQp::default(), DenseQp::default(), DenseQp::default()];
+        for (w, qp) in qps.iter_mut().enumerate() {
+            let wp = WheelProblem {
+                omega: 21.0 * (0.97 + 0.02 * w as f64) / 0.31,
+                vx_wheel: 21.0,
+                torque_driver: -100.0 + 50.0 * w as f64,
+                fx: -400.0 + 300.0 * w as f64,
+                slip_ref: [-0.04 + 0.03 * w as f64; MAX_LOWER_HORIZON],
+                slip_limit: 0.08,
+            };
+            build_qp(&s, &wp, qp);
+        }
+        let mut c = Clarabel::default();
+        let mut xs = [[0.0; MAX_VARS]; 4];
+        let res = c.solve_wheels(&qps, &mut xs);
+        for (w, qp) in qps.iter().enumerate() {
+            assert!(res[w].is_ok());
+            let (mut x, mut z) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);
+            c.solve(qp, &mut x, &mut z).unwrap();
+            for k in 0..qp.nv {
+                assert!((x[k] - xs[w][k]).abs() < 1e-6, "wheel {w} var {k}: {} vs {}", x[k], xs[w][k]);
+            }
+        }
     }
 
     #[test]
