@@ -103,6 +103,24 @@ pub struct LowerSettings {
     pub slack_max: f64,
 }
 
+impl LowerSettings {
+    /// The settings of a parameter set: `[lower]`, the wheel from `[vehicle]`, Ts from `[upper]`.
+    pub fn from_params(p: &crate::params::Params) -> Self {
+        let (v, l) = (&p.vehicle, &p.lower);
+        LowerSettings {
+            horizon: l.horizon as usize,
+            ts: p.upper.ts,
+            wheel_radius: v.wheel_radius,
+            wheel_inertia: v.wheel_inertia,
+            torque_max: v.torque_add_max,
+            gamma_kappa: l.gamma_kappa,
+            gamma_t: l.gamma_t,
+            gamma_rho: l.gamma_rho,
+            slack_max: l.slack_max,
+        }
+    }
+}
+
 /// Builds one wheel's condensed QP. Variables: x = [v(0..n), ρ(0..n)].
 pub fn build_qp(s: &LowerSettings, w: &WheelProblem, qp: &mut DenseQp) {
     let n = s.horizon.clamp(1, MAX_LOWER_HORIZON);
@@ -157,17 +175,7 @@ mod tests {
 
     #[test]
     fn condensed_model_matches_the_wheel_recursion() {
-        let s = LowerSettings {
-            horizon: 5,
-            ts: 0.01,
-            wheel_radius: 0.31,
-            wheel_inertia: 1.2,
-            torque_max: 600.0,
-            gamma_kappa: 1e4,
-            gamma_t: 1.0,
-            gamma_rho: 1e6,
-            slack_max: 0.05,
-        };
+        let s = LowerSettings::from_params(&crate::params::Params::default());
         let w = WheelProblem {
             omega: 70.0,
             vx_wheel: 21.0,

@@ -71,21 +71,6 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
             fallbacks: 0,
         }
     }
-
-    fn lower_settings(&self) -> LowerSettings {
-        let (v, l) = (&self.p.vehicle, &self.p.lower);
-        LowerSettings {
-            horizon: l.horizon as usize,
-            ts: self.p.upper.ts,
-            wheel_radius: v.wheel_radius,
-            wheel_inertia: v.wheel_inertia,
-            torque_max: v.torque_add_max,
-            gamma_kappa: l.gamma_kappa,
-            gamma_t: l.gamma_t,
-            gamma_rho: l.gamma_rho,
-            slack_max: l.slack_max,
-        }
-    }
 }
 
 impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
@@ -152,7 +137,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
             crate::vehicle::wheel::slip_ratio(v.wheel_radius * m.omega[i], vxw[i])
         }));
         let forces = Model::new(v, t, &ctx).linearize(&x, &kappa).forces;
-        let settings = self.lower_settings();
+        let settings = LowerSettings::from_params(&p);
         let mut torque = [0.0; 4];
         let mut status = if st.converged { Status::Ok } else { Status::Fallback };
         for i in 0..4 {

@@ -155,17 +155,7 @@ mod tests {
     use evsc_core::lower::{build_qp, LowerSettings, WheelProblem, MAX_CONS, MAX_LOWER_HORIZON, MAX_VARS};
 
     fn settings() -> LowerSettings {
-        LowerSettings {
-            horizon: 5,
-            ts: 0.01,
-            wheel_radius: 0.31,
-            wheel_inertia: 1.2,
-            torque_max: 600.0,
-            gamma_kappa: 1e4,
-            gamma_t: 1.0,
-            gamma_rho: 1e6,
-            slack_max: 0.05,
-        }
+        LowerSettings::from_params(&evsc_core::params::Params::default())
     }
 
     #[allow(clippy::needless_range_loop)]
