@@ -19,9 +19,12 @@ impl Default for Clarabel {
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
             .max_iter(50)
-            .tol_gap_abs(1e-9)
-            .tol_gap_rel(1e-9)
-            .tol_feas(1e-9)
+            .tol_gap_abs(1e-7)
+            .tol_gap_rel(1e-7)
+            .tol_feas(1e-7)
+            // The QPs come scaled (torque normalized by its limit, slips dimensionless); 1e-7 is
+            // far below what a torque command resolves.
+            .equilibrate_enable(false)
             .build()
             .unwrap_or_default();
         Clarabel { settings }
