@@ -2,10 +2,12 @@
 //! additional motor torques (paper Section III-B2, IV-B, eqs. (16)–(18), (36)).
 //!
 //! Per wheel (the wheels are independent in this model once the vehicle speed is given), with the
-//! tire force F̃x held at its current value over the horizon n:
+//! tire force linearized about its current value (the paper holds it, Cs = 0; with the slope Cs the
+//! model knows that the force answers a torque change within milliseconds, which holding it misses —
+//! the held-force model reads any braking torque as a wheel about to lock and counteracts it):
 //!
 //! ```text
-//! ω(k+1) = ω(k) + Ts/Iw (Td + ΔT(k) − Re F̃x)          κ(k) = Re ω(k) / Ṽx − 1
+//! Iw ω' = Td + ΔT − Re (F̃x + Cs (κ − κ0)), exact over Ts       κ(k) = Re ω(k) / Ṽx − 1
 //! min Σ_{k=1..n} Γκ (κ(k) − κ̃(k−1))² + ΓT (ΔT(k−1)/ΔTmax)² + Γρ ρ(k−1)²
 //! s.t. |ΔT| ≤ ΔTmax,  0 ≤ ρ ≤ ρmax,  −κup − ρ(k−1) ≤ κ(k) ≤ κup + ρ(k−1)
 //! ```
@@ -80,9 +82,12 @@ pub struct WheelProblem {
     /// Wheel speed ω [rad/s], wheel-centre speed Ṽx [m/s].
     pub omega: f64,
     pub vx_wheel: f64,
-    /// Driver torque Td [N·m] and the held tire force F̃x [N].
+    /// Driver torque Td [N·m] and the tire force F̃x now [N].
     pub torque_driver: f64,
     pub fx: f64,
+    /// Slope ∂Fx/∂κ of the tire force at the current slip [N per unit slip]; 0 holds the force
+    /// constant over the horizon, as the paper does.
+    pub stiffness: f64,
     /// Desired slip ratios κ̃ over the horizon (the upper layer's inputs).
     pub slip_ref: [f64; MAX_LOWER_HORIZON],
     /// Slip limit κup [-].
@@ -126,23 +131,36 @@ pub fn build_qp(s: &LowerSettings, w: &WheelProblem, qp: &mut DenseQp) {
     let n = s.horizon.clamp(1, MAX_LOWER_HORIZON);
     *qp = DenseQp { nv: 2 * n, nc: 6 * n, ..DenseQp::default() };
     let a = s.wheel_radius / w.vx_wheel.abs().max(crate::vehicle::wheel::SLIP_RATIO_VX_MIN);
-    let c = w.torque_driver - s.wheel_radius * w.fx;
-    let g = a * s.ts * s.torque_max / s.wheel_inertia;
-    // κ(k) = κfree(k) + g Σ_{j<k} v(j), k = 1..n.
+    // Wheel spin with the tire force linear in slip about now, Fx = F̃x + Cs (κ − κ0):
+    // Iw ω' = Td + ΔT − Re F̃x + Re Cs (1 + κ0) − Re Cs a ω, discretized exactly (the wheel mode is
+    // faster than Ts). With Cs = 0 this is the paper's model with the force held.
+    let kappa0 = a * w.omega - 1.0;
+    let lam = s.wheel_radius * w.stiffness.max(0.0) * a / s.wheel_inertia;
+    let phi = libm::exp(-lam * s.ts);
+    let beta = if lam * s.ts > 1e-9 { (1.0 - phi) / (lam * s.wheel_inertia) } else { s.ts / s.wheel_inertia };
+    let b0 = w.torque_driver - s.wheel_radius * w.fx + s.wheel_radius * w.stiffness.max(0.0) * (1.0 + kappa0);
+    // κ(k) = κfree(k) + Σ_{j<k} G φ^{k−1−j} v(j), k = 1..n.
+    let g = a * beta * s.torque_max;
     let mut kfree = [0.0; MAX_LOWER_HORIZON];
+    let mut pw = [0.0; MAX_LOWER_HORIZON];
     let mut worst: f64 = 0.0;
-    for (k, kf) in kfree.iter_mut().enumerate().take(n) {
-        *kf = a * (w.omega + (k + 1) as f64 * s.ts * c / s.wheel_inertia) - 1.0;
-        worst = worst.max(kf.abs() - w.slip_limit + g * n as f64);
+    let mut omega = w.omega;
+    for k in 0..n {
+        omega = phi * omega + beta * b0;
+        kfree[k] = a * omega - 1.0;
+        pw[k] = if k == 0 { 1.0 } else { pw[k - 1] * phi };
+        worst = worst.max(kfree[k].abs() - w.slip_limit + g * n as f64);
     }
+    // Weight of v(j) in κ(k+1): G φ^{k−j}.
+    let coef = |k: usize, j: usize| g * pw[k - j];
     let rho_max = s.slack_max.max(worst);
     for (k, &kf) in kfree.iter().enumerate().take(n) {
         // Tracking term Γκ (κfree + g Σ_{j≤k} v − κ̃)².
         let e = kf - w.slip_ref[k];
         for i in 0..=k {
-            qp.q[i] += 2.0 * s.gamma_kappa * g * e;
+            qp.q[i] += 2.0 * s.gamma_kappa * coef(k, i) * e;
             for j in 0..=k {
-                qp.p[i][j] += 2.0 * s.gamma_kappa * g * g;
+                qp.p[i][j] += 2.0 * s.gamma_kappa * coef(k, i) * coef(k, j);
             }
         }
         qp.p[k][k] += 2.0 * s.gamma_t;
@@ -159,8 +177,8 @@ pub fn build_qp(s: &LowerSettings, w: &WheelProblem, qp: &mut DenseQp) {
         qp.b[r + 3] = 0.0;
         // Softened slip limits: ±κ(k+1) − ρ(k) ≤ κup ∓ κfree.
         for i in 0..=k {
-            qp.a[r + 4][i] = g;
-            qp.a[r + 5][i] = -g;
+            qp.a[r + 4][i] = coef(k, i);
+            qp.a[r + 5][i] = -coef(k, i);
         }
         qp.a[r + 4][n + k] = -1.0;
         qp.a[r + 5][n + k] = -1.0;
@@ -174,13 +192,20 @@ mod tests {
     use super::*;
 
     #[test]
-    fn condensed_model_matches_the_wheel_recursion() {
+    fn condensed_model_matches_the_wheel_recursion_with_the_force_held_and_with_its_slope() {
+        for stiffness in [0.0, 9.0e4] {
+            check_recursion(stiffness);
+        }
+    }
+
+    fn check_recursion(stiffness: f64) {
         let s = LowerSettings::from_params(&crate::params::Params::default());
         let w = WheelProblem {
             omega: 70.0,
             vx_wheel: 21.0,
             torque_driver: -150.0,
             fx: -800.0,
+            stiffness,
             slip_ref: [-0.03; MAX_LOWER_HORIZON],
             slip_limit: 0.1,
         };
@@ -190,13 +215,22 @@ mod tests {
         // stepping the wheel.
         let v = [0.3, -0.2, 0.5, 0.0, 0.1];
         let mut omega = w.omega;
+        let kappa0 = s.wheel_radius * w.omega / w.vx_wheel - 1.0;
         for k in 0..5 {
-            omega += s.ts / s.wheel_inertia * (w.torque_driver + s.torque_max * v[k] - s.wheel_radius * w.fx);
+            // Fine explicit integration of the same linear wheel model over one step.
+            for _ in 0..10_000 {
+                let kappa = s.wheel_radius * omega / w.vx_wheel - 1.0;
+                let fx = w.fx + stiffness * (kappa - kappa0);
+                omega += s.ts / 10_000.0 / s.wheel_inertia
+                    * (w.torque_driver + s.torque_max * v[k] - s.wheel_radius * fx);
+            }
             let kappa = s.wheel_radius * omega / w.vx_wheel - 1.0;
             let row = &qp.a[6 * k + 4];
             let lhs: f64 = (0..5).map(|i| row[i] * v[i]).sum();
             // lhs = κ − κfree, and b = κup − κfree.
-            assert!(((lhs + w.slip_limit - qp.b[6 * k + 4]) - kappa).abs() < 1e-12, "k {k}");
+            let model = lhs + w.slip_limit - qp.b[6 * k + 4];
+            // The reference integration is explicit Euler at Ts/10⁴: its own error is ~1e-7.
+            assert!((model - kappa).abs() < 1e-6, "k {k} stiffness {stiffness}: {model} vs {kappa}");
         }
     }
 }

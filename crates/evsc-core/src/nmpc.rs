@@ -31,6 +31,30 @@ pub fn driver_slip(p: &Params, m: &Measurement) -> [f64; 4] {
     })
 }
 
+/// The driver's slip ratios as the car shows them: the measured slip scaled by the ratio of the
+/// driver's demand now to the wheel torque that produced it (a tire near its linear range carries
+/// force in proportion to slip). This keeps
+/// the reference consistent with the real tires when the controller's tire model differs from them;
+/// when the total torque is too small to tell, the model estimate [`driver_slip`] is used.
+pub fn measured_driver_slip(
+    p: &Params,
+    m: &Measurement,
+    measured: &[f64; 4],
+    last: &[f64; 4],
+    last_driver: f64,
+) -> [f64; 4] {
+    let model = driver_slip(p, m);
+    core::array::from_fn(|i| {
+        // The torque that produced the measured slip: last period's driver demand and addition.
+        let total = last_driver + last[i];
+        if total.abs() > 20.0 && measured[i].is_finite() {
+            (measured[i] * m.torque_driver / total).clamp(-0.3, 0.3)
+        } else {
+            model[i]
+        }
+    })
+}
+
 /// Which weights and limits the controller uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {
@@ -50,6 +74,10 @@ pub struct Nmpc<U: UpperSolver, Q: QpSolver> {
     bufs: [DenseQp; 4],
     xs: [[f64; MAX_VARS]; 4],
     clock: fn() -> f64,
+    /// Additional torques of the previous step [N·m].
+    last_torque: [f64; 4],
+    /// Wheel speeds and driver torque of the previous step, for the tire-force observer.
+    last_omega: Option<([f64; 4], f64)>,
     /// Control steps that fell back (upper not converged or a QP failed).
     pub fallbacks: u64,
 }
@@ -68,6 +96,8 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
             bufs: [DenseQp::default(), DenseQp::default(), DenseQp::default(), DenseQp::default()],
             xs: [[0.0; MAX_VARS]; 4],
             clock,
+            last_torque: [0.0; 4],
+            last_omega: None,
             fallbacks: 0,
         }
     }
@@ -82,6 +112,8 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         self.reference.reset();
         self.upper.reset();
         self.u_prev = [0.0; 4];
+        self.last_torque = [0.0; 4];
+        self.last_omega = None;
     }
 
     fn step(&mut self, m: &Measurement) -> Output {
@@ -114,9 +146,17 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
             }
             Mode::Fixed => (p.upper.gamma_r_fixed, p.upper.gamma_y_fixed, [p.adaptive.kappa_up; 2]),
         };
+        // Wheel-centre speeds and measured slip ratios.
+        let coeffs = wheel_speed_coeffs(v, m.delta_f);
+        let vxw: [f64; 4] = core::array::from_fn(|i| m.vx + coeffs[i] * m.yaw_rate);
+        let measured: [f64; 4] =
+            core::array::from_fn(|i| crate::vehicle::wheel::slip_ratio(v.wheel_radius * m.omega[i], vxw[i]));
         let t0 = (self.clock)();
-        let ocp =
-            Ocp::from_measurement(m, &p.upper, gamma_ref, gr, gy, limits, self.u_prev, driver_slip(&p, m));
+        let nominal = match self.last_omega {
+            Some((_, td0)) => measured_driver_slip(&p, m, &measured, &self.last_torque, td0),
+            None => driver_slip(&p, m),
+        };
+        let ocp = Ocp::from_measurement(m, &p.upper, gamma_ref, gr, gy, limits, self.u_prev, nominal);
         let st = self.upper.solve(&ocp, v, t, &self.clock);
         let t1 = (self.clock)();
         let n = ocp.horizon();
@@ -131,12 +171,37 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         // Tire forces held over the lower horizon: the controller's model at the measured slips.
         let ctx = Context { delta: m.delta_f, mu: m.mu, fz: wheel_loads(v, m.ax, 0.0) };
         let x = Vector3::new(m.vx, m.vy, m.yaw_rate);
-        let coeffs = wheel_speed_coeffs(v, m.delta_f);
-        let vxw: [f64; 4] = core::array::from_fn(|i| m.vx + coeffs[i] * m.yaw_rate);
-        let kappa = Vector4::from(core::array::from_fn::<f64, 4, _>(|i| {
-            crate::vehicle::wheel::slip_ratio(v.wheel_radius * m.omega[i], vxw[i])
-        }));
-        let forces = Model::new(v, t, &ctx).linearize(&x, &kappa).forces;
+        let kappa = Vector4::from(measured);
+        // Tire forces held over the lower horizon: from each wheel's spin balance over the last
+        // period (the torque applied then, less the spin acceleration seen), or the controller's tire
+        // model at the measured slip on the first step.
+        let model = Model::new(v, t, &ctx).linearize(&x, &kappa).forces;
+        let ts = p.upper.ts;
+        let fx: [f64; 4] = core::array::from_fn(|i| match self.last_omega {
+            Some((w0, td0)) => {
+                (td0 + self.last_torque[i] - v.wheel_inertia * (m.omega[i] - w0[i]) / ts) / v.wheel_radius
+            }
+            None => model[i].fx,
+        });
+        self.last_omega = Some((m.omega, m.torque_driver));
+        // Slope of each tire's force in slip, from the controller's tire model at the measured state.
+        let pos = crate::vehicle::kinematics::wheel_positions(v);
+        let stiffness: [f64; 4] = core::array::from_fn(|i| {
+            let (xi, yi) = pos[i];
+            let steer = if i < 2 { m.delta_f } else { 0.0 };
+            let (alpha, _, _) =
+                crate::vehicle::kinematics::slip_angle(m.vx - yi * m.yaw_rate, m.vy + xi * m.yaw_rate, steer);
+            let k = measured[i];
+            let (_, d) = crate::tire::lugre_partials(
+                t,
+                m.mu,
+                ctx.fz[i],
+                k * vxw[i],
+                -vxw[i] * alpha,
+                vxw[i] * (1.0 + k),
+            );
+            vxw[i] * (d.fx[0] + d.fx[2])
+        });
         let settings = LowerSettings::from_params(&p);
         let mut torque = [0.0; 4];
         let mut status = if st.converged { Status::Ok } else { Status::Fallback };
@@ -145,7 +210,8 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
                 omega: m.omega[i],
                 vx_wheel: vxw[i],
                 torque_driver: m.torque_driver,
-                fx: forces[i].fx,
+                fx: fx[i],
+                stiffness: stiffness[i],
                 slip_ref: slip_ref[i],
                 slip_limit: limits[i / 2],
             };
@@ -164,6 +230,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         if status == Status::Fallback {
             self.fallbacks += 1;
         }
+        self.last_torque = torque;
         let first = inputs.first().copied().unwrap_or_else(Vector4::zeros);
         self.u_prev = [first[0], first[1], first[2], first[3]];
         Output {

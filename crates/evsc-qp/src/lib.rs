@@ -194,6 +194,7 @@ mod tests {
             vx_wheel: 21.0,
             torque_driver: -150.0,
             fx: -500.0,
+            stiffness: 0.0,
             slip_ref: [-0.05; MAX_LOWER_HORIZON],
             slip_limit: 0.1,
         };
@@ -219,6 +220,7 @@ mod tests {
                 vx_wheel: 21.0,
                 torque_driver: -100.0 + 50.0 * w as f64,
                 fx: -400.0 + 300.0 * w as f64,
+                stiffness: 5.0e4,
                 slip_ref: [-0.04 + 0.03 * w as f64; MAX_LOWER_HORIZON],
                 slip_limit: 0.08,
             };
@@ -246,6 +248,7 @@ mod tests {
             vx_wheel: 21.0,
             torque_driver: 400.0,
             fx: 1500.0,
+            stiffness: 0.0,
             slip_ref: [0.05; MAX_LOWER_HORIZON],
             slip_limit: 0.1,
         };
