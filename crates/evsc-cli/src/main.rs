@@ -29,6 +29,8 @@ enum Command {
     Compare(cmd::compare::Args),
     /// List the built-in scenarios.
     Scenarios(cmd::scenarios::Args),
+    /// One scenario over a range of road friction, for several controllers, in parallel.
+    Sweep(cmd::sweep::Args),
     /// The stability space of the paper's Fig. 2: slices, 3-D view, CSV and JSON.
     StabilitySpace(cmd::stability_space::Args),
     /// Benchmarks measured side by side in one run.
@@ -48,6 +50,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => cmd::simulate::run(a),
         Command::Compare(a) => cmd::compare::run(a),
         Command::Scenarios(a) => cmd::scenarios::run(a),
+        Command::Sweep(a) => cmd::sweep::run(a),
         Command::StabilitySpace(a) => cmd::stability_space::run(a),
         Command::Bench(c) => cmd::bench::run(c),
     };

@@ -344,3 +344,29 @@ fn bench_upper_json_has_the_schema() {
     assert!(rows.iter().any(|r| r["solver"] == "pmp") && rows.iter().any(|r| r["solver"] == "pmp-newton"));
     assert!(d.join("upper_bench.png").exists());
 }
+
+#[test]
+fn sweep_json_lists_a_summary_per_friction_and_controller() {
+    let d = tmp_dir("sweep");
+    let o = evsc(&[
+        "sweep",
+        "step-steer",
+        "--mu",
+        "0.5:0.7:0.1",
+        "--controllers",
+        "off",
+        "--json",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["scenario"], "step-steer");
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    let mus: Vec<f64> = rows.iter().map(|r| r["mu"].as_f64().unwrap()).collect();
+    assert_eq!(mus, vec![0.5, 0.6, 0.7]);
+    assert!(d.join("sweep-step-steer-001/sweep.png").exists());
+    let bad = evsc(&["sweep", "step-steer", "--mu", "0.9:0.3:0.1", "--out", d.to_str().unwrap()]);
+    assert!(!bad.status.success() && stderr(&bad).contains("--mu"));
+}

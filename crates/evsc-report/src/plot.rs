@@ -97,15 +97,9 @@ impl Legend {
 
 /// Tick-label formatter with as many decimals as the axis span needs.
 fn tick_format(span: f64) -> impl Fn(&f64) -> String {
-    let decimals = if span >= 50.0 {
-        0
-    } else if span >= 5.0 {
-        1
-    } else if span >= 0.5 {
-        2
-    } else {
-        3
-    };
+    // Enough decimals to tell ticks about a tenth of the span apart.
+    let decimals =
+        if span > 0.0 && span.is_finite() { (1.0 - span.log10()).ceil().clamp(0.0, 8.0) as usize } else { 2 };
     move |v: &f64| format!("{v:.decimals$}")
 }
 

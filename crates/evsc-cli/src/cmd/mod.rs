@@ -6,6 +6,7 @@ pub mod params;
 pub mod scenarios;
 pub mod simulate;
 pub mod stability_space;
+pub mod sweep;
 pub mod tire_curves;
 
 use anyhow::{Context, Result};
