@@ -15,7 +15,14 @@ fn bench(c: &mut Criterion) {
     let p = SimParams::default();
     let core = p.core();
     let s = Scenario::builtin("dlc-decel").expect("built-in scenario");
-    let mut ctl = Nmpc::new(&core, Mode::Adaptive, "adaptive", NewtonSolver::default(), Clarabel::default(), wall_clock);
+    let mut ctl = Nmpc::new(
+        &core,
+        Mode::Adaptive,
+        "adaptive",
+        NewtonSolver::default(),
+        Clarabel::default(),
+        wall_clock,
+    );
     let out = run(&s, &p, &mut ctl, &mut |_| {});
     // The measurements the controller saw during the lane change (4.5–8 s).
     let ms: Vec<Measurement> = out
