@@ -175,14 +175,13 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         // Tire forces held over the lower horizon: from each wheel's spin balance over the last
         // period (the torque applied then, less the spin acceleration seen), or the controller's tire
         // model at the measured slip on the first step.
-        let model = Model::new(v, t, &ctx).linearize(&x, &kappa).forces;
         let ts = p.upper.ts;
-        let fx: [f64; 4] = core::array::from_fn(|i| match self.last_omega {
-            Some((w0, td0)) => {
+        let fx: [f64; 4] = match self.last_omega {
+            Some((w0, td0)) => core::array::from_fn(|i| {
                 (td0 + self.last_torque[i] - v.wheel_inertia * (m.omega[i] - w0[i]) / ts) / v.wheel_radius
-            }
-            None => model[i].fx,
-        });
+            }),
+            None => Model::new(v, t, &ctx).linearize(&x, &kappa).forces.map(|f| f.fx),
+        };
         self.last_omega = Some((m.omega, m.torque_driver));
         // Slope of each tire's force in slip, from the controller's tire model at the measured state.
         let pos = crate::vehicle::kinematics::wheel_positions(v);
