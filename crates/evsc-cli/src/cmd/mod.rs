@@ -43,7 +43,8 @@ pub fn check_mu(option: &str, mu: f64) -> Result<()> {
 pub const CONTROLLERS: [&str; 3] = ["off", "fixed", "adaptive"];
 
 /// A controller by name: `off`, `fixed` (the paper's controller B) or `adaptive` (controller A),
-/// the two-layer NMPC with the Newton–Riccati PMP upper layer and the Clarabel lower layer.
+/// the two-layer NMPC with the Newton–Riccati PMP upper layer and the Clarabel lower layer, and in a
+/// build with the `ipopt` feature `adaptive-ipopt` (A with IPOPT as the upper layer).
 pub fn make_controller(name: &str, p: &SimParams) -> Result<Box<dyn Controller>> {
     use evsc_core::nmpc::{Mode, Nmpc};
     let core = p.core();
@@ -62,8 +63,26 @@ pub fn make_controller(name: &str, p: &SimParams) -> Result<Box<dyn Controller>>
             evsc_qp::Clarabel::default(),
             clock,
         ))),
-        _ => anyhow::bail!("unknown controller `{name}`; available: {}", CONTROLLERS.join(", ")),
+        #[cfg(feature = "ipopt")]
+        "adaptive-ipopt" => Ok(Box::new(Nmpc::new(
+            &core,
+            Mode::Adaptive,
+            "adaptive-ipopt",
+            evsc_ipopt::IpoptSolver::default(),
+            evsc_qp::Clarabel::default(),
+            clock,
+        ))),
+        _ => anyhow::bail!("unknown controller `{name}`; available: {}", controllers().join(", ")),
     }
+}
+
+/// The controllers this build offers (`adaptive-ipopt` only with the `ipopt` feature).
+pub fn controllers() -> Vec<&'static str> {
+    let mut v = CONTROLLERS.to_vec();
+    if cfg!(feature = "ipopt") {
+        v.push("adaptive-ipopt");
+    }
+    v
 }
 
 /// Overrides shared by `simulate` and `compare`.
