@@ -3,7 +3,7 @@
 use evsc_core::params::Params;
 use evsc_core::upper::newton::NewtonSolver;
 use evsc_core::upper::pmp::PmpSolver;
-use evsc_core::upper::{Ocp, UpperSolver, Weights};
+use evsc_core::upper::{Ocp, UpperSolver};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -29,24 +29,10 @@ static GLOBAL: Counting = Counting;
 
 fn instance(k: usize, n: usize) -> Ocp {
     let f = k as f64 * 0.01;
-    Ocp {
-        x0: [22.0 - f, -0.3 + f, 0.25 - 0.5 * f],
-        delta: 0.03,
-        mu: 0.6,
-        ax: -1.5,
-        gamma_ref: 0.3,
-        vy_ref: 0.0,
-        weights: Weights { gamma_r: 99.0, gamma_y: 1.0, gamma_u: 50.0, gamma_du: 100.0 },
-        u_low: [-0.1; 4],
-        u_up: [0.1; 4],
-        barrier_height: 8.0,
-        barrier_steepness: 10.0,
-        vy_bound: 2.2,
-        u_prev: [-0.01, -0.01, -0.02, -0.02],
-        u_nominal: [-0.005; 4],
-        ts: 0.01,
-        horizon: n,
-    }
+    let mut o = Ocp::example();
+    o.x0 = [22.0 - f, -0.3 + f, 0.25 - 0.5 * f];
+    o.horizon = n;
+    o
 }
 
 #[test]

@@ -32,7 +32,7 @@ pub trait UpperSolver {
 
 use crate::params::{Tire, Vehicle};
 use crate::vehicle::loads::wheel_loads;
-use crate::vehicle::three_dof::{linearize, three_dof, Context};
+use crate::vehicle::three_dof::{Context, Model};
 use nalgebra::{Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
@@ -124,6 +124,29 @@ impl Ocp {
         }
     }
 
+    /// A representative instance (braking in a left turn at 22 m/s on μ 0.6, N = 10), for tests
+    /// and examples.
+    pub fn example() -> Ocp {
+        Ocp {
+            x0: [22.0, -0.3, 0.25],
+            delta: 0.03,
+            mu: 0.6,
+            ax: -1.5,
+            gamma_ref: 0.3,
+            vy_ref: 0.0,
+            weights: Weights { gamma_r: 99.0, gamma_y: 1.0, gamma_u: 50.0, gamma_du: 100.0 },
+            u_low: [-0.1; 4],
+            u_up: [0.1; 4],
+            barrier_height: 8.0,
+            barrier_steepness: 10.0,
+            vy_bound: 2.2,
+            u_prev: [-0.01, -0.01, -0.02, -0.02],
+            u_nominal: [-0.005; 4],
+            ts: 0.01,
+            horizon: 10,
+        }
+    }
+
     /// The model context held over the horizon.
     pub fn context(&self, v: &Vehicle) -> Context {
         Context { delta: self.delta, mu: self.mu, fz: wheel_loads(v, self.ax, 0.0) }
@@ -203,11 +226,12 @@ pub fn evaluate(
 ) -> f64 {
     let n = ocp.horizon().min(u.len());
     let ctx = ocp.context(v);
+    let model = Model::new(v, t, &ctx);
     let mut cost = 0.0;
     states[0] = Vector3::from(ocp.x0);
     let mut before = Vector4::from(ocp.u_prev);
     for i in 0..n {
-        states[i + 1] = states[i] + ocp.ts * three_dof(v, t, &ctx, &states[i], &u[i]);
+        states[i + 1] = states[i] + ocp.ts * model.f(&states[i], &u[i]);
         cost += ocp.input_cost(&u[i], &before) + ocp.stage(&states[i + 1]).0;
         before = u[i];
     }
@@ -217,7 +241,7 @@ pub fn evaluate(
         let mut lam = Vector3::zeros(); // λ(i+1) while handling step i
         for i in (0..n).rev() {
             lam += ocp.stage(&states[i + 1]).1;
-            let lin = linearize(v, t, &ctx, &states[i], &u[i]);
+            let lin = model.linearize(&states[i], &u[i]);
             let before = if i == 0 { Vector4::from(ocp.u_prev) } else { u[i - 1] };
             let mut gi = 2.0 * w.gamma_u * (u[i] - Vector4::from(ocp.u_nominal))
                 + 2.0 * w.gamma_du * (u[i] - before)
@@ -238,24 +262,7 @@ pub(crate) mod tests {
     use crate::params::Params;
 
     pub fn instance() -> Ocp {
-        Ocp {
-            x0: [22.0, -0.3, 0.25],
-            delta: 0.03,
-            mu: 0.6,
-            ax: -1.5,
-            gamma_ref: 0.3,
-            vy_ref: 0.0,
-            weights: Weights { gamma_r: 99.0, gamma_y: 1.0, gamma_u: 50.0, gamma_du: 100.0 },
-            u_low: [-0.1; 4],
-            u_up: [0.1; 4],
-            barrier_height: 8.0,
-            barrier_steepness: 10.0,
-            vy_bound: 2.2,
-            u_prev: [-0.01, -0.01, -0.02, -0.02],
-            u_nominal: [-0.005; 4],
-            ts: 0.01,
-            horizon: 10,
-        }
+        Ocp::example()
     }
 
     #[test]
