@@ -219,7 +219,9 @@ fn compare_json_lists_the_runs() {
     assert_eq!(runs.len(), 1);
     check_summary(&runs[0]);
     let dir = d.join("compare-dlc-decel-001");
-    for f in ["compare.png", "compare.svg", "radar.png", "radar.svg", "summary.json", "timeseries-off.csv"] {
+    for f in
+        ["compare.png", "controllers.png", "radar.png", "radar.svg", "summary.json", "timeseries-off.csv"]
+    {
         assert!(dir.join(f).exists(), "{f} missing");
     }
 }

@@ -31,24 +31,25 @@ pub fn driver_slip(p: &Params, m: &Measurement) -> [f64; 4] {
     })
 }
 
-/// The driver's slip ratios as the car shows them: the measured slip scaled by the ratio of the
-/// driver's demand now to the wheel torque that produced it (a tire near its linear range carries
-/// force in proportion to slip). This keeps
-/// the reference consistent with the real tires when the controller's tire model differs from them;
-/// when the total torque is too small to tell, the model estimate [`driver_slip`] is used.
+/// The driver's slip ratios as the car shows them: the measured slip, moved by what the change
+/// from last period's wheel torque (driver demand plus addition) to the driver's demand alone would
+/// do through the tire's slip stiffness `stiffness` [N per unit slip] — the same stiffness the
+/// lower layer's wheel model uses, so that asking for this slip asks the lower layer for no
+/// additional torque. Where the stiffness is too small to tell, the model estimate [`driver_slip`].
 pub fn measured_driver_slip(
     p: &Params,
     m: &Measurement,
     measured: &[f64; 4],
+    stiffness: &[f64; 4],
     last: &[f64; 4],
     last_driver: f64,
 ) -> [f64; 4] {
     let model = driver_slip(p, m);
     core::array::from_fn(|i| {
-        // The torque that produced the measured slip: last period's driver demand and addition.
-        let total = last_driver + last[i];
-        if total.abs() > 20.0 && measured[i].is_finite() {
-            (measured[i] * m.torque_driver / total).clamp(-0.3, 0.3)
+        let cs = stiffness[i];
+        if cs > 1.0 && measured[i].is_finite() {
+            let change = m.torque_driver - (last_driver + last[i]);
+            (measured[i] + change / (p.vehicle.wheel_radius * cs)).clamp(-0.3, 0.3)
         } else {
             model[i]
         }
@@ -152,37 +153,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         let measured: [f64; 4] =
             core::array::from_fn(|i| crate::vehicle::wheel::slip_ratio(v.wheel_radius * m.omega[i], vxw[i]));
         let t0 = (self.clock)();
-        let nominal = match self.last_omega {
-            Some((_, td0)) => measured_driver_slip(&p, m, &measured, &self.last_torque, td0),
-            None => driver_slip(&p, m),
-        };
-        let ocp = Ocp::from_measurement(m, &p.upper, gamma_ref, gr, gy, limits, self.u_prev, nominal);
-        let st = self.upper.solve(&ocp, v, t, &self.clock);
-        let t1 = (self.clock)();
-        let n = ocp.horizon();
-        let inputs = self.upper.inputs();
-        let mut slip_ref = [[0.0; MAX_LOWER_HORIZON]; 4];
-        for k in 0..MAX_LOWER_HORIZON {
-            let u = inputs.get(k.min(n.saturating_sub(1))).copied().unwrap_or_else(Vector4::zeros);
-            for (w, s) in slip_ref.iter_mut().enumerate() {
-                s[k] = u[w];
-            }
-        }
-        // Tire forces held over the lower horizon: the controller's model at the measured slips.
         let ctx = Context { delta: m.delta_f, mu: m.mu, fz: wheel_loads(v, m.ax, 0.0) };
-        let x = Vector3::new(m.vx, m.vy, m.yaw_rate);
-        let kappa = Vector4::from(measured);
-        // Tire forces held over the lower horizon: from each wheel's spin balance over the last
-        // period (the torque applied then, less the spin acceleration seen), or the controller's tire
-        // model at the measured slip on the first step.
-        let ts = p.upper.ts;
-        let fx: [f64; 4] = match self.last_omega {
-            Some((w0, td0)) => core::array::from_fn(|i| {
-                (td0 + self.last_torque[i] - v.wheel_inertia * (m.omega[i] - w0[i]) / ts) / v.wheel_radius
-            }),
-            None => Model::new(v, t, &ctx).linearize(&x, &kappa).forces.map(|f| f.fx),
-        };
-        self.last_omega = Some((m.omega, m.torque_driver));
         // Slope of each tire's force in slip, from the controller's tire model at the measured state.
         let pos = crate::vehicle::kinematics::wheel_positions(v);
         let stiffness: [f64; 4] = core::array::from_fn(|i| {
@@ -201,6 +172,35 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
             );
             vxw[i] * (d.fx[0] + d.fx[2])
         });
+        let nominal = match self.last_omega {
+            Some((_, td0)) => measured_driver_slip(&p, m, &measured, &stiffness, &self.last_torque, td0),
+            None => driver_slip(&p, m),
+        };
+        let ocp = Ocp::from_measurement(m, &p.upper, gamma_ref, gr, gy, limits, self.u_prev, nominal);
+        let st = self.upper.solve(&ocp, v, t, &self.clock);
+        let t1 = (self.clock)();
+        let n = ocp.horizon();
+        let inputs = self.upper.inputs();
+        let mut slip_ref = [[0.0; MAX_LOWER_HORIZON]; 4];
+        for k in 0..MAX_LOWER_HORIZON {
+            let u = inputs.get(k.min(n.saturating_sub(1))).copied().unwrap_or_else(Vector4::zeros);
+            for (w, s) in slip_ref.iter_mut().enumerate() {
+                s[k] = u[w];
+            }
+        }
+        let x = Vector3::new(m.vx, m.vy, m.yaw_rate);
+        let kappa = Vector4::from(measured);
+        // Tire forces held over the lower horizon: from each wheel's spin balance over the last
+        // period (the torque applied then, less the spin acceleration seen), or the controller's tire
+        // model at the measured slip on the first step.
+        let ts = p.upper.ts;
+        let fx: [f64; 4] = match self.last_omega {
+            Some((w0, td0)) => core::array::from_fn(|i| {
+                (td0 + self.last_torque[i] - v.wheel_inertia * (m.omega[i] - w0[i]) / ts) / v.wheel_radius
+            }),
+            None => Model::new(v, t, &ctx).linearize(&x, &kappa).forces.map(|f| f.fx),
+        };
+        self.last_omega = Some((m.omega, m.torque_driver));
         let settings = LowerSettings::from_params(&p);
         let mut torque = [0.0; 4];
         let mut status = if st.converged { Status::Ok } else { Status::Fallback };

@@ -240,6 +240,8 @@ pub struct Lower {
     pub slack_max: f64,
     /// Below this speed the controllers hand back zero additional torque [m/s].
     pub vx_active: f64,
+    /// Longitudinal relaxation length of the tire in the wheel model [m] (0: instant force).
+    pub relaxation_length: f64,
 }
 
 impl Default for Lower {
@@ -251,12 +253,13 @@ impl Default for Lower {
             gamma_rho: 1e6,
             slack_max: 0.05,
             vx_active: 5.0,
+            relaxation_length: 0.15,
         }
     }
 }
 
 impl Lower {
-    pub fn fields(&self) -> [Field; 6] {
+    pub fn fields(&self) -> [Field; 7] {
         [
             Field::new("lower.horizon", self.horizon, 1.0, 10.0, "-"),
             Field::new("lower.gamma_kappa", self.gamma_kappa, 0.0, 1e9, "-"),
@@ -264,6 +267,7 @@ impl Lower {
             Field::new("lower.gamma_rho", self.gamma_rho, 1e-6, 1e12, "-"),
             Field::new("lower.slack_max", self.slack_max, 0.0, 1.0, "-"),
             Field::new("lower.vx_active", self.vx_active, 0.1, 30.0, "m/s"),
+            Field::new("lower.relaxation_length", self.relaxation_length, 0.0, 2.0, "m"),
         ]
     }
 }

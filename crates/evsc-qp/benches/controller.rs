@@ -1,8 +1,13 @@
-//! One step of controller A (ξ, reference, upper PMP-Newton, lower LMPC with Clarabel) on states
-//! of a dlc-decel run, replayed in order as in closed loop.
+//! One step of controller A (ξ, reference, upper PMP-Newton, lower LMPC) on states of a dlc-decel
+//! run, replayed in order as in closed loop, with the dense interior-point lower layer (the default)
+//! and with Clarabel side by side; and the four wheels' QPs of one step alone with each backend.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use evsc_core::control::{Controller, Measurement};
+use evsc_core::lower::ipm::DenseIpm;
+use evsc_core::lower::{
+    build_qp, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS,
+};
 use evsc_core::nmpc::{Mode, Nmpc};
 use evsc_core::upper::newton::NewtonSolver;
 use evsc_qp::Clarabel;
@@ -11,22 +16,19 @@ use evsc_sim::runner::{run, wall_clock};
 use evsc_sim::scenario::Scenario;
 use std::hint::black_box;
 
-fn bench(c: &mut Criterion) {
-    let p = SimParams::default();
-    let core = p.core();
+fn lane_change_measurements(p: &SimParams) -> Vec<Measurement> {
     let s = Scenario::builtin("dlc-decel").expect("built-in scenario");
     let mut ctl = Nmpc::new(
-        &core,
+        &p.core(),
         Mode::Adaptive,
         "adaptive",
         NewtonSolver::default(),
-        Clarabel::default(),
+        DenseIpm::default(),
         wall_clock,
     );
-    let out = run(&s, &p, &mut ctl, &mut |_| {});
+    let out = run(&s, p, &mut ctl, &mut |_| {});
     // The measurements the controller saw during the lane change (4.5–8 s).
-    let ms: Vec<Measurement> = out
-        .log
+    out.log
         .iter()
         .filter(|l| l.t >= 4.5 && l.t <= 8.0)
         .map(|l| Measurement {
@@ -41,15 +43,50 @@ fn bench(c: &mut Criterion) {
             torque_driver: l.torque_driver,
             mu: l.mu.iter().copied().fold(f64::INFINITY, f64::min),
         })
-        .collect();
-    ctl.reset();
+        .collect()
+}
+
+fn step<Q: QpSolver>(c: &mut Criterion, name: &str, p: &SimParams, ms: &[Measurement], qp: Q) {
+    let mut ctl = Nmpc::new(&p.core(), Mode::Adaptive, "adaptive", NewtonSolver::default(), qp, wall_clock);
     let mut k = 0;
-    c.bench_function("controller_step_adaptive", |b| {
+    c.bench_function(name, |b| {
         b.iter(|| {
             let m = &ms[k % ms.len()];
             k += 1;
             black_box(ctl.step(black_box(m)))
         })
+    });
+}
+
+fn bench(c: &mut Criterion) {
+    let p = SimParams::default();
+    let ms = lane_change_measurements(&p);
+    step(c, "controller_step_adaptive_dense_ipm", &p, &ms, DenseIpm::default());
+    step(c, "controller_step_adaptive_clarabel", &p, &ms, Clarabel::default());
+
+    // One step's four wheel QPs (braking wheels tracking different slips).
+    let s = LowerSettings::from_params(&p.core());
+    let mut qps = [DenseQp::default(), DenseQp::default(), DenseQp::default(), DenseQp::default()];
+    for (w, qp) in qps.iter_mut().enumerate() {
+        let wp = WheelProblem {
+            omega: 21.0 * (0.97 + 0.02 * w as f64) / 0.31,
+            vx_wheel: 21.0,
+            torque_driver: -100.0 + 50.0 * w as f64,
+            fx: -400.0 + 300.0 * w as f64,
+            stiffness: 5.0e4,
+            slip_ref: [-0.04 + 0.03 * w as f64; MAX_LOWER_HORIZON],
+            slip_limit: 0.08,
+        };
+        build_qp(&s, &wp, qp);
+    }
+    let mut xs = [[0.0; MAX_VARS]; 4];
+    let mut dense = DenseIpm::default();
+    c.bench_function("lower_qps_dense_ipm", |b| {
+        b.iter(|| black_box(dense.solve_wheels(black_box(&qps), &mut xs)))
+    });
+    let mut clarabel = Clarabel::default();
+    c.bench_function("lower_qps_clarabel", |b| {
+        b.iter(|| black_box(clarabel.solve_wheels(black_box(&qps), &mut xs)))
     });
 }
 

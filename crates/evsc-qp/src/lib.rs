@@ -7,11 +7,26 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
-use evsc_core::lower::{DenseQp, QpError, QpSolver};
+use evsc_core::lower::{DenseQp, QpError, QpSolver, MAX_CONS, MAX_VARS};
 
-/// Clarabel with settings built once.
+/// Clarabel with settings built once, and the four-wheel solver kept between calls: its sparsity
+/// pattern is fixed, so a new step only overwrites the numbers and refactors numerically.
 pub struct Clarabel {
     settings: DefaultSettings<f64>,
+    block: Option<Block>,
+}
+
+/// The block-diagonal problem of the four wheels: its pattern, value buffers and solver.
+struct Block {
+    dims: [(usize, usize); 4],
+    /// Per wheel, which entries of P (upper triangle) and A the pattern holds.
+    p_mask: Box<[[[bool; MAX_VARS]; MAX_VARS]; 4]>,
+    a_mask: Box<[[[bool; MAX_VARS]; MAX_CONS]; 4]>,
+    pv: Vec<f64>,
+    av: Vec<f64>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+    solver: DefaultSolver<f64>,
 }
 
 impl Default for Clarabel {
@@ -25,9 +40,12 @@ impl Default for Clarabel {
             // The QPs come scaled (torque normalized by its limit, slips dimensionless); 1e-7 is
             // far below what a torque command resolves.
             .equilibrate_enable(false)
+            // Keep every structural entry so that later steps can update the data in place.
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
             .build()
             .unwrap_or_default();
-        Clarabel { settings }
+        Clarabel { settings, block: None }
     }
 }
 
@@ -49,25 +67,101 @@ fn csc(rows: usize, cols: usize, at: impl Fn(usize, usize) -> f64, upper_only: b
     CscMatrix::new(rows, cols, colptr, rowval, nzval)
 }
 
-impl Clarabel {
-    fn run(
-        &self,
-        p: &CscMatrix<f64>,
-        q: &[f64],
-        a: &CscMatrix<f64>,
-        b: &[f64],
-    ) -> Result<(Vec<f64>, Vec<f64>, u32), QpError> {
-        let cones = [SupportedConeT::NonnegativeConeT(b.len())];
-        let mut s =
-            DefaultSolver::new(p, q, a, b, &cones, self.settings.clone()).map_err(|_| QpError::Setup)?;
-        s.solve();
-        match s.solution.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {
-                Ok((s.solution.x.clone(), s.solution.z.clone(), s.solution.iterations))
+impl Block {
+    /// A new solver whose pattern is every nonzero of these QPs.
+    fn new(
+        qps: &[DenseQp; 4],
+        old: Option<Block>,
+        settings: &DefaultSettings<f64>,
+    ) -> Result<Block, QpError> {
+        let dims = qps.clone().map(|qp| (qp.nv, qp.nc));
+        let (mut p_mask, mut a_mask) = match old {
+            Some(b) if b.dims == dims => (b.p_mask, b.a_mask),
+            _ => (Box::new([[[false; MAX_VARS]; MAX_VARS]; 4]), Box::new([[[false; MAX_VARS]; MAX_CONS]; 4])),
+        };
+        for (w, qp) in qps.iter().enumerate() {
+            for j in 0..qp.nv {
+                for i in 0..=j {
+                    p_mask[w][i][j] |= qp.p[i][j] != 0.0;
+                }
+                for i in 0..qp.nc {
+                    a_mask[w][i][j] |= qp.a[i][j] != 0.0;
+                }
             }
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Err(QpError::Infeasible),
-            _ => Err(QpError::NotConverged),
         }
+        let (n, m) = dims.iter().fold((0, 0), |(n, m), d| (n + d.0, m + d.1));
+        let (mut pc, mut pr, mut ac, mut ar) = (vec![0], Vec::new(), vec![0], Vec::new());
+        let (mut vo, mut co) = (0, 0);
+        for (w, &(nv, nc)) in dims.iter().enumerate() {
+            for j in 0..nv {
+                pr.extend((0..=j).filter(|&i| p_mask[w][i][j]).map(|i| vo + i));
+                pc.push(pr.len());
+                ar.extend((0..nc).filter(|&i| a_mask[w][i][j]).map(|i| co + i));
+                ac.push(ar.len());
+            }
+            vo += nv;
+            co += nc;
+        }
+        let mut block = Block {
+            dims,
+            p_mask,
+            a_mask,
+            pv: vec![0.0; pr.len()],
+            av: vec![0.0; ar.len()],
+            q: vec![0.0; n],
+            b: vec![0.0; m],
+            solver: DefaultSolver::new(
+                &CscMatrix::new(n, n, pc.clone(), pr.clone(), vec![0.0; pr.len()]),
+                &vec![0.0; n],
+                &CscMatrix::new(m, n, ac.clone(), ar.clone(), vec![0.0; ar.len()]),
+                &vec![0.0; m],
+                &[SupportedConeT::NonnegativeConeT(m)],
+                settings.clone(),
+            )
+            .map_err(|_| QpError::Setup)?,
+        };
+        block.fill(qps);
+        let Block { solver, pv, av, q, b, .. } = &mut block;
+        solver.update_data(pv, q, av, b).map_err(|_| QpError::Setup)?;
+        Ok(block)
+    }
+
+    /// Whether these QPs have the block's sizes and no nonzero outside its pattern.
+    fn fits(&self, qps: &[DenseQp; 4]) -> bool {
+        qps.iter().enumerate().all(|(w, qp)| {
+            (qp.nv, qp.nc) == self.dims[w]
+                && (0..qp.nv).all(|j| {
+                    (0..=j).all(|i| self.p_mask[w][i][j] || qp.p[i][j] == 0.0)
+                        && (0..qp.nc).all(|i| self.a_mask[w][i][j] || qp.a[i][j] == 0.0)
+                })
+        })
+    }
+
+    /// Copies the QPs' numbers into the value buffers, in the pattern's (CSC) order.
+    fn fill(&mut self, qps: &[DenseQp; 4]) {
+        let (mut kp, mut ka, mut kq, mut kb) = (0, 0, 0, 0);
+        for (w, qp) in qps.iter().enumerate() {
+            for j in 0..qp.nv {
+                for i in (0..=j).filter(|&i| self.p_mask[w][i][j]) {
+                    self.pv[kp] = qp.p[i][j];
+                    kp += 1;
+                }
+                for i in (0..qp.nc).filter(|&i| self.a_mask[w][i][j]) {
+                    self.av[ka] = qp.a[i][j];
+                    ka += 1;
+                }
+            }
+            self.q[kq..kq + qp.nv].copy_from_slice(&qp.q[..qp.nv]);
+            self.b[kb..kb + qp.nc].copy_from_slice(&qp.b[..qp.nc]);
+            kq += qp.nv;
+            kb += qp.nc;
+        }
+    }
+
+    fn update(&mut self, qps: &[DenseQp; 4]) -> Result<(), QpError> {
+        self.fill(qps);
+        let Block { solver, pv, av, q, b, .. } = self;
+        solver.update_data(pv, q, av, b).map_err(|_| QpError::Setup)
     }
 }
 
@@ -76,59 +170,39 @@ impl QpSolver for Clarabel {
     fn solve_wheels(
         &mut self,
         qps: &[DenseQp; 4],
-        x: &mut [[f64; evsc_core::lower::MAX_VARS]; 4],
+        x: &mut [[f64; MAX_VARS]; 4],
     ) -> [Result<u32, QpError>; 4] {
-        let offs: Vec<usize> = qps
-            .iter()
-            .scan(0, |o, qp| {
-                let r = *o;
-                *o += qp.nv;
-                Some(r)
-            })
-            .collect();
-        let coffs: Vec<usize> = qps
-            .iter()
-            .scan(0, |o, qp| {
-                let r = *o;
-                *o += qp.nc;
-                Some(r)
-            })
-            .collect();
-        let n: usize = qps.iter().map(|q| q.nv).sum();
-        let m: usize = qps.iter().map(|q| q.nc).sum();
-        let (mut pc, mut pr, mut pv) = (vec![0], Vec::new(), Vec::new());
-        let (mut ac, mut ar, mut av) = (vec![0], Vec::new(), Vec::new());
-        let (mut q, mut b) = (Vec::with_capacity(n), Vec::with_capacity(m));
-        for (w, qp) in qps.iter().enumerate() {
-            for j in 0..qp.nv {
-                for i in 0..=j {
-                    if qp.p[i][j] != 0.0 {
-                        pr.push(offs[w] + i);
-                        pv.push(qp.p[i][j]);
-                    }
+        let fits = self.block.as_ref().is_some_and(|b| b.fits(qps));
+        if !fits {
+            // A rebuilt pattern keeps the old one's entries, so alternating patterns settle.
+            match Block::new(qps, self.block.take(), &self.settings) {
+                Ok(b) => self.block = Some(b),
+                Err(e) => {
+                    self.block = None;
+                    return [Err(e); 4];
                 }
-                pc.push(pr.len());
-                for i in 0..qp.nc {
-                    if qp.a[i][j] != 0.0 {
-                        ar.push(coffs[w] + i);
-                        av.push(qp.a[i][j]);
-                    }
-                }
-                ac.push(ar.len());
             }
-            q.extend_from_slice(&qp.q[..qp.nv]);
-            b.extend_from_slice(&qp.b[..qp.nc]);
         }
-        let p = CscMatrix::new(n, n, pc, pr, pv);
-        let a = CscMatrix::new(m, n, ac, ar, av);
-        match self.run(&p, &q, &a, &b) {
-            Ok((sol, _, it)) => {
+        let Some(block) = self.block.as_mut() else { return [Err(QpError::Setup); 4] };
+        if fits && block.update(qps).is_err() {
+            self.block = None;
+            return [Err(QpError::Setup); 4];
+        }
+        let s = &mut block.solver;
+        s.solve();
+        match s.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                let mut off = 0;
                 for (w, qp) in qps.iter().enumerate() {
-                    x[w][..qp.nv].copy_from_slice(&sol[offs[w]..offs[w] + qp.nv]);
+                    x[w][..qp.nv].copy_from_slice(&s.solution.x[off..off + qp.nv]);
+                    off += qp.nv;
                 }
-                [Ok(it); 4]
+                [Ok(s.solution.iterations); 4]
             }
-            Err(e) => [Err(e); 4],
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                [Err(QpError::Infeasible); 4]
+            }
+            _ => [Err(QpError::NotConverged); 4],
         }
     }
 
@@ -155,7 +229,7 @@ impl QpSolver for Clarabel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use evsc_core::lower::{build_qp, LowerSettings, WheelProblem, MAX_CONS, MAX_LOWER_HORIZON, MAX_VARS};
+    use evsc_core::lower::{build_qp, LowerSettings, WheelProblem, MAX_LOWER_HORIZON};
 
     fn settings() -> LowerSettings {
         LowerSettings::from_params(&evsc_core::params::Params::default())
@@ -184,6 +258,11 @@ mod tests {
             assert!(z[k] >= -1e-9);
         }
         (stat, infeas, comp)
+    }
+
+    fn cost(qp: &DenseQp, x: &[f64]) -> f64 {
+        let n = qp.nv;
+        (0..n).map(|i| x[i] * (qp.q[i] + 0.5 * (0..n).map(|j| qp.p[i][j] * x[j]).sum::<f64>())).sum()
     }
 
     #[test]
@@ -237,6 +316,93 @@ mod tests {
                 assert!((x[k] - xs[w][k]).abs() < 1e-6, "wheel {w} var {k}: {} vs {}", x[k], xs[w][k]);
             }
         }
+    }
+
+    #[test]
+    fn the_kept_solver_follows_new_data_and_new_patterns() {
+        // One solver over a sequence of steps; each answer must equal a fresh solve's.
+        let s = settings();
+        let mut c = Clarabel::default();
+        for step in 0..6 {
+            let mut qps = [DenseQp::default(), DenseQp::default(), DenseQp::default(), DenseQp::default()];
+            for (w, qp) in qps.iter_mut().enumerate() {
+                let f = step as f64 + 0.5 * w as f64;
+                let wp = WheelProblem {
+                    omega: 21.0 * (0.95 + 0.01 * f) / 0.31,
+                    vx_wheel: 21.0,
+                    torque_driver: -200.0 + 40.0 * f,
+                    fx: -600.0 + 150.0 * f,
+                    stiffness: 2.0e4 * f,
+                    slip_ref: [0.03 - 0.01 * f; MAX_LOWER_HORIZON],
+                    slip_limit: 0.08,
+                };
+                build_qp(&s, &wp, qp);
+                if step == 3 && w == 1 {
+                    // An entry outside the pattern so far: the solver must be rebuilt, not misread.
+                    qp.p[0][4] += 1.0;
+                    qp.p[4][0] += 1.0;
+                }
+                if step == 4 && w == 1 {
+                    // An entry of the pattern that is zero this time.
+                    qp.a[4][0] = 0.0;
+                }
+            }
+            let mut xs = [[0.0; MAX_VARS]; 4];
+            let res = c.solve_wheels(&qps, &mut xs);
+            for (w, qp) in qps.iter().enumerate() {
+                assert!(res[w].is_ok(), "step {step}");
+                let (mut x, mut z) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);
+                Clarabel::default().solve(qp, &mut x, &mut z).unwrap();
+                // The same optimum (the minimizer may be flat along a slack within tolerance).
+                let (fresh, kept) = (cost(qp, &x), cost(qp, &xs[w]));
+                // Clarabel stops at a duality gap of 1e-7 on the whole block.
+                assert!(
+                    (fresh - kept).abs() <= 1e-6 * (1.0 + fresh.abs()),
+                    "step {step} wheel {w}: {fresh} vs {kept}"
+                );
+                assert!((x[0] - xs[w][0]).abs() < 1e-5, "step {step} wheel {w}: {} vs {}", x[0], xs[w][0]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_dense_interior_point_backend_agrees_with_clarabel() {
+        use evsc_core::lower::ipm::DenseIpm;
+        let s = settings();
+        let mut cases = 0;
+        for &slip in &[0.9, 0.97, 1.0, 1.04, 1.2, 1.5] {
+            for &td in &[-600.0, -150.0, 0.0, 300.0] {
+                for &stiffness in &[0.0, 3.0e4, 1.2e5] {
+                    for &reference in &[-0.1, -0.02, 0.0, 0.05] {
+                        let w = WheelProblem {
+                            omega: 21.0 * slip / 0.31,
+                            vx_wheel: 21.0,
+                            torque_driver: td,
+                            fx: td / 0.31 * 0.8,
+                            stiffness,
+                            slip_ref: core::array::from_fn(|k| reference * (1.0 + 0.1 * k as f64)),
+                            slip_limit: 0.08,
+                        };
+                        let mut qp = DenseQp::default();
+                        build_qp(&s, &w, &mut qp);
+                        let (mut xc, mut zc) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);
+                        let (mut xd, mut zd) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);
+                        Clarabel::default().solve(&qp, &mut xc, &mut zc).unwrap();
+                        DenseIpm::default().solve(&qp, &mut xd, &mut zd).unwrap();
+                        let (stat, infeas, comp) = kkt(&qp, &xd, &zd);
+                        let scale = qp.p[0][0].abs().max(1.0);
+                        assert!(stat < 1e-6 * scale && infeas < 1e-8 && comp < 1e-6 * scale, "{w:?}");
+                        // The same optimum: equal costs (the minimizer itself may be flat in
+                        // a direction within the tolerances) and nearly the same torque.
+                        let (jc, jd) = (cost(&qp, &xc), cost(&qp, &xd));
+                        assert!((jc - jd).abs() <= 1e-6 * (1.0 + jc.abs()), "{w:?}: {jc} vs {jd}");
+                        assert!((xc[0] - xd[0]).abs() < 1e-3, "{w:?}: {} vs {}", xc[0], xd[0]);
+                        cases += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(cases, 288);
     }
 
     #[test]

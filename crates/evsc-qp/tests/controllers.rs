@@ -65,3 +65,27 @@ fn in_a_lane_change_torques_stay_within_the_limit_and_the_log_holds_the_internal
     // The controller acts during the lane change.
     assert!(out.log.iter().any(|l| l.torque_add.iter().any(|t| t.abs() > 50.0)));
 }
+
+#[test]
+fn the_dense_and_the_clarabel_lower_layers_drive_the_same_closed_loop() {
+    use evsc_core::lower::ipm::DenseIpm;
+    let mut s = Scenario::builtin("dlc-decel").unwrap();
+    s.duration = 7.0;
+    let p = SimParams::default();
+    let core = p.core();
+    // A clock that stands still: the upper layer's time cap never cuts a solve short, so the runs
+    // are deterministic (a debug build is far slower than the cap assumes).
+    let still = || 0.0;
+    let mut a = Nmpc::new(&core, Mode::Adaptive, "test", NewtonSolver::default(), Clarabel::default(), still);
+    let mut b = Nmpc::new(&core, Mode::Adaptive, "test", NewtonSolver::default(), DenseIpm::default(), still);
+    let (ra, rb) = (run(&s, &p, &mut a, &mut |_| {}), run(&s, &p, &mut b, &mut |_| {}));
+    assert_eq!(ra.log.len(), rb.log.len());
+    let worst = ra
+        .log
+        .iter()
+        .zip(&rb.log)
+        .flat_map(|(x, y)| x.torque_add.iter().zip(&y.torque_add).map(|(u, v)| (u - v).abs()))
+        .fold(0.0f64, f64::max);
+    // Both solve the same QPs to 1e-7; over 7 s of closed loop the torques stay within 1 N·m.
+    assert!(worst < 1.0, "largest torque difference {worst} N·m");
+}

@@ -202,6 +202,63 @@ pub fn plot_compare(runs: &[&RunOutput], base: &Path) -> Result<Vec<PathBuf>> {
     .save(base)
 }
 
+/// `controllers.png` / `.svg`: one row per run, as the paper shows each controller (Figs. 11–13,
+/// 17–19): yaw rate against that controller's own reference, the four slip ratios with the slip
+/// limits in force (±, dashed; front and rear), and the four additional torques.
+pub fn plot_controllers(runs: &[&RunOutput], base: &Path) -> Result<Vec<PathBuf>> {
+    const WHEELS: [&str; 4] = ["fl", "fr", "rl", "rr"];
+    let mut panels = Vec::new();
+    for r in runs {
+        let c = &r.controller;
+        // The controller's own reference where it logs one, the bench's otherwise (off).
+        let own = r.log.iter().any(|l| l.ctrl_yaw_rate_ref.is_finite());
+        let reference =
+            if own { series(&r.log, |l| l.ctrl_yaw_rate_ref) } else { series(&r.log, |l| l.yaw_rate_ref) };
+        panels.push(panel(
+            &format!("{c}: yaw rate"),
+            "γ [rad/s]",
+            vec![
+                Series::solid("γ", PALETTE[0], series(&r.log, |l| l.yaw_rate)),
+                Series::dashed("γref", GREY, reference),
+            ],
+        ));
+        let mut slips: Vec<Series> = (0..4)
+            .map(|w| Series::solid(format!("κ {}", WHEELS[w]), PALETTE[w], series(&r.log, |l| l.slip[w])))
+            .collect();
+        for (sign, label) in [(1.0, true), (-1.0, false)] {
+            for (axle, f) in [("front", 0usize), ("rear", 1)] {
+                let pts =
+                    series(&r.log, |l| sign * if f == 0 { l.slip_limit_front } else { l.slip_limit_rear });
+                if pts.iter().any(|p| p.1.is_finite()) {
+                    let name = if label { format!("±κup {axle}") } else { String::new() };
+                    slips.push(Series::dashed(name, if f == 0 { GREY } else { PALETTE[7] }, pts));
+                }
+            }
+        }
+        panels.push(panel(&format!("{c}: slip ratios and limits"), "κ [-]", slips));
+        panels.push(panel(
+            &format!("{c}: additional torques"),
+            "ΔT [N·m]",
+            (0..4)
+                .map(|w| {
+                    Series::solid(
+                        format!("ΔT {}", WHEELS[w]),
+                        PALETTE[w],
+                        series(&r.log, |l| l.torque_add[w]),
+                    )
+                })
+                .collect(),
+        ));
+    }
+    Figure {
+        title: format!("{} — μ = {} — each controller", runs[0].scenario.name, runs[0].mu),
+        columns: 3,
+        panels,
+        panel_size: (640, 330),
+    }
+    .save(base)
+}
+
 /// Indices normalized by the largest value among the runs (1 = worst of them, lower is better).
 pub fn normalized_indices(summaries: &[Summary]) -> Vec<[f64; 4]> {
     let raw: Vec<[f64; 4]> = summaries

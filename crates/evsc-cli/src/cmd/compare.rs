@@ -10,8 +10,8 @@ use serde_json::json;
 pub struct Args {
     /// A built-in scenario (see `evsc scenarios`) or a scenario TOML file.
     scenario: String,
-    /// Controllers to compare, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "off")]
+    /// Controllers to compare, comma-separated (by default the paper's three: no control, B, A).
+    #[arg(long, value_delimiter = ',', default_value = "off,fixed,adaptive")]
     controllers: Vec<String>,
     #[command(flatten)]
     run: RunArgs,
@@ -38,6 +38,7 @@ pub fn run(a: Args) -> Result<()> {
     std::fs::write(dir.join("scenario.toml"), scenario.to_toml())?;
     let refs: Vec<_> = outs.iter().collect();
     evsc_report::run::plot_compare(&refs, &dir.join("compare"))?;
+    evsc_report::run::plot_controllers(&refs, &dir.join("controllers"))?;
     evsc_report::run::plot_radar(&summaries, &dir.join("radar"))?;
     if a.run.json {
         println!("{}", serde_json::to_string_pretty(&doc)?);

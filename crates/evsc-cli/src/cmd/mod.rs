@@ -40,36 +40,38 @@ pub fn check_mu(option: &str, mu: f64) -> Result<()> {
 }
 
 /// Names accepted by `--controller` / `--controllers`.
-pub const CONTROLLERS: [&str; 3] = ["off", "fixed", "adaptive"];
+pub const CONTROLLERS: [&str; 5] = ["off", "fixed", "adaptive", "fixed-clarabel", "adaptive-clarabel"];
 
 /// A controller by name: `off`, `fixed` (the paper's controller B) or `adaptive` (controller A),
-/// the two-layer NMPC with the Newton–Riccati PMP upper layer and the Clarabel lower layer, and in a
-/// build with the `ipopt` feature `adaptive-ipopt` (A with IPOPT as the upper layer).
+/// the two-layer NMPC with the Newton–Riccati PMP upper layer and the dense interior-point lower
+/// layer; `fixed-clarabel` / `adaptive-clarabel` solve the lower layer's QPs with Clarabel instead;
+/// in a build with the `ipopt` feature `adaptive-ipopt` is A with IPOPT as the upper layer.
 pub fn make_controller(name: &str, p: &SimParams) -> Result<Box<dyn Controller>> {
+    use evsc_core::lower::ipm::DenseIpm;
     use evsc_core::nmpc::{Mode, Nmpc};
     let core = p.core();
     let upper = || bench::newton_solver(&core);
     let clock = evsc_sim::runner::wall_clock;
+    let nmpc = |mode, name: &'static str, qp_clarabel: bool| -> Box<dyn Controller> {
+        if qp_clarabel {
+            Box::new(Nmpc::new(&core, mode, name, upper(), evsc_qp::Clarabel::default(), clock))
+        } else {
+            Box::new(Nmpc::new(&core, mode, name, upper(), DenseIpm::default(), clock))
+        }
+    };
     match name {
         "off" => Ok(Box::new(Off)),
-        "fixed" => {
-            Ok(Box::new(Nmpc::new(&core, Mode::Fixed, "fixed", upper(), evsc_qp::Clarabel::default(), clock)))
-        }
-        "adaptive" => Ok(Box::new(Nmpc::new(
-            &core,
-            Mode::Adaptive,
-            "adaptive",
-            upper(),
-            evsc_qp::Clarabel::default(),
-            clock,
-        ))),
+        "fixed" => Ok(nmpc(Mode::Fixed, "fixed", false)),
+        "adaptive" => Ok(nmpc(Mode::Adaptive, "adaptive", false)),
+        "fixed-clarabel" => Ok(nmpc(Mode::Fixed, "fixed-clarabel", true)),
+        "adaptive-clarabel" => Ok(nmpc(Mode::Adaptive, "adaptive-clarabel", true)),
         #[cfg(feature = "ipopt")]
         "adaptive-ipopt" => Ok(Box::new(Nmpc::new(
             &core,
             Mode::Adaptive,
             "adaptive-ipopt",
             evsc_ipopt::IpoptSolver::default(),
-            evsc_qp::Clarabel::default(),
+            DenseIpm::default(),
             clock,
         ))),
         _ => anyhow::bail!("unknown controller `{name}`; available: {}", controllers().join(", ")),

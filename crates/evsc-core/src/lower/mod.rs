@@ -15,6 +15,9 @@
 //! Condensed over v = ΔT/ΔTmax and ρ into the dense QP `min ½ xᵀPx + qᵀx, Ax ≤ b` (36) of
 //! [`DenseQp`], solved through the [`QpSolver`] trait (Clarabel in `evsc-qp`). ρmax widens to what
 //! the current slip needs, so the QP is always feasible: the slack absorbs what torque cannot fix.
+//! [`ipm::DenseIpm`] is the heap-free backend an ECU would run; `evsc-qp` plugs in Clarabel.
+
+pub mod ipm;
 
 /// Longest lower-layer horizon.
 pub const MAX_LOWER_HORIZON: usize = 10;
@@ -106,6 +109,8 @@ pub struct LowerSettings {
     pub gamma_t: f64,
     pub gamma_rho: f64,
     pub slack_max: f64,
+    /// Longitudinal relaxation length of the tire [m]; 0: the force answers slip at once.
+    pub relaxation_length: f64,
 }
 
 impl LowerSettings {
@@ -122,6 +127,7 @@ impl LowerSettings {
             gamma_t: l.gamma_t,
             gamma_rho: l.gamma_rho,
             slack_max: l.slack_max,
+            relaxation_length: l.relaxation_length,
         }
     }
 }
@@ -135,24 +141,52 @@ pub fn build_qp(s: &LowerSettings, w: &WheelProblem, qp: &mut DenseQp) {
     // Iw ω' = Td + ΔT − Re F̃x + Re Cs (1 + κ0) − Re Cs a ω, discretized exactly (the wheel mode is
     // faster than Ts). With Cs = 0 this is the paper's model with the force held.
     let kappa0 = a * w.omega - 1.0;
-    let lam = s.wheel_radius * w.stiffness.max(0.0) * a / s.wheel_inertia;
-    let phi = libm::exp(-lam * s.ts);
-    let beta = if lam * s.ts > 1e-9 { (1.0 - phi) / (lam * s.wheel_inertia) } else { s.ts / s.wheel_inertia };
-    let b0 = w.torque_driver - s.wheel_radius * w.fx + s.wheel_radius * w.stiffness.max(0.0) * (1.0 + kappa0);
-    // κ(k) = κfree(k) + Σ_{j<k} G φ^{k−1−j} v(j), k = 1..n.
-    let g = a * beta * s.torque_max;
+    let cs = w.stiffness.max(0.0);
+    // κ(k) = κfree(k) + Σ_{j<k} h(k−1−j) v(j), k = 1..n.
     let mut kfree = [0.0; MAX_LOWER_HORIZON];
-    let mut pw = [0.0; MAX_LOWER_HORIZON];
-    let mut worst: f64 = 0.0;
-    let mut omega = w.omega;
-    for k in 0..n {
-        omega = phi * omega + beta * b0;
-        kfree[k] = a * omega - 1.0;
-        pw[k] = if k == 0 { 1.0 } else { pw[k - 1] * phi };
-        worst = worst.max(kfree[k].abs() - w.slip_limit + g * n as f64);
+    let mut h = [0.0; MAX_LOWER_HORIZON];
+    if s.relaxation_length > 0.0 {
+        // The force follows its slip-linear value with the lag σ/Vx:
+        // F' = (Vx/σ)(F̃x + Cs (κ − κ0) − F), F(0) = F̃x. State (ω, F), exact ZOH over Ts.
+        let r = w.vx_wheel.abs().max(crate::vehicle::wheel::SLIP_RATIO_VX_MIN) / s.relaxation_length;
+        let (re, iw) = (s.wheel_radius, s.wheel_inertia);
+        let m = [
+            [0.0, -re / iw, s.torque_max / iw, w.torque_driver / iw],
+            [r * cs * a, -r, 0.0, r * (w.fx - cs * (1.0 + kappa0))],
+            [0.0; 4],
+            [0.0; 4],
+        ];
+        let e = expm4(m, s.ts);
+        let (mut om, mut f) = (w.omega, w.fx);
+        // Response of (ω, F) to v(j) = 1 after d more steps.
+        let (mut gw, mut gf) = (e[0][2], e[1][2]);
+        for k in 0..n {
+            (om, f) = (e[0][0] * om + e[0][1] * f + e[0][3], e[1][0] * om + e[1][1] * f + e[1][3]);
+            kfree[k] = a * om - 1.0;
+            h[k] = a * gw;
+            (gw, gf) = (e[0][0] * gw + e[0][1] * gf, e[1][0] * gw + e[1][1] * gf);
+        }
+    } else {
+        // Force at its slip-linear value at once: Iw ω' = Td + ΔT − Re F̃x + Re Cs (1 + κ0) − Re Cs a ω,
+        // discretized exactly. With Cs = 0 this is the paper's model with the force held.
+        let lam = s.wheel_radius * cs * a / s.wheel_inertia;
+        let phi = libm::exp(-lam * s.ts);
+        let beta =
+            if lam * s.ts > 1e-9 { (1.0 - phi) / (lam * s.wheel_inertia) } else { s.ts / s.wheel_inertia };
+        let b0 = w.torque_driver - s.wheel_radius * w.fx + s.wheel_radius * cs * (1.0 + kappa0);
+        let g = a * beta * s.torque_max;
+        let mut omega = w.omega;
+        for k in 0..n {
+            omega = phi * omega + beta * b0;
+            kfree[k] = a * omega - 1.0;
+            h[k] = if k == 0 { g } else { h[k - 1] * phi };
+        }
     }
-    // Weight of v(j) in κ(k+1): G φ^{k−j}.
-    let coef = |k: usize, j: usize| g * pw[k - j];
+    // The most the torque can move a slip within the horizon (|v| ≤ 1).
+    let reach: f64 = h[..n].iter().map(|v| v.abs()).sum();
+    let worst = kfree[..n].iter().fold(0.0f64, |m, k| m.max(k.abs() - w.slip_limit + reach));
+    // Weight of v(j) in κ(k+1).
+    let coef = |k: usize, j: usize| h[k - j];
     let rho_max = s.slack_max.max(worst);
     for (k, &kf) in kfree.iter().enumerate().take(n) {
         // Tracking term Γκ (κfree + g Σ_{j≤k} v − κ̃)².
@@ -187,19 +221,89 @@ pub fn build_qp(s: &LowerSettings, w: &WheelProblem, qp: &mut DenseQp) {
     }
 }
 
+/// exp(M t) of a 4×4 matrix by scaling and squaring with a Taylor series (the wheel's (ω, F)
+/// model augmented with its two inputs, so that one exponential gives the exact ZOH step).
+fn expm4(m: [[f64; 4]; 4], t: f64) -> [[f64; 4]; 4] {
+    let norm = (0..4).map(|i| (0..4).map(|j| libm::fabs(m[i][j] * t)).sum::<f64>()).fold(0.0, f64::max);
+    let mut squarings = 0;
+    let mut scale = t;
+    while norm * scale / t > 0.5 && squarings < 60 {
+        scale *= 0.5;
+        squarings += 1;
+    }
+    let a: [[f64; 4]; 4] = core::array::from_fn(|i| core::array::from_fn(|j| m[i][j] * scale));
+    let mul = |x: &[[f64; 4]; 4], y: &[[f64; 4]; 4]| -> [[f64; 4]; 4] {
+        core::array::from_fn(|i| core::array::from_fn(|j| (0..4).map(|k| x[i][k] * y[k][j]).sum()))
+    };
+    let mut e: [[f64; 4]; 4] =
+        core::array::from_fn(|i| core::array::from_fn(|j| if i == j { 1.0 } else { 0.0 }));
+    let mut term = e;
+    for fact in &FACT[1..] {
+        term = mul(&term, &a);
+        for (ei, ti) in e.iter_mut().zip(&term) {
+            for (x, y) in ei.iter_mut().zip(ti) {
+                *x += y / fact;
+            }
+        }
+    }
+    for _ in 0..squarings {
+        e = mul(&e, &e);
+    }
+    e
+}
+
+const FACT: [f64; 15] = {
+    let mut f = [1.0; 15];
+    let mut k = 1;
+    while k < 15 {
+        f[k] = f[k - 1] * k as f64;
+        k += 1;
+    }
+    f
+};
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn condensed_model_matches_the_wheel_recursion_with_the_force_held_and_with_its_slope() {
-        for stiffness in [0.0, 9.0e4] {
-            check_recursion(stiffness);
+        for relaxation in [0.0, 0.15, 1.0] {
+            for stiffness in [0.0, 9.0e4] {
+                check_recursion(stiffness, relaxation);
+            }
         }
     }
 
-    fn check_recursion(stiffness: f64) {
-        let s = LowerSettings::from_params(&crate::params::Params::default());
+    #[test]
+    fn a_short_relaxation_length_tends_to_the_instant_force_model() {
+        let mut s = LowerSettings::from_params(&crate::params::Params::default());
+        let w = WheelProblem {
+            omega: 70.0,
+            vx_wheel: 21.0,
+            torque_driver: -150.0,
+            fx: -800.0,
+            stiffness: 9.0e4,
+            slip_ref: [-0.03; MAX_LOWER_HORIZON],
+            slip_limit: 0.1,
+        };
+        let (mut instant, mut short) = (DenseQp::default(), DenseQp::default());
+        s.relaxation_length = 0.0;
+        build_qp(&s, &w, &mut instant);
+        s.relaxation_length = 1e-6;
+        build_qp(&s, &w, &mut short);
+        for k in 0..instant.nc {
+            for j in 0..instant.nv {
+                let (x, y) = (instant.a[k][j], short.a[k][j]);
+                assert!((x - y).abs() < 1e-3 * (1e-3 + x.abs()), "a[{k}][{j}]: {x} vs {y}");
+            }
+            assert!((instant.b[k] - short.b[k]).abs() < 1e-4, "row {k}");
+        }
+    }
+
+    fn check_recursion(stiffness: f64, relaxation: f64) {
+        let mut s = LowerSettings::from_params(&crate::params::Params::default());
+        s.relaxation_length = relaxation;
         let w = WheelProblem {
             omega: 70.0,
             vx_wheel: 21.0,
@@ -214,23 +318,32 @@ mod tests {
         // Row 6k+4 gives g Σ v − ρ ≤ κup − κfree: evaluate κ(k+1) for some v and compare with
         // stepping the wheel.
         let v = [0.3, -0.2, 0.5, 0.0, 0.1];
-        let mut omega = w.omega;
+        let (mut omega, mut force) = (w.omega, w.fx);
         let kappa0 = s.wheel_radius * w.omega / w.vx_wheel - 1.0;
+        let dt = s.ts / 1000.0;
         for k in 0..5 {
-            // Fine explicit integration of the same linear wheel model over one step.
-            for _ in 0..10_000 {
-                let kappa = s.wheel_radius * omega / w.vx_wheel - 1.0;
-                let fx = w.fx + stiffness * (kappa - kappa0);
-                omega += s.ts / 10_000.0 / s.wheel_inertia
-                    * (w.torque_driver + s.torque_max * v[k] - s.wheel_radius * fx);
+            // Fine RK4 integration of the same linear wheel model over one step.
+            let f = |om: f64, fo: f64| {
+                let target = w.fx + stiffness * (s.wheel_radius * om / w.vx_wheel - 1.0 - kappa0);
+                let fx = if relaxation > 0.0 { fo } else { target };
+                let dom = (w.torque_driver + s.torque_max * v[k] - s.wheel_radius * fx) / s.wheel_inertia;
+                let dfo = if relaxation > 0.0 { w.vx_wheel / relaxation * (target - fo) } else { 0.0 };
+                (dom, dfo)
+            };
+            for _ in 0..1000 {
+                let k1 = f(omega, force);
+                let k2 = f(omega + 0.5 * dt * k1.0, force + 0.5 * dt * k1.1);
+                let k3 = f(omega + 0.5 * dt * k2.0, force + 0.5 * dt * k2.1);
+                let k4 = f(omega + dt * k3.0, force + dt * k3.1);
+                omega += dt / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
+                force += dt / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1);
             }
             let kappa = s.wheel_radius * omega / w.vx_wheel - 1.0;
             let row = &qp.a[6 * k + 4];
             let lhs: f64 = (0..5).map(|i| row[i] * v[i]).sum();
             // lhs = κ − κfree, and b = κup − κfree.
             let model = lhs + w.slip_limit - qp.b[6 * k + 4];
-            // The reference integration is explicit Euler at Ts/10⁴: its own error is ~1e-7.
-            assert!((model - kappa).abs() < 1e-6, "k {k} stiffness {stiffness}: {model} vs {kappa}");
+            assert!((model - kappa).abs() < 1e-9, "k {k} Cs {stiffness} σ {relaxation}: {model} vs {kappa}");
         }
     }
 }
