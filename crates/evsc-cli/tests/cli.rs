@@ -211,17 +211,37 @@ fn simulate_overrides_mu_and_speed() {
 #[test]
 fn compare_json_lists_the_runs() {
     let d = tmp_dir("compare");
-    let o = evsc(&["compare", "dlc-decel", "--controllers", "off", "--json", "--out", d.to_str().unwrap()]);
+    // By default the paper's three: no control, B and A.
+    let o = evsc(&["compare", "dlc-decel", "--json", "--out", d.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(v["scenario"], "dlc-decel");
     let runs = v["runs"].as_array().unwrap();
-    assert_eq!(runs.len(), 1);
-    check_summary(&runs[0]);
+    let names: Vec<&str> = runs.iter().map(|r| r["controller"].as_str().unwrap()).collect();
+    assert_eq!(names, ["off", "fixed", "adaptive"]);
+    for r in runs {
+        check_summary(r);
+    }
+    // The uncontrolled car spins at the scenario's friction; the controllers time their steps.
+    assert_eq!(runs[0]["spun"], true);
+    for r in &runs[1..] {
+        let s = &r["step_us"];
+        let (med, p99, max) =
+            (s["median"].as_f64().unwrap(), s["p99"].as_f64().unwrap(), s["max"].as_f64().unwrap());
+        assert!(med > 0.0 && med <= p99 && p99 <= max, "{s}");
+        assert!(r["fallbacks"].as_u64().is_some());
+    }
     let dir = d.join("compare-dlc-decel-001");
-    for f in
-        ["compare.png", "controllers.png", "radar.png", "radar.svg", "summary.json", "timeseries-off.csv"]
-    {
+    for f in [
+        "compare.png",
+        "controllers.png",
+        "radar.png",
+        "radar.svg",
+        "summary.json",
+        "timeseries-off.csv",
+        "timeseries-fixed.csv",
+        "timeseries-adaptive.csv",
+    ] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
 }
@@ -371,4 +391,32 @@ fn sweep_json_lists_a_summary_per_friction_and_controller() {
     assert!(d.join("sweep-step-steer-001/sweep.png").exists());
     let bad = evsc(&["sweep", "step-steer", "--mu", "0.9:0.3:0.1", "--out", d.to_str().unwrap()]);
     assert!(!bad.status.success() && stderr(&bad).contains("--mu"));
+}
+
+#[test]
+fn bench_controller_times_controllers_side_by_side() {
+    let o = evsc(&[
+        "bench",
+        "controller",
+        "step-steer",
+        "--controllers",
+        "adaptive,fixed-clarabel",
+        "--repeat",
+        "1",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[0]["ratio"].as_f64(), Some(1.0));
+    for r in rows {
+        assert!(r["steps"].as_u64().unwrap() > 100);
+        let s = &r["step_us"];
+        assert!(s["median"].as_f64().unwrap() > 0.0 && s["median"].as_f64() <= s["max"].as_f64());
+        // The step contains both layers.
+        assert!(s["median"].as_f64().unwrap() >= r["lower_us"]["median"].as_f64().unwrap());
+    }
+    let bad = evsc(&["bench", "controller", "--controllers", "off"]);
+    assert!(!bad.status.success() && stderr(&bad).contains("off"));
 }

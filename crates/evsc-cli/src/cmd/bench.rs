@@ -18,6 +18,127 @@ pub enum BenchCommand {
     Upper(UpperArgs),
     /// Record upper-layer instances from a closed-loop run (regenerates the shipped set).
     RecordUpper(RecordArgs),
+    /// Whole controller steps in closed loop, controllers side by side: step, upper- and
+    /// lower-layer times and the ratio to the first controller.
+    Controller(ControllerArgs),
+}
+
+#[derive(clap::Args)]
+pub struct ControllerArgs {
+    /// Scenario (built-in name or file).
+    #[arg(default_value = "dlc-decel")]
+    scenario: String,
+    /// Controllers, comma-separated; ratios are against the first.
+    #[arg(long, value_delimiter = ',', default_value = "adaptive,adaptive-clarabel,fixed,fixed-clarabel")]
+    controllers: Vec<String>,
+    /// Runs of each controller (the statistics pool their steps; runs alternate controllers).
+    #[arg(long, default_value_t = 3)]
+    repeat: usize,
+    /// Print the JSON instead of the table.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    params: super::ParamsArg,
+}
+
+#[derive(Serialize)]
+struct ControllerRow {
+    controller: String,
+    steps: usize,
+    step_us: Stats,
+    upper_us: Stats,
+    lower_us: Stats,
+    fallbacks: u64,
+    /// Median step time over the first controller's.
+    ratio: f64,
+}
+
+#[derive(Serialize, Clone, Copy)]
+struct Stats {
+    median: f64,
+    p99: f64,
+    max: f64,
+}
+
+fn stats(mut v: Vec<f64>) -> Stats {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return Stats { median: f64::NAN, p99: f64::NAN, max: f64::NAN };
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    Stats { median: at(0.5), p99: at(0.99), max: v[v.len() - 1] }
+}
+
+fn controller(a: ControllerArgs) -> Result<()> {
+    let params = a.params.load()?;
+    let scenario = evsc_sim::scenario::Scenario::resolve(&a.scenario)?;
+    anyhow::ensure!(!a.controllers.is_empty(), "--controllers is empty");
+    anyhow::ensure!(
+        (1..=100).contains(&a.repeat),
+        "--repeat {} is outside the allowed range [1, 100]",
+        a.repeat
+    );
+    for c in &a.controllers {
+        anyhow::ensure!(c != "off", "`off` has no step to time; choose two-layer controllers");
+        super::make_controller(c, &params)?;
+    }
+    let n = a.controllers.len();
+    let (mut step, mut upper, mut lower) = (vec![Vec::new(); n], vec![Vec::new(); n], vec![Vec::new(); n]);
+    let mut fallbacks = vec![0u64; n];
+    for _ in 0..a.repeat {
+        for (i, c) in a.controllers.iter().enumerate() {
+            let mut ctl = super::make_controller(c, &params)?;
+            let out = evsc_sim::runner::run(&scenario, &params, ctl.as_mut(), &mut |_| {});
+            for l in out.log.iter().filter(|l| l.status == 0.0 || l.status == 1.0) {
+                step[i].push(l.step_time * 1e6);
+                upper[i].push(l.upper_time * 1e6);
+                lower[i].push(l.lower_time * 1e6);
+            }
+            fallbacks[i] += out.log.iter().filter(|l| l.status == 1.0).count() as u64;
+        }
+    }
+    let rows: Vec<ControllerRow> = (0..n)
+        .map(|i| ControllerRow {
+            controller: a.controllers[i].clone(),
+            steps: step[i].len(),
+            step_us: stats(step[i].clone()),
+            upper_us: stats(upper[i].clone()),
+            lower_us: stats(lower[i].clone()),
+            fallbacks: fallbacks[i],
+            ratio: 0.0,
+        })
+        .collect();
+    let base = rows[0].step_us.median;
+    let rows: Vec<ControllerRow> =
+        rows.into_iter().map(|r| ControllerRow { ratio: r.step_us.median / base, ..r }).collect();
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({ "scenario": scenario.name, "rows": rows }))?
+        );
+        return Ok(());
+    }
+    println!("{} — active controller steps, {} run(s) each, times in µs:", scenario.name, a.repeat);
+    println!(
+        "{:<18} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "controller", "steps", "median", "p99", "max", "upper", "lower", "fallback", "vs first"
+    );
+    for r in &rows {
+        println!(
+            "{:<18} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9} {:>8.2}×",
+            r.controller,
+            r.steps,
+            r.step_us.median,
+            r.step_us.p99,
+            r.step_us.max,
+            r.upper_us.median,
+            r.lower_us.median,
+            r.fallbacks,
+            r.ratio
+        );
+    }
+    Ok(())
 }
 
 #[derive(clap::Args)]
@@ -151,6 +272,7 @@ pub fn run(c: BenchCommand) -> Result<()> {
     match c {
         BenchCommand::Upper(a) => upper(a),
         BenchCommand::RecordUpper(a) => record_upper(a),
+        BenchCommand::Controller(a) => controller(a),
     }
 }
 

@@ -16,8 +16,8 @@ pub struct Args {
     /// Friction range FROM:TO:STEP (or a comma-separated list).
     #[arg(long, default_value = "0.3:0.9:0.05")]
     mu: String,
-    /// Controllers, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "off")]
+    /// Controllers, comma-separated (by default no control, B and A).
+    #[arg(long, value_delimiter = ',', default_value = "off,fixed,adaptive")]
     controllers: Vec<String>,
     /// Parent directory of the sweep folder.
     #[arg(long, value_name = "DIR", default_value = "out")]
