@@ -231,7 +231,11 @@ impl Plant {
 
     /// Advances one step of `plant.step` seconds with `u` held.
     pub fn step(&mut self, u: &Input) {
-        let h = self.p.plant.step;
+        self.step_by(u, self.p.plant.step);
+    }
+
+    /// Advances one RK4 step of `h` seconds with `u` held.
+    pub fn step_by(&mut self, u: &Input, h: f64) {
         if self.p.vehicle.motor_time_constant <= 0.0 {
             let m = self.p.plant.motor_torque_max;
             self.state.torque = u.torque_cmd.map(|t| t.clamp(-m, m));

@@ -212,10 +212,7 @@ pub fn pmp_solver(p: &evsc_core::params::Params) -> PmpSolver {
 
 /// The Newton–Riccati PMP with the `[upper]` iteration and time caps.
 pub fn newton_solver(p: &evsc_core::params::Params) -> NewtonSolver {
-    let mut s = NewtonSolver::default();
-    s.settings.max_iter = p.upper.max_iter as u32;
-    s.settings.max_time = p.upper.max_time;
-    s
+    NewtonSolver::from_params(p)
 }
 
 fn machine() -> String {

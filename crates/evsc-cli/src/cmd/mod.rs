@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod compare;
+pub mod export_fmu;
 pub mod params;
 pub mod scenarios;
 pub mod simulate;

@@ -59,6 +59,14 @@ impl Default for NewtonSolver {
 }
 
 impl NewtonSolver {
+    /// The default solver with the iteration and time caps of `upper.max_iter` / `upper.max_time`.
+    pub fn from_params(p: &crate::params::Params) -> Self {
+        let mut s = NewtonSolver::default();
+        s.settings.max_iter = p.upper.max_iter as u32;
+        s.settings.max_time = p.upper.max_time;
+        s
+    }
+
     /// `settings.tol`: converged when the largest projected-gradient component of J is below
     /// it, relative to 1 + J.
     pub fn new(settings: Settings) -> Self {

@@ -1,0 +1,313 @@
+//! The controller FMU: every `Ts` inside a communication step it reads the held inputs, runs
+//! controller off / B (`fixed`) / A (`adaptive`) — the two-layer NMPC with the PMP-Newton upper
+//! layer and the heap-free dense lower layer — and holds its outputs until the next sample.
+
+use crate::vars::{self, Type, CONTROLLER};
+use crate::Model;
+use evsc_core::control::{Controller, Measurement, Status};
+use evsc_core::lower::ipm::DenseIpm;
+use evsc_core::nmpc::{Mode, Nmpc};
+use evsc_core::params::Params;
+use evsc_core::reference::{Bicycle, YawReference};
+use evsc_core::stability::stability_index;
+use evsc_core::upper::newton::NewtonSolver;
+
+/// What the controller hands out, held between samples.
+#[derive(Clone, Copy, Debug, Default)]
+struct Outputs {
+    torque_add: [f64; 4],
+    slip_ref: [f64; 4],
+    stability_index: f64,
+    yaw_rate_ref: f64,
+    upper_solve_time: f64,
+    status: i32,
+}
+
+pub struct ControllerFmu {
+    /// Defaults with every parameter set so far; the effective set after initialization.
+    params: Params,
+    /// Value references of the parameters set explicitly (they override the config file).
+    set: Vec<u32>,
+    mode: i32,
+    config_file: String,
+    /// Inputs by value reference 0–10.
+    inputs: [f64; 11],
+    out: Outputs,
+    nmpc: Option<Nmpc<NewtonSolver, DenseIpm>>,
+    /// The reference for mode 0 (off), which has no NMPC.
+    reference: YawReference,
+    start: f64,
+    /// Samples taken so far; sample k is at start + k Ts.
+    samples: u64,
+}
+
+impl Default for ControllerFmu {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The parameter field behind a Real parameter's value reference.
+fn real_param(p: &mut Params, vr: u32) -> Option<&mut f64> {
+    let (v, t) = (&mut p.vehicle, &mut p.tire);
+    Some(match vr {
+        300 => &mut p.upper.ts,
+        301 => &mut v.mass,
+        302 => &mut v.yaw_inertia,
+        303 => &mut v.lf,
+        304 => &mut v.lr,
+        305 => &mut v.track,
+        306 => &mut v.cg_height,
+        307 => &mut v.wheel_radius,
+        308 => &mut v.wheel_inertia,
+        309 => &mut v.torque_add_max,
+        310 => &mut t.sigma0,
+        311 => &mut t.sigma1,
+        312 => &mut t.sigma2,
+        313 => &mut t.stribeck_c1,
+        314 => &mut t.stribeck_c2,
+        315 => &mut t.stribeck_c3,
+        316 => &mut t.decay_c1,
+        317 => &mut t.decay_c2,
+        _ => return None,
+    })
+}
+
+fn name(vr: u32, ty: Type) -> &'static str {
+    vars::find(CONTROLLER, vr, ty).map_or("?", |v| v.name)
+}
+
+impl ControllerFmu {
+    pub fn new() -> Self {
+        let params = Params::default();
+        let mut inputs = [0.0; 11];
+        // A dry road until the importer connects mu: a start value of 0 would be invalid input.
+        inputs[vars::C_MU as usize] = 1.0;
+        ControllerFmu {
+            params,
+            set: Vec::new(),
+            mode: 2,
+            config_file: String::new(),
+            inputs,
+            out: Outputs::default(),
+            nmpc: None,
+            reference: YawReference::new(params.upper.ts),
+            start: 0.0,
+            samples: 0,
+        }
+    }
+
+    fn measurement(&self, t: f64) -> Measurement {
+        let i = &self.inputs;
+        Measurement {
+            t,
+            vx: i[0],
+            vy: i[1],
+            yaw_rate: i[2],
+            ax: i[3],
+            // Not an input of the FMU; the controllers do not use it (steady-state estimate).
+            ay: i[0] * i[2],
+            delta_f: i[4],
+            omega: [i[5], i[6], i[7], i[8]],
+            torque_driver: i[9],
+            mu: i[10],
+        }
+    }
+
+    /// One controller sample at time `t`; a warning when the inputs are not usable.
+    fn sample(&mut self, t: f64) -> Option<String> {
+        let m = self.measurement(t);
+        let bad = self.inputs.iter().position(|x| !x.is_finite());
+        let warning = match bad {
+            Some(k) => Some(format!(
+                "input {} = {} is not finite: status 2, zero additional torque",
+                name(k as u32, Type::Real),
+                self.inputs[k]
+            )),
+            None if m.mu <= 0.0 => {
+                Some(format!("input mu = {} must be positive: status 2, zero additional torque", m.mu))
+            }
+            None => None,
+        };
+        let p = &self.params;
+        let xi = |m: &Measurement| {
+            stability_index(&p.vehicle, &p.tire, &p.stability, m.vx, m.ax, m.delta_f, m.mu, m.vy, m.yaw_rate)
+                .map_or(-2.0, |i| i.xi)
+        };
+        self.out = match (&mut self.nmpc, warning.is_some()) {
+            (_, true) => Outputs { status: Status::InvalidInput.code() as i32, ..Outputs::default() },
+            (None, false) => {
+                let bike = Bicycle::from_params(&p.vehicle, &p.tire, m.vx);
+                let yaw_rate_ref = self.reference.step(&bike, m.vx, m.mu, m.delta_f);
+                Outputs { stability_index: xi(&m), yaw_rate_ref, ..Outputs::default() }
+            }
+            (Some(c), false) => {
+                let o = c.step(&m);
+                let d = o.diag;
+                Outputs {
+                    torque_add: o.torque_add,
+                    slip_ref: d.slip_ref.unwrap_or([0.0; 4]),
+                    stability_index: d.stability_index.unwrap_or_else(|| xi(&m)),
+                    yaw_rate_ref: d.yaw_rate_ref.unwrap_or(0.0),
+                    upper_solve_time: d.upper_time.unwrap_or(0.0),
+                    status: d.status.code() as i32,
+                }
+            }
+        };
+        warning
+    }
+}
+
+impl Model for ControllerFmu {
+    fn get_real(&self, vr: u32) -> Result<f64, String> {
+        let o = &self.out;
+        Ok(match vr {
+            0..=10 => self.inputs[vr as usize],
+            100..=103 => o.torque_add[(vr - 100) as usize],
+            104..=107 => o.slip_ref[(vr - 104) as usize],
+            108 => o.stability_index,
+            109 => o.yaw_rate_ref,
+            110 => o.upper_solve_time,
+            _ => {
+                let mut p = self.params;
+                return real_param(&mut p, vr)
+                    .map(|x| *x)
+                    .ok_or_else(|| format!("no Real variable with value reference {vr}"));
+            }
+        })
+    }
+
+    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
+        if vr <= 10 {
+            // Inputs may be anything; a non-finite one is answered with status 2 at the next sample.
+            self.inputs[vr as usize] = value;
+            return Ok(());
+        }
+        let field = real_param(&mut self.params, vr)
+            .ok_or_else(|| format!("no settable Real variable with value reference {vr}"))?;
+        if !value.is_finite() {
+            return Err(format!("parameter {} = {value} is not finite", name(vr, Type::Real)));
+        }
+        *field = value;
+        self.set.push(vr);
+        Ok(())
+    }
+
+    fn get_integer(&self, vr: u32) -> Result<i32, String> {
+        Ok(match vr {
+            vars::C_STATUS => self.out.status,
+            vars::C_MODE => self.mode,
+            vars::C_HORIZON_UPPER => self.params.upper.horizon as i32,
+            vars::C_HORIZON_LOWER => self.params.lower.horizon as i32,
+            _ => return Err(format!("no Integer variable with value reference {vr}")),
+        })
+    }
+
+    fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), String> {
+        match vr {
+            vars::C_MODE if (0..=2).contains(&value) => self.mode = value,
+            vars::C_MODE => {
+                return Err(format!(
+                    "parameter mode = {value} is outside the allowed values 0 (off), 1 (fixed), 2 (adaptive)"
+                ))
+            }
+            vars::C_HORIZON_UPPER => self.params.upper.horizon = value as f64,
+            vars::C_HORIZON_LOWER => self.params.lower.horizon = value as f64,
+            _ => return Err(format!("no settable Integer variable with value reference {vr}")),
+        }
+        self.set.push(vr);
+        Ok(())
+    }
+
+    fn get_string(&self, vr: u32) -> Result<String, String> {
+        match vr {
+            vars::C_CONFIG => Ok(self.config_file.clone()),
+            _ => Err(format!("no String variable with value reference {vr}")),
+        }
+    }
+
+    fn set_string(&mut self, vr: u32, value: &str) -> Result<(), String> {
+        match vr {
+            vars::C_CONFIG => {
+                self.config_file = value.to_string();
+                Ok(())
+            }
+            _ => Err(format!("no String variable with value reference {vr}")),
+        }
+    }
+
+    fn initialize(&mut self, start_time: f64) -> Result<(), String> {
+        let mut p = if self.config_file.is_empty() {
+            Params::default()
+        } else {
+            // The file format of `evsc params show` and `--params`; the sections the controller
+            // does not use (road, plant) are read and validated but have no effect here.
+            evsc_sim::params::load(Some(std::path::Path::new(&self.config_file)))
+                .map_err(|e| format!("config_file: {e}"))?
+                .core()
+        };
+        // The parameters set on the FMU override the file.
+        for &vr in &self.set {
+            match vr {
+                vars::C_HORIZON_UPPER => p.upper.horizon = self.params.upper.horizon,
+                vars::C_HORIZON_LOWER => p.lower.horizon = self.params.lower.horizon,
+                vars::C_MODE => {}
+                _ => {
+                    let mut from = self.params;
+                    if let (Some(dst), Some(src)) = (real_param(&mut p, vr), real_param(&mut from, vr)) {
+                        *dst = *src;
+                    }
+                }
+            }
+        }
+        p.validate().map_err(|e| format!("invalid parameters: {e}"))?;
+        self.params = p;
+        self.reference = YawReference::new(p.upper.ts);
+        self.nmpc = match self.mode {
+            1 => Some(Nmpc::new(
+                &p,
+                Mode::Fixed,
+                "fixed",
+                NewtonSolver::from_params(&p),
+                DenseIpm::default(),
+                evsc_sim::runner::wall_clock,
+            )),
+            2 => Some(Nmpc::new(
+                &p,
+                Mode::Adaptive,
+                "adaptive",
+                NewtonSolver::from_params(&p),
+                DenseIpm::default(),
+                evsc_sim::runner::wall_clock,
+            )),
+            _ => None,
+        };
+        if let Some(c) = &mut self.nmpc {
+            c.reset();
+        }
+        self.start = start_time;
+        self.samples = 0;
+        self.out = Outputs::default();
+        Ok(())
+    }
+
+    fn do_step(&mut self, t: f64, h: f64) -> Result<Option<String>, String> {
+        if !(h.is_finite() && h > 0.0 && t.is_finite()) {
+            return Err(format!("communication step from t = {t} by h = {h}: h must be positive and finite"));
+        }
+        let ts = self.params.upper.ts;
+        let mut warning = None;
+        // Every sample time start + k Ts in [t, t + h), counted so that no drift accumulates.
+        loop {
+            let ts_k = self.start + self.samples as f64 * ts;
+            if ts_k >= t + h - 1e-9 * ts {
+                break;
+            }
+            if let Some(w) = self.sample(ts_k.max(t)) {
+                warning = Some(w);
+            }
+            self.samples += 1;
+        }
+        Ok(warning)
+    }
+}

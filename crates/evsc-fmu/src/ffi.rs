@@ -1,0 +1,706 @@
+//! The FMI 2.0 C interface (co-simulation). Every function checks its instance and the calling
+//! state, turns errors into fmi2Error with a message through the importer's logger, and catches
+//! panics so that none crosses into the importer. Functions the FMU does not support (FMU state,
+//! directional derivatives, input interpolation, asynchronous steps) return fmi2Error.
+
+#![allow(clippy::missing_safety_doc)]
+
+use crate::vars::{self, Causality, Type};
+use crate::{new_model, Kind, Model};
+use std::ffi::{c_char, c_double, c_int, c_uint, c_void, CStr, CString};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+pub type Fmi2Status = c_int;
+pub const OK: Fmi2Status = 0;
+pub const WARNING: Fmi2Status = 1;
+pub const DISCARD: Fmi2Status = 2;
+pub const ERROR: Fmi2Status = 3;
+pub const FATAL: Fmi2Status = 4;
+
+/// fmi2Type: fmi2ModelExchange = 0, fmi2CoSimulation = 1.
+const CO_SIMULATION: c_int = 1;
+
+/// `fmi2CallbackLogger`.
+pub type Logger =
+    unsafe extern "C" fn(*mut c_void, *const c_char, Fmi2Status, *const c_char, *const c_char, ...);
+
+/// `fmi2CallbackFunctions`.
+#[repr(C)]
+pub struct CallbackFunctions {
+    pub logger: Option<Logger>,
+    pub allocate_memory: Option<unsafe extern "C" fn(usize, usize) -> *mut c_void>,
+    pub free_memory: Option<unsafe extern "C" fn(*mut c_void)>,
+    pub step_finished: Option<unsafe extern "C" fn(*mut c_void, Fmi2Status)>,
+    pub component_environment: *mut c_void,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    Instantiated,
+    Initialization,
+    Stepping,
+    Terminated,
+    /// After an internal error: only fmi2Reset and fmi2FreeInstance.
+    Broken,
+}
+
+struct Instance {
+    kind: Kind,
+    name: CString,
+    logger: Option<Logger>,
+    env: *mut c_void,
+    logging_on: bool,
+    phase: Phase,
+    model: Box<dyn Model>,
+    start_time: f64,
+    time: f64,
+    last_step: Fmi2Status,
+    /// Storage behind the pointers fmi2GetString hands out (valid until the next call).
+    strings: Vec<CString>,
+}
+
+fn cstring(s: &str) -> CString {
+    CString::new(s.replace('\0', " ")).unwrap_or_default()
+}
+
+unsafe fn log_to(logger: Option<Logger>, env: *mut c_void, name: &CStr, status: Fmi2Status, msg: &str) {
+    if let Some(f) = logger {
+        let category = match status {
+            OK => c"logAll",
+            WARNING => c"logStatusWarning",
+            _ => c"logStatusError",
+        };
+        let m = cstring(msg);
+        // The message goes through "%s" so that a '%' in it is not read as a format.
+        unsafe { f(env, name.as_ptr(), status, category.as_ptr(), c"%s".as_ptr(), m.as_ptr()) };
+    }
+}
+
+impl Instance {
+    fn log(&self, status: Fmi2Status, msg: &str) {
+        if status != OK || self.logging_on {
+            // SAFETY: the logger and environment are the importer's, given at instantiation.
+            unsafe { log_to(self.logger, self.env, &self.name, status, msg) };
+        }
+    }
+
+    fn var(&self, vr: u32, ty: Type) -> Result<&'static vars::Var, String> {
+        vars::find(vars::table(self.kind), vr, ty).ok_or_else(|| {
+            format!("no {ty:?} variable with value reference {vr} in {}", self.kind.model_identifier())
+        })
+    }
+
+    /// Whether a variable may be set now.
+    fn check_set(&self, vr: u32, ty: Type) -> Result<(), String> {
+        let v = self.var(vr, ty)?;
+        match (v.causality, self.phase) {
+            (Causality::Output, _) => Err(format!("{} is an output and cannot be set", v.name)),
+            (Causality::Parameter, Phase::Instantiated | Phase::Initialization) => Ok(()),
+            (Causality::Parameter, _) => {
+                Err(format!("parameter {} can only be set before fmi2ExitInitializationMode", v.name))
+            }
+            (Causality::Input, Phase::Instantiated | Phase::Initialization | Phase::Stepping) => Ok(()),
+            (Causality::Input, _) => Err(format!("input {} cannot be set after fmi2Terminate", v.name)),
+        }
+    }
+
+    fn expect(&self, phases: &[Phase], what: &str) -> Result<(), String> {
+        if phases.contains(&self.phase) {
+            Ok(())
+        } else {
+            Err(format!("{what} is not allowed in the {:?} state", self.phase))
+        }
+    }
+}
+
+fn panic_text(e: &(dyn std::any::Any + Send)) -> String {
+    e.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| e.downcast_ref::<String>().cloned())
+        .unwrap_or_default()
+}
+
+/// Runs `f` on the instance behind `c`: errors are logged and returned as fmi2Error, a panic
+/// leaves the instance broken and returns fmi2Fatal.
+unsafe fn with(
+    c: *mut c_void,
+    what: &str,
+    f: impl FnOnce(&mut Instance) -> Result<Fmi2Status, String>,
+) -> Fmi2Status {
+    if c.is_null() {
+        return ERROR;
+    }
+    // SAFETY: a non-null component is a pointer made by fmi2Instantiate and not yet freed.
+    let inst = unsafe { &mut *(c as *mut Instance) };
+    if inst.phase == Phase::Broken && what != "fmi2Reset" {
+        inst.log(
+            ERROR,
+            &format!("{what}: the instance failed earlier; only fmi2Reset and fmi2FreeInstance are allowed"),
+        );
+        return ERROR;
+    }
+    match catch_unwind(AssertUnwindSafe(|| f(inst))) {
+        Ok(Ok(status)) => status,
+        Ok(Err(msg)) => {
+            inst.log(ERROR, &format!("{what}: {msg}"));
+            ERROR
+        }
+        Err(e) => {
+            inst.phase = Phase::Broken;
+            inst.log(FATAL, &format!("{what}: internal error: {}", panic_text(e.as_ref())));
+            FATAL
+        }
+    }
+}
+
+unsafe fn slice<'a, T>(p: *const T, n: usize) -> Result<&'a [T], String> {
+    if n == 0 {
+        return Ok(&[]);
+    }
+    if p.is_null() {
+        return Err("a null array was passed".into());
+    }
+    // SAFETY: the importer passes arrays of n elements.
+    Ok(unsafe { std::slice::from_raw_parts(p, n) })
+}
+
+unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Result<&'a mut [T], String> {
+    if n == 0 {
+        return Ok(&mut []);
+    }
+    if p.is_null() {
+        return Err("a null array was passed".into());
+    }
+    // SAFETY: as above.
+    Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
+    c"default".as_ptr()
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2GetVersion() -> *const c_char {
+    c"2.0".as_ptr()
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2Instantiate(
+    instance_name: *const c_char,
+    fmu_type: c_int,
+    guid: *const c_char,
+    _resource_location: *const c_char,
+    functions: *const CallbackFunctions,
+    _visible: c_int,
+    logging_on: c_int,
+) -> *mut c_void {
+    let made = catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: the importer passes NUL-terminated strings and its callback struct, or null.
+        let name = if instance_name.is_null() {
+            c"".into()
+        } else {
+            unsafe { CStr::from_ptr(instance_name) }.to_owned()
+        };
+        let (logger, env) = if functions.is_null() {
+            (None, std::ptr::null_mut())
+        } else {
+            unsafe { ((*functions).logger, (*functions).component_environment) }
+        };
+        let refuse = |msg: String| {
+            // SAFETY: the importer's logger.
+            unsafe { log_to(logger, env, &name, ERROR, &format!("fmi2Instantiate: {msg}")) };
+            std::ptr::null_mut()
+        };
+        let guid = if guid.is_null() {
+            String::new()
+        } else {
+            unsafe { CStr::from_ptr(guid) }.to_string_lossy().into_owned()
+        };
+        let Some(kind) = Kind::from_guid(&guid) else {
+            return refuse(format!(
+                "GUID {guid} is neither the controller's {} nor the plant's {}: the modelDescription.xml does not belong to this binary",
+                Kind::Controller.guid(),
+                Kind::Plant.guid()
+            ));
+        };
+        if fmu_type != CO_SIMULATION {
+            return refuse(format!(
+                "fmuType {fmu_type}: {} is a co-simulation FMU only (fmi2CoSimulation = 1)",
+                kind.model_identifier()
+            ));
+        }
+        let inst = Box::new(Instance {
+            kind,
+            name,
+            logger,
+            env,
+            logging_on: logging_on != 0,
+            phase: Phase::Instantiated,
+            model: new_model(kind),
+            start_time: 0.0,
+            time: 0.0,
+            last_step: OK,
+            strings: Vec::new(),
+        });
+        Box::into_raw(inst) as *mut c_void
+    }));
+    made.unwrap_or(std::ptr::null_mut())
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2FreeInstance(c: *mut c_void) {
+    if !c.is_null() {
+        // SAFETY: made by Box::into_raw in fmi2Instantiate; the importer frees it once.
+        let _ = catch_unwind(AssertUnwindSafe(|| drop(unsafe { Box::from_raw(c as *mut Instance) })));
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetDebugLogging(
+    c: *mut c_void,
+    logging_on: c_int,
+    _n: usize,
+    _categories: *const *const c_char,
+) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2SetDebugLogging", |i| {
+            i.logging_on = logging_on != 0;
+            Ok(OK)
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetupExperiment(
+    c: *mut c_void,
+    _tolerance_defined: c_int,
+    _tolerance: c_double,
+    start_time: c_double,
+    _stop_time_defined: c_int,
+    _stop_time: c_double,
+) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2SetupExperiment", |i| {
+            i.expect(&[Phase::Instantiated], "fmi2SetupExperiment")?;
+            if !start_time.is_finite() {
+                return Err(format!("startTime = {start_time} is not finite"));
+            }
+            i.start_time = start_time;
+            i.time = start_time;
+            Ok(OK)
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2EnterInitializationMode(c: *mut c_void) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2EnterInitializationMode", |i| {
+            i.expect(&[Phase::Instantiated], "fmi2EnterInitializationMode")?;
+            i.phase = Phase::Initialization;
+            Ok(OK)
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2ExitInitializationMode(c: *mut c_void) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2ExitInitializationMode", |i| {
+            i.expect(&[Phase::Initialization], "fmi2ExitInitializationMode")?;
+            i.model.initialize(i.start_time)?;
+            i.phase = Phase::Stepping;
+            i.log(OK, &format!("{} initialized at t = {}", i.kind.model_identifier(), i.start_time));
+            Ok(OK)
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2Terminate(c: *mut c_void) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2Terminate", |i| {
+            i.expect(&[Phase::Initialization, Phase::Stepping], "fmi2Terminate")?;
+            i.phase = Phase::Terminated;
+            Ok(OK)
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2Reset", |i| {
+            // As if just instantiated: parameters and inputs back to their start values.
+            i.model = new_model(i.kind);
+            i.phase = Phase::Instantiated;
+            i.start_time = 0.0;
+            i.time = 0.0;
+            i.last_step = OK;
+            Ok(OK)
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetReal(
+    c: *mut c_void,
+    vr: *const c_uint,
+    n: usize,
+    value: *mut c_double,
+) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2GetReal", |i| {
+            let (vr, value) = (slice(vr, n)?, slice_mut(value, n)?);
+            for (r, out) in vr.iter().zip(value.iter_mut()) {
+                i.var(*r, Type::Real)?;
+                *out = i.model.get_real(*r)?;
+            }
+            Ok(OK)
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetInteger(
+    c: *mut c_void,
+    vr: *const c_uint,
+    n: usize,
+    value: *mut c_int,
+) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2GetInteger", |i| {
+            let (vr, value) = (slice(vr, n)?, slice_mut(value, n)?);
+            for (r, out) in vr.iter().zip(value.iter_mut()) {
+                i.var(*r, Type::Integer)?;
+                *out = i.model.get_integer(*r)?;
+            }
+            Ok(OK)
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetBoolean(
+    c: *mut c_void,
+    vr: *const c_uint,
+    n: usize,
+    _value: *mut c_int,
+) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2GetBoolean", |_| match slice(vr, n)?.first() {
+            None => Ok(OK),
+            Some(r) => Err(format!("no Boolean variable with value reference {r}")),
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetString(
+    c: *mut c_void,
+    vr: *const c_uint,
+    n: usize,
+    value: *mut *const c_char,
+) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2GetString", |i| {
+            let (vr, value) = (slice(vr, n)?, slice_mut(value, n)?);
+            i.strings.clear();
+            for r in vr {
+                i.var(*r, Type::String)?;
+                let s = i.model.get_string(*r)?;
+                i.strings.push(cstring(&s));
+            }
+            for (out, s) in value.iter_mut().zip(&i.strings) {
+                *out = s.as_ptr();
+            }
+            Ok(OK)
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetReal(
+    c: *mut c_void,
+    vr: *const c_uint,
+    n: usize,
+    value: *const c_double,
+) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2SetReal", |i| {
+            let (vr, value) = (slice(vr, n)?, slice(value, n)?);
+            for (r, x) in vr.iter().zip(value) {
+                i.check_set(*r, Type::Real)?;
+                i.model.set_real(*r, *x)?;
+            }
+            Ok(OK)
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetInteger(
+    c: *mut c_void,
+    vr: *const c_uint,
+    n: usize,
+    value: *const c_int,
+) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2SetInteger", |i| {
+            let (vr, value) = (slice(vr, n)?, slice(value, n)?);
+            for (r, x) in vr.iter().zip(value) {
+                i.check_set(*r, Type::Integer)?;
+                i.model.set_integer(*r, *x)?;
+            }
+            Ok(OK)
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetBoolean(
+    c: *mut c_void,
+    vr: *const c_uint,
+    n: usize,
+    _value: *const c_int,
+) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2SetBoolean", |_| match slice(vr, n)?.first() {
+            None => Ok(OK),
+            Some(r) => Err(format!("no Boolean variable with value reference {r}")),
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetString(
+    c: *mut c_void,
+    vr: *const c_uint,
+    n: usize,
+    value: *const *const c_char,
+) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2SetString", |i| {
+            let (vr, value) = (slice(vr, n)?, slice(value, n)?);
+            for (r, p) in vr.iter().zip(value) {
+                i.check_set(*r, Type::String)?;
+                // SAFETY: NUL-terminated strings from the importer; null is read as empty.
+                let s = if p.is_null() {
+                    String::new()
+                } else {
+                    CStr::from_ptr(*p).to_string_lossy().into_owned()
+                };
+                i.model.set_string(*r, &s)?;
+            }
+            Ok(OK)
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2DoStep(
+    c: *mut c_void,
+    t: c_double,
+    h: c_double,
+    _no_set_prior: c_int,
+) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2DoStep", |i| {
+            i.expect(&[Phase::Stepping], "fmi2DoStep")?;
+            // No rollback and no skipping: each step starts where the last one ended.
+            if (t - i.time).abs() > 1e-9 * t.abs().max(1.0) {
+                return Err(format!(
+                    "currentCommunicationPoint = {t} does not continue from the FMU's time {}",
+                    i.time
+                ));
+            }
+            let status = match i.model.do_step(t, h) {
+                Ok(None) => OK,
+                Ok(Some(w)) => {
+                    i.log(WARNING, &format!("fmi2DoStep at t = {t}: {w}"));
+                    WARNING
+                }
+                Err(e) => {
+                    i.last_step = ERROR;
+                    return Err(format!("at t = {t}: {e}"));
+                }
+            };
+            i.time = t + h;
+            i.last_step = status;
+            Ok(status)
+        })
+    }
+}
+
+unsafe fn unsupported(c: *mut c_void, what: &str, why: &str) -> Fmi2Status {
+    unsafe { with(c, what, |_| Err(format!("not supported ({why})"))) }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2CancelStep(c: *mut c_void) -> Fmi2Status {
+    unsafe { unsupported(c, "fmi2CancelStep", "steps are not asynchronous") }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
+    c: *mut c_void,
+    _vr: *const c_uint,
+    _n: usize,
+    _order: *const c_int,
+    _value: *const c_double,
+) -> Fmi2Status {
+    unsafe { unsupported(c, "fmi2SetRealInputDerivatives", "canInterpolateInputs = false") }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
+    c: *mut c_void,
+    _vr: *const c_uint,
+    _n: usize,
+    _order: *const c_int,
+    _value: *mut c_double,
+) -> Fmi2Status {
+    unsafe { unsupported(c, "fmi2GetRealOutputDerivatives", "maxOutputDerivativeOrder = 0") }
+}
+
+/// fmi2StatusKind values.
+const DO_STEP_STATUS: c_int = 0;
+const LAST_SUCCESSFUL_TIME: c_int = 2;
+const TERMINATED: c_int = 3;
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetStatus(c: *mut c_void, kind: c_int, value: *mut Fmi2Status) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2GetStatus", |i| match (kind, value.is_null()) {
+            (DO_STEP_STATUS, false) => {
+                *value = i.last_step;
+                Ok(OK)
+            }
+            _ => Ok(DISCARD),
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetRealStatus(c: *mut c_void, kind: c_int, value: *mut c_double) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2GetRealStatus", |i| match (kind, value.is_null()) {
+            (LAST_SUCCESSFUL_TIME, false) => {
+                *value = i.time;
+                Ok(OK)
+            }
+            _ => Ok(DISCARD),
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetIntegerStatus(
+    c: *mut c_void,
+    _kind: c_int,
+    _value: *mut c_int,
+) -> Fmi2Status {
+    unsafe { with(c, "fmi2GetIntegerStatus", |_| Ok(DISCARD)) }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetBooleanStatus(c: *mut c_void, kind: c_int, value: *mut c_int) -> Fmi2Status {
+    unsafe {
+        with(c, "fmi2GetBooleanStatus", |_| match (kind, value.is_null()) {
+            (TERMINATED, false) => {
+                *value = 0;
+                Ok(OK)
+            }
+            _ => Ok(DISCARD),
+        })
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetStringStatus(
+    c: *mut c_void,
+    _kind: c_int,
+    _value: *mut *const c_char,
+) -> Fmi2Status {
+    unsafe { with(c, "fmi2GetStringStatus", |_| Ok(DISCARD)) }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetFMUstate(c: *mut c_void, _state: *mut *mut c_void) -> Fmi2Status {
+    unsafe { unsupported(c, "fmi2GetFMUstate", "canGetAndSetFMUstate = false") }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetFMUstate(c: *mut c_void, _state: *mut c_void) -> Fmi2Status {
+    unsafe { unsupported(c, "fmi2SetFMUstate", "canGetAndSetFMUstate = false") }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2FreeFMUstate(c: *mut c_void, _state: *mut *mut c_void) -> Fmi2Status {
+    unsafe { unsupported(c, "fmi2FreeFMUstate", "canGetAndSetFMUstate = false") }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
+    c: *mut c_void,
+    _state: *mut c_void,
+    _size: *mut usize,
+) -> Fmi2Status {
+    unsafe { unsupported(c, "fmi2SerializedFMUstateSize", "canSerializeFMUstate = false") }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SerializeFMUstate(
+    c: *mut c_void,
+    _state: *mut c_void,
+    _bytes: *mut c_char,
+    _size: usize,
+) -> Fmi2Status {
+    unsafe { unsupported(c, "fmi2SerializeFMUstate", "canSerializeFMUstate = false") }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
+    c: *mut c_void,
+    _bytes: *const c_char,
+    _size: usize,
+    _state: *mut *mut c_void,
+) -> Fmi2Status {
+    unsafe { unsupported(c, "fmi2DeSerializeFMUstate", "canSerializeFMUstate = false") }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
+    c: *mut c_void,
+    _unknown: *const c_uint,
+    _n_unknown: usize,
+    _known: *const c_uint,
+    _n_known: usize,
+    _dv_known: *const c_double,
+    _dv_unknown: *mut c_double,
+) -> Fmi2Status {
+    unsafe { unsupported(c, "fmi2GetDirectionalDerivative", "providesDirectionalDerivative = false") }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panic_inside_a_call_is_caught_and_only_reset_recovers() {
+        let guid = cstring(Kind::Controller.guid());
+        let c = unsafe {
+            fmi2Instantiate(c"p".as_ptr(), CO_SIMULATION, guid.as_ptr(), c"".as_ptr(), std::ptr::null(), 0, 0)
+        };
+        assert!(!c.is_null());
+        let status = unsafe { with(c, "fmi2DoStep", |_| panic!("boom")) };
+        assert_eq!(status, FATAL);
+        assert_eq!(unsafe { fmi2EnterInitializationMode(c) }, ERROR, "broken until reset");
+        assert_eq!(unsafe { fmi2Reset(c) }, OK);
+        assert_eq!(unsafe { fmi2EnterInitializationMode(c) }, OK);
+        assert_eq!(unsafe { fmi2ExitInitializationMode(c) }, OK);
+        assert_eq!(unsafe { fmi2DoStep(c, 0.0, 0.01, 1) }, OK);
+        unsafe { fmi2FreeInstance(c) };
+    }
+}

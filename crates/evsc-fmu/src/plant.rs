@@ -1,0 +1,232 @@
+//! The plant FMU: evsc's simulated vehicle (two-track body, Magic Formula tires with relaxation,
+//! load transfer, motors) on a road of uniform friction, driven by the handwheel angle, the driver
+//! torque and four additional torques held over each communication step.
+
+use crate::vars::{self, Type, PLANT};
+use crate::Model;
+use evsc_sim::params::SimParams;
+use evsc_sim::plant::{Input, Outputs, Plant};
+use evsc_sim::road::Road;
+
+pub struct PlantFmu {
+    /// Defaults with every parameter set so far; the effective set after initialization.
+    params: SimParams,
+    vx0: f64,
+    mu_road: f64,
+    set: Vec<u32>,
+    config_file: String,
+    /// Inputs by value reference 0–5.
+    inputs: [f64; 6],
+    plant: Option<Plant>,
+    out: Outputs,
+}
+
+impl Default for PlantFmu {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The parameter field behind a Real parameter's value reference (vx0 and mu_road excepted).
+fn real_param(p: &mut SimParams, vr: u32) -> Option<&mut f64> {
+    let v = &mut p.vehicle;
+    Some(match vr {
+        302 => &mut v.mass,
+        303 => &mut v.yaw_inertia,
+        304 => &mut v.lf,
+        305 => &mut v.lr,
+        306 => &mut v.track,
+        307 => &mut v.cg_height,
+        308 => &mut v.wheel_radius,
+        309 => &mut v.wheel_inertia,
+        310 => &mut v.torque_add_max,
+        311 => &mut v.steering_ratio,
+        312 => &mut p.plant.step,
+        _ => return None,
+    })
+}
+
+fn name(vr: u32) -> &'static str {
+    vars::find(PLANT, vr, Type::Real).map_or("?", |v| v.name)
+}
+
+impl PlantFmu {
+    pub fn new() -> Self {
+        let params = SimParams::default();
+        PlantFmu {
+            params,
+            vx0: 20.0,
+            mu_road: params.road.mu,
+            set: Vec::new(),
+            config_file: String::new(),
+            inputs: [0.0; 6],
+            plant: None,
+            out: Outputs::default(),
+        }
+    }
+
+    /// The plant input for the held FMU inputs: additional torques clipped to their limit.
+    fn input(&self) -> Input {
+        let max = self.params.vehicle.torque_add_max;
+        let td = self.inputs[vars::P_TORQUE_DRIVER as usize];
+        Input {
+            handwheel: self.inputs[vars::P_HANDWHEEL as usize],
+            torque_cmd: core::array::from_fn(|i| td + self.inputs[i].clamp(-max, max)),
+        }
+    }
+
+    fn state_output(&self, vr: u32) -> Option<f64> {
+        let p = self.plant.as_ref()?;
+        let (s, o) = (&p.state, &self.out);
+        Some(match vr {
+            100 => s.vx,
+            101 => s.vy,
+            102 => s.yaw_rate,
+            103 => o.ax,
+            104 => o.ay,
+            105 => o.delta_f,
+            106..=109 => s.omega[(vr - 106) as usize],
+            110 => o.mu.iter().copied().fold(f64::INFINITY, f64::min),
+            111 => s.x,
+            112 => s.y,
+            113 => s.psi,
+            114 => o.beta,
+            115..=118 => o.slip[(vr - 115) as usize],
+            _ => return None,
+        })
+    }
+}
+
+impl Model for PlantFmu {
+    fn get_real(&self, vr: u32) -> Result<f64, String> {
+        match vr {
+            0..=5 => Ok(self.inputs[vr as usize]),
+            100..=118 => Ok(self.state_output(vr).unwrap_or(0.0)),
+            300 => Ok(self.vx0),
+            301 => Ok(self.mu_road),
+            _ => {
+                let mut p = self.params;
+                real_param(&mut p, vr)
+                    .map(|x| *x)
+                    .ok_or_else(|| format!("no Real variable with value reference {vr}"))
+            }
+        }
+    }
+
+    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
+        if vr <= 5 {
+            self.inputs[vr as usize] = value;
+            return Ok(());
+        }
+        if !value.is_finite() {
+            return Err(format!("parameter {} = {value} is not finite", name(vr)));
+        }
+        match vr {
+            300 => self.vx0 = value,
+            301 => self.mu_road = value,
+            _ => {
+                *real_param(&mut self.params, vr)
+                    .ok_or_else(|| format!("no settable Real variable with value reference {vr}"))? = value
+            }
+        }
+        self.set.push(vr);
+        Ok(())
+    }
+
+    fn get_integer(&self, vr: u32) -> Result<i32, String> {
+        Err(format!("no Integer variable with value reference {vr}"))
+    }
+
+    fn set_integer(&mut self, vr: u32, _: i32) -> Result<(), String> {
+        Err(format!("no Integer variable with value reference {vr}"))
+    }
+
+    fn get_string(&self, vr: u32) -> Result<String, String> {
+        match vr {
+            vars::P_CONFIG => Ok(self.config_file.clone()),
+            _ => Err(format!("no String variable with value reference {vr}")),
+        }
+    }
+
+    fn set_string(&mut self, vr: u32, value: &str) -> Result<(), String> {
+        match vr {
+            vars::P_CONFIG => {
+                self.config_file = value.to_string();
+                Ok(())
+            }
+            _ => Err(format!("no String variable with value reference {vr}")),
+        }
+    }
+
+    fn initialize(&mut self, start_time: f64) -> Result<(), String> {
+        let mut p = if self.config_file.is_empty() {
+            SimParams::default()
+        } else {
+            evsc_sim::params::load(Some(std::path::Path::new(&self.config_file)))
+                .map_err(|e| format!("config_file: {e}"))?
+        };
+        for &vr in &self.set {
+            let mut from = self.params;
+            if let (Some(dst), Some(src)) = (real_param(&mut p, vr), real_param(&mut from, vr)) {
+                *dst = *src;
+            }
+        }
+        p.validate().map_err(|e| format!("invalid parameters: {e}"))?;
+        if !(0.0..=100.0).contains(&self.vx0) {
+            return Err(format!("parameter vx0 = {} is outside the allowed range [0, 100] m/s", self.vx0));
+        }
+        let (lo, hi) = evsc_core::params::MU_RANGE;
+        if !(lo..=hi).contains(&self.mu_road) {
+            return Err(format!(
+                "parameter mu_road = {} is outside the allowed range [{lo}, {hi}]",
+                self.mu_road
+            ));
+        }
+        if let Some(k) = self.inputs.iter().position(|x| !x.is_finite()) {
+            return Err(format!(
+                "input {} = {} is not finite at initialization",
+                name(k as u32),
+                self.inputs[k]
+            ));
+        }
+        self.params = p;
+        let mut plant = Plant::new(&p, Road::Uniform { mu: self.mu_road }, self.vx0);
+        plant.t = start_time;
+        // The motors start at the commanded torque, as when the run begins in steady driving.
+        let u = self.input();
+        plant.state.torque = u.torque_cmd;
+        self.out = plant.outputs(&u);
+        self.plant = Some(plant);
+        Ok(())
+    }
+
+    fn do_step(&mut self, t: f64, h: f64) -> Result<Option<String>, String> {
+        if !(h.is_finite() && h > 0.0 && t.is_finite()) {
+            return Err(format!("communication step from t = {t} by h = {h}: h must be positive and finite"));
+        }
+        if let Some(k) = self.inputs.iter().position(|x| !x.is_finite()) {
+            return Err(format!(
+                "input {} = {} is not finite; the step was not taken",
+                name(k as u32),
+                self.inputs[k]
+            ));
+        }
+        let u = self.input();
+        let step = self.params.plant.step;
+        let n = ((h / step) - 1e-9).ceil().max(1.0) as usize;
+        let plant = self.plant.as_mut().ok_or("the plant is not initialized")?;
+        let before = plant.state;
+        for _ in 0..n {
+            plant.step_by(&u, h / n as f64);
+        }
+        if !plant.state.is_finite() {
+            plant.state = before;
+            return Err(format!(
+                "the vehicle state became non-finite in the step from t = {t}; the step was undone"
+            ));
+        }
+        plant.t = t + h;
+        self.out = plant.outputs(&u);
+        Ok(None)
+    }
+}

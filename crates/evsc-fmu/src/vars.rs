@@ -1,0 +1,192 @@
+//! The variables of the two FMUs: one table per model, read by the model description and by the
+//! models' getters and setters. Value references are unique across types within a model.
+
+/// FMI base type.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Type {
+    Real,
+    Integer,
+    String,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Causality {
+    Input,
+    Output,
+    Parameter,
+}
+
+/// One scalar variable.
+#[derive(Clone, Copy, Debug)]
+pub struct Var {
+    pub name: &'static str,
+    pub vr: u32,
+    pub ty: Type,
+    pub causality: Causality,
+    /// FMI unit name ("" for dimensionless).
+    pub unit: &'static str,
+    pub description: &'static str,
+}
+
+const fn v(name: &'static str, vr: u32, ty: Type, c: Causality, unit: &'static str, d: &'static str) -> Var {
+    Var { name, vr, ty, causality: c, unit, description: d }
+}
+
+use Causality::{Input, Output, Parameter};
+use Type::{Integer, Real, String};
+
+/// Wheel order everywhere: front-left, front-right, rear-left, rear-right.
+pub const WHEELS: [&str; 4] = ["fl", "fr", "rl", "rr"];
+
+// Controller: inputs 0–10, outputs 100–110 and 200, parameters 300–317, 400–402, 500.
+pub const C_VX: u32 = 0;
+pub const C_OMEGA: u32 = 5;
+pub const C_TORQUE_DRIVER: u32 = 9;
+pub const C_MU: u32 = 10;
+pub const C_TORQUE_ADD: u32 = 100;
+pub const C_SLIP_REF: u32 = 104;
+pub const C_XI: u32 = 108;
+pub const C_YAW_REF: u32 = 109;
+pub const C_UPPER_TIME: u32 = 110;
+pub const C_STATUS: u32 = 200;
+pub const C_MODE: u32 = 400;
+pub const C_HORIZON_UPPER: u32 = 401;
+pub const C_HORIZON_LOWER: u32 = 402;
+pub const C_CONFIG: u32 = 500;
+
+pub const CONTROLLER: &[Var] = &[
+    v("vx", 0, Real, Input, "m/s", "longitudinal speed of the CG, body frame (ISO 8855)"),
+    v("vy", 1, Real, Input, "m/s", "lateral speed of the CG, body frame, left positive"),
+    v("yaw_rate", 2, Real, Input, "rad/s", "yaw rate, counter-clockwise positive"),
+    v("ax", 3, Real, Input, "m/s2", "longitudinal acceleration"),
+    v("delta_f", 4, Real, Input, "rad", "front road-wheel steering angle"),
+    v("omega_fl", 5, Real, Input, "rad/s", "wheel spin speed, front left"),
+    v("omega_fr", 6, Real, Input, "rad/s", "wheel spin speed, front right"),
+    v("omega_rl", 7, Real, Input, "rad/s", "wheel spin speed, rear left"),
+    v("omega_rr", 8, Real, Input, "rad/s", "wheel spin speed, rear right"),
+    v("torque_driver", 9, Real, Input, "N.m", "driver's torque demand on each wheel"),
+    v("mu", 10, Real, Input, "", "road friction coefficient (known or estimated)"),
+    v("torque_add_fl", 100, Real, Output, "N.m", "additional motor torque, front left"),
+    v("torque_add_fr", 101, Real, Output, "N.m", "additional motor torque, front right"),
+    v("torque_add_rl", 102, Real, Output, "N.m", "additional motor torque, rear left"),
+    v("torque_add_rr", 103, Real, Output, "N.m", "additional motor torque, rear right"),
+    v("slip_ref_fl", 104, Real, Output, "", "desired slip ratio from the upper layer, front left"),
+    v("slip_ref_fr", 105, Real, Output, "", "desired slip ratio, front right"),
+    v("slip_ref_rl", 106, Real, Output, "", "desired slip ratio, rear left"),
+    v("slip_ref_rr", 107, Real, Output, "", "desired slip ratio, rear right"),
+    v(
+        "stability_index",
+        108,
+        Real,
+        Output,
+        "",
+        "stability index xi: 1 centre, 0 Theta_in boundary, -1 stability boundary",
+    ),
+    v("yaw_rate_ref", 109, Real, Output, "rad/s", "yaw-rate reference"),
+    v("upper_solve_time", 110, Real, Output, "s", "wall time of the last upper-layer solve"),
+    v(
+        "status",
+        200,
+        Integer,
+        Output,
+        "",
+        "0 ok, 1 solver fallback, 2 invalid input, 3 inactive at low speed",
+    ),
+    v(
+        "Ts",
+        300,
+        Real,
+        Parameter,
+        "s",
+        "control period (the controller runs every Ts inside a communication step)",
+    ),
+    v("m", 301, Real, Parameter, "kg", "vehicle mass"),
+    v("Iz", 302, Real, Parameter, "kg.m2", "yaw moment of inertia"),
+    v("lf", 303, Real, Parameter, "m", "CG to front axle"),
+    v("lr", 304, Real, Parameter, "m", "CG to rear axle"),
+    v("track", 305, Real, Parameter, "m", "track width"),
+    v("h_cg", 306, Real, Parameter, "m", "CG height"),
+    v("r_wheel", 307, Real, Parameter, "m", "effective rolling radius"),
+    v("I_wheel", 308, Real, Parameter, "kg.m2", "spin inertia of a wheel with its motor rotor"),
+    v("torque_add_max", 309, Real, Parameter, "N.m", "limit of the additional torque on each wheel"),
+    v("sigma0", 310, Real, Parameter, "1/m", "LuGre rubber stiffness"),
+    v("sigma1", 311, Real, Parameter, "s/m", "LuGre rubber damping"),
+    v("sigma2", 312, Real, Parameter, "1/m", "LuGre load-distribution term"),
+    v("stribeck_c1", 313, Real, Parameter, "", "LuGre Stribeck value at zero slip velocity (times mu)"),
+    v("stribeck_c2", 314, Real, Parameter, "", "LuGre Stribeck value at large slip velocity (times mu)"),
+    v("stribeck_c3", 315, Real, Parameter, "m/s", "LuGre Stribeck velocity"),
+    v("decay_c1", 316, Real, Parameter, "", "lateral-force decay rho = c1 mu + c2: c1"),
+    v("decay_c2", 317, Real, Parameter, "", "lateral-force decay rho = c1 mu + c2: c2"),
+    v("mode", 400, Integer, Parameter, "", "0 off, 1 fixed (controller B), 2 adaptive (controller A)"),
+    v("horizon_upper", 401, Integer, Parameter, "", "upper-layer horizon N (5-50)"),
+    v("horizon_lower", 402, Integer, Parameter, "", "lower-layer horizon n (1-10)"),
+    v(
+        "config_file",
+        500,
+        String,
+        Parameter,
+        "",
+        "TOML parameter file (evsc params show) over the defaults; the parameters set here override it",
+    ),
+];
+
+// Plant: inputs 0–5, outputs 100–121, parameters 300–312, 500.
+pub const P_TORQUE_ADD: u32 = 0;
+pub const P_TORQUE_DRIVER: u32 = 4;
+pub const P_HANDWHEEL: u32 = 5;
+pub const P_CONFIG: u32 = 500;
+
+pub const PLANT: &[Var] = &[
+    v("torque_add_fl", 0, Real, Input, "N.m", "additional motor torque, front left"),
+    v("torque_add_fr", 1, Real, Input, "N.m", "additional motor torque, front right"),
+    v("torque_add_rl", 2, Real, Input, "N.m", "additional motor torque, rear left"),
+    v("torque_add_rr", 3, Real, Input, "N.m", "additional motor torque, rear right"),
+    v("torque_driver", 4, Real, Input, "N.m", "driver's torque demand on each wheel"),
+    v("handwheel", 5, Real, Input, "rad", "handwheel angle (road-wheel angle times the steering ratio)"),
+    v("vx", 100, Real, Output, "m/s", "longitudinal speed of the CG, body frame (ISO 8855)"),
+    v("vy", 101, Real, Output, "m/s", "lateral speed of the CG, body frame, left positive"),
+    v("yaw_rate", 102, Real, Output, "rad/s", "yaw rate, counter-clockwise positive"),
+    v("ax", 103, Real, Output, "m/s2", "longitudinal acceleration"),
+    v("ay", 104, Real, Output, "m/s2", "lateral acceleration"),
+    v("delta_f", 105, Real, Output, "rad", "front road-wheel steering angle"),
+    v("omega_fl", 106, Real, Output, "rad/s", "wheel spin speed, front left"),
+    v("omega_fr", 107, Real, Output, "rad/s", "wheel spin speed, front right"),
+    v("omega_rl", 108, Real, Output, "rad/s", "wheel spin speed, rear left"),
+    v("omega_rr", 109, Real, Output, "rad/s", "wheel spin speed, rear right"),
+    v("mu", 110, Real, Output, "", "road friction under the wheels (the lowest)"),
+    v("x", 111, Real, Output, "m", "ground position X of the CG"),
+    v("y", 112, Real, Output, "m", "ground position Y of the CG"),
+    v("psi", 113, Real, Output, "rad", "heading"),
+    v("beta", 114, Real, Output, "rad", "sideslip angle atan(vy/vx)"),
+    v("slip_fl", 115, Real, Output, "", "kinematic slip ratio, front left"),
+    v("slip_fr", 116, Real, Output, "", "kinematic slip ratio, front right"),
+    v("slip_rl", 117, Real, Output, "", "kinematic slip ratio, rear left"),
+    v("slip_rr", 118, Real, Output, "", "kinematic slip ratio, rear right"),
+    v("vx0", 300, Real, Parameter, "m/s", "initial speed (driving straight along +X)"),
+    v("mu_road", 301, Real, Parameter, "", "road friction coefficient, the whole road"),
+    v("m", 302, Real, Parameter, "kg", "vehicle mass"),
+    v("Iz", 303, Real, Parameter, "kg.m2", "yaw moment of inertia"),
+    v("lf", 304, Real, Parameter, "m", "CG to front axle"),
+    v("lr", 305, Real, Parameter, "m", "CG to rear axle"),
+    v("track", 306, Real, Parameter, "m", "track width"),
+    v("h_cg", 307, Real, Parameter, "m", "CG height"),
+    v("r_wheel", 308, Real, Parameter, "m", "effective rolling radius"),
+    v("I_wheel", 309, Real, Parameter, "kg.m2", "spin inertia of a wheel with its motor rotor"),
+    v("torque_add_max", 310, Real, Parameter, "N.m", "limit of the additional torque on each wheel"),
+    v("steering_ratio", 311, Real, Parameter, "", "handwheel angle over road-wheel angle"),
+    v("step", 312, Real, Parameter, "s", "integration step (RK4); a communication step is cut into equal steps no longer than this"),
+    v("config_file", 500, String, Parameter, "", "TOML parameter file (evsc params show, with [plant]) over the defaults; the parameters set here override it"),
+];
+
+/// The table of a model.
+pub fn table(kind: crate::Kind) -> &'static [Var] {
+    match kind {
+        crate::Kind::Controller => CONTROLLER,
+        crate::Kind::Plant => PLANT,
+    }
+}
+
+/// The variable with this value reference and type.
+pub fn find(table: &[Var], vr: u32, ty: Type) -> Option<&Var> {
+    table.iter().find(|v| v.vr == vr && v.ty == ty)
+}

@@ -1,0 +1,400 @@
+//! The FMI functions called as an importer calls them: the life cycle, refusals, bad input,
+//! several instances and reset, and the plant FMU against the simulator's plant.
+
+use evsc_fmu::ffi::*;
+use evsc_fmu::vars::{self, CONTROLLER, PLANT};
+use evsc_fmu::Kind;
+use std::ffi::{c_char, c_int, c_void, CStr, CString};
+use std::sync::Mutex;
+
+/// Messages the FMUs logged: (instance name, status, message).
+static LOG: Mutex<Vec<(String, i32, String)>> = Mutex::new(Vec::new());
+
+/// The logger without its variadic tail: the FMU always passes the message through "%s", so
+/// the sixth argument is the message. On x86-64 the first six arguments travel in registers
+/// whether the callee is variadic or not (FMPy's ctypes logger relies on the same).
+unsafe extern "C" fn logger(
+    _env: *mut c_void,
+    name: *const c_char,
+    status: c_int,
+    _category: *const c_char,
+    format: *const c_char,
+    message: *const c_char,
+) {
+    let s = |p: *const c_char| unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned();
+    assert_eq!(s(format), "%s");
+    LOG.lock().unwrap().push((s(name), status, s(message)));
+}
+
+fn callbacks() -> CallbackFunctions {
+    CallbackFunctions {
+        // SAFETY: see `logger`; the signatures agree in their fixed part.
+        logger: Some(unsafe { std::mem::transmute::<*const (), Logger>(logger as *const ()) }),
+        allocate_memory: None,
+        free_memory: None,
+        step_finished: None,
+        component_environment: std::ptr::null_mut(),
+    }
+}
+
+/// What instance `name` logged so far.
+fn logged(name: &str) -> Vec<(i32, String)> {
+    LOG.lock().unwrap().iter().filter(|(n, ..)| n == name).map(|(_, s, m)| (*s, m.clone())).collect()
+}
+
+fn vr(table: &[vars::Var], name: &str) -> u32 {
+    table.iter().find(|v| v.name == name).unwrap_or_else(|| panic!("no variable {name}")).vr
+}
+
+/// One FMU instance, freed on drop.
+struct Fmu {
+    c: *mut c_void,
+    kind: Kind,
+    _cb: Box<CallbackFunctions>,
+}
+
+impl Fmu {
+    fn try_new(kind: Kind, name: &str, guid: &str, fmu_type: c_int) -> Option<Fmu> {
+        let cb = Box::new(callbacks());
+        let (n, g) = (CString::new(name).unwrap(), CString::new(guid).unwrap());
+        let c = unsafe { fmi2Instantiate(n.as_ptr(), fmu_type, g.as_ptr(), c"".as_ptr(), &*cb, 0, 0) };
+        (!c.is_null()).then(|| Fmu { c, kind, _cb: cb })
+    }
+
+    fn new(kind: Kind, name: &str) -> Fmu {
+        Fmu::try_new(kind, name, kind.guid(), 1).expect("instantiated")
+    }
+
+    fn table(&self) -> &'static [vars::Var] {
+        vars::table(self.kind)
+    }
+
+    fn set(&self, name: &str, x: f64) -> i32 {
+        let r = vr(self.table(), name);
+        unsafe { fmi2SetReal(self.c, &r, 1, &x) }
+    }
+
+    fn get(&self, name: &str) -> f64 {
+        let r = vr(self.table(), name);
+        let mut x = f64::NAN;
+        assert_eq!(unsafe { fmi2GetReal(self.c, &r, 1, &mut x) }, OK, "get {name}");
+        x
+    }
+
+    fn set_int(&self, name: &str, x: i32) -> i32 {
+        let r = vr(self.table(), name);
+        unsafe { fmi2SetInteger(self.c, &r, 1, &x) }
+    }
+
+    fn get_int(&self, name: &str) -> i32 {
+        let r = vr(self.table(), name);
+        let mut x = -1;
+        assert_eq!(unsafe { fmi2GetInteger(self.c, &r, 1, &mut x) }, OK, "get {name}");
+        x
+    }
+
+    fn set_string(&self, name: &str, s: &str) -> i32 {
+        let r = vr(self.table(), name);
+        let s = CString::new(s).unwrap();
+        let p = s.as_ptr();
+        unsafe { fmi2SetString(self.c, &r, 1, &p) }
+    }
+
+    fn enter(&self) {
+        assert_eq!(unsafe { fmi2SetupExperiment(self.c, 0, 0.0, 0.0, 0, 0.0) }, OK);
+        assert_eq!(unsafe { fmi2EnterInitializationMode(self.c) }, OK);
+    }
+
+    fn exit(&self) -> i32 {
+        unsafe { fmi2ExitInitializationMode(self.c) }
+    }
+
+    fn step(&self, t: f64, h: f64) -> i32 {
+        unsafe { fmi2DoStep(self.c, t, h, 1) }
+    }
+
+    fn outputs(&self) -> Vec<f64> {
+        self.table()
+            .iter()
+            .filter(|v| v.causality == vars::Causality::Output && v.ty == vars::Type::Real)
+            .filter(|v| v.name != "upper_solve_time")
+            .map(|v| self.get(v.name))
+            .collect()
+    }
+}
+
+impl Drop for Fmu {
+    fn drop(&mut self) {
+        unsafe { fmi2FreeInstance(self.c) };
+    }
+}
+
+/// A parameter file that lifts the upper layer's wall-clock cap, so that runs repeat exactly.
+fn deterministic_config() -> String {
+    let f = std::env::temp_dir().join(format!("evsc-fmu-{}-det.toml", std::process::id()));
+    std::fs::write(&f, "[upper]\nmax_time = 1.0\n").unwrap();
+    f.display().to_string()
+}
+
+/// A controller in `mode`, initialized, with measurements of a car at 80 km/h steering left.
+fn controller(name: &str, mode: i32) -> Fmu {
+    let f = Fmu::new(Kind::Controller, name);
+    f.enter();
+    assert_eq!(f.set_int("mode", mode), OK);
+    assert_eq!(f.set_string("config_file", &deterministic_config()), OK);
+    assert_eq!(f.exit(), OK, "{:?}", logged(name));
+    measure(&f, 0.3);
+    f
+}
+
+fn measure(f: &Fmu, yaw_rate: f64) {
+    let vx = 80.0 / 3.6;
+    for (n, x) in [
+        ("vx", vx),
+        ("vy", -0.2),
+        ("yaw_rate", yaw_rate),
+        ("ax", 0.0),
+        ("delta_f", 0.03),
+        ("torque_driver", 30.0),
+        ("mu", 0.6),
+    ] {
+        assert_eq!(f.set(n, x), OK);
+    }
+    for w in vars::WHEELS {
+        assert_eq!(f.set(&format!("omega_{w}"), vx / 0.325), OK);
+    }
+}
+
+fn torques(f: &Fmu) -> [f64; 4] {
+    vars::WHEELS.map(|w| f.get(&format!("torque_add_{w}")))
+}
+
+#[test]
+fn a_wrong_guid_or_fmu_type_is_refused_with_a_message() {
+    assert!(Fmu::try_new(Kind::Controller, "bad-guid", "{00000000-0000-0000-0000-000000000000}", 1).is_none());
+    let m = logged("bad-guid");
+    assert_eq!(m.len(), 1);
+    assert_eq!(m[0].0, ERROR);
+    assert!(m[0].1.contains("GUID"), "{m:?}");
+
+    assert!(Fmu::try_new(Kind::Plant, "model-exchange", Kind::Plant.guid(), 0).is_none());
+    let m = logged("model-exchange");
+    assert!(m[0].1.contains("co-simulation"), "{m:?}");
+    // Null pointers are refused, not dereferenced.
+    assert!(unsafe {
+        fmi2Instantiate(std::ptr::null(), 1, std::ptr::null(), std::ptr::null(), std::ptr::null(), 0, 0)
+    }
+    .is_null());
+    assert_eq!(unsafe { fmi2DoStep(std::ptr::null_mut(), 0.0, 0.01, 1) }, ERROR);
+}
+
+#[test]
+fn the_controller_acts_when_the_car_oversteers_and_not_when_off() {
+    let a = controller("act-a", 2);
+    let off = controller("act-off", 0);
+    for k in 0..20 {
+        assert_eq!(a.step(k as f64 * 0.01, 0.01), OK, "{:?}", logged("act-a"));
+        assert_eq!(off.step(k as f64 * 0.01, 0.01), OK);
+    }
+    let t = torques(&a);
+    assert!(t.iter().all(|x| x.is_finite()));
+    // Yaw rate above what μ = 0.6 allows at this speed: a yaw moment against it (right minus left).
+    let moment = (t[1] + t[3]) - (t[0] + t[2]);
+    assert!(moment < -1.0, "torques {t:?}");
+    assert_eq!(a.get_int("status"), 0);
+    assert!(a.get("upper_solve_time") > 0.0);
+    // Off: no torque, but the index and the reference still follow the measurements.
+    assert_eq!(torques(&off), [0.0; 4]);
+    assert!(off.get("yaw_rate_ref") > 0.0 && off.get("yaw_rate_ref") < 0.3);
+    assert!(off.get("stability_index") < 1.0);
+    // The reference is bounded by μg/Vx.
+    assert!(a.get("yaw_rate_ref") <= 0.6 * 9.81 / (80.0 / 3.6) + 1e-9);
+}
+
+#[test]
+fn a_non_finite_input_gives_status_2_zero_torque_and_a_warning() {
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        let name = format!("nan-{bad}");
+        let f = controller(&name, 2);
+        assert_eq!(f.step(0.0, 0.01), OK);
+        assert_ne!(torques(&f), [0.0; 4]);
+        assert_eq!(f.set("yaw_rate", bad), OK);
+        assert_eq!(f.step(0.01, 0.01), WARNING);
+        assert_eq!(f.get_int("status"), 2);
+        assert_eq!(torques(&f), [0.0; 4]);
+        let m = logged(&name);
+        let w = m.iter().find(|(s, _)| *s == WARNING).expect("a warning");
+        assert!(w.1.contains("yaw_rate") && w.1.contains("status 2"), "{w:?}");
+        // Once the input is finite again the controller carries on.
+        measure(&f, 0.3);
+        assert_eq!(f.step(0.02, 0.01), OK);
+        assert_eq!(f.get_int("status"), 0);
+        assert_ne!(torques(&f), [0.0; 4]);
+    }
+}
+
+#[test]
+fn parameters_are_refused_after_initialization_and_calls_out_of_order() {
+    let f = controller("order", 2);
+    assert_eq!(f.set_int("mode", 1), ERROR);
+    assert_eq!(f.set("m", 1500.0), ERROR);
+    assert!(logged("order").iter().any(|(_, m)| m.contains("parameter m can only be set before")));
+    // Outputs cannot be set; unknown value references are named.
+    assert_eq!(f.set("torque_add_fl", 1.0), ERROR);
+    let r = 9999u32;
+    let mut x = 0.0;
+    assert_eq!(unsafe { fmi2GetReal(f.c, &r, 1, &mut x) }, ERROR);
+    assert!(logged("order").iter().any(|(_, m)| m.contains("value reference 9999")));
+    // A step that does not continue from the FMU's time.
+    assert_eq!(f.step(5.0, 0.01), ERROR);
+    assert_eq!(f.step(0.0, -0.01), ERROR);
+    assert_eq!(f.step(0.0, 0.01), OK);
+    // Unsupported functions say so.
+    let mut state = std::ptr::null_mut();
+    assert_eq!(unsafe { fmi2GetFMUstate(f.c, &mut state) }, ERROR);
+    assert_eq!(unsafe { fmi2CancelStep(f.c) }, ERROR);
+    assert!(logged("order").iter().any(|(_, m)| m.contains("fmi2GetFMUstate: not supported")));
+    assert_eq!(unsafe { fmi2Terminate(f.c) }, OK);
+    assert_eq!(f.step(0.01, 0.01), ERROR);
+
+    let g = Fmu::new(Kind::Controller, "early");
+    assert_eq!(g.step(0.0, 0.01), ERROR, "no step before initialization");
+}
+
+#[test]
+fn bad_parameters_fail_initialization_with_the_key_and_range() {
+    let f = Fmu::new(Kind::Controller, "bad-m");
+    f.enter();
+    assert_eq!(f.set("m", -5.0), OK);
+    assert_eq!(f.exit(), ERROR);
+    let m = logged("bad-m");
+    assert!(m.iter().any(|(_, s)| s.contains("vehicle.mass = -5") && s.contains("allowed range")), "{m:?}");
+
+    let g = Fmu::new(Kind::Controller, "bad-file");
+    g.enter();
+    assert_eq!(g.set_string("config_file", "/nonexistent/evsc.toml"), OK);
+    assert_eq!(g.exit(), ERROR);
+    assert!(logged("bad-file").iter().any(|(_, s)| s.contains("/nonexistent/evsc.toml")));
+
+    let h = Fmu::new(Kind::Controller, "bad-mode");
+    assert_eq!(h.set_int("mode", 7), ERROR);
+    assert!(logged("bad-mode").iter().any(|(_, s)| s.contains("mode = 7")));
+    assert_eq!(h.set("Ts", f64::NAN), ERROR);
+}
+
+#[test]
+fn instances_are_independent_and_reset_starts_over() {
+    // b runs alone; a2 runs the same steps while another instance is stepped with other inputs.
+    let b = controller("ind-b", 2);
+    let a2 = controller("ind-a2", 2);
+    let other = controller("ind-other", 1);
+    measure(&other, -0.5);
+    let mut t = 0.0;
+    for _ in 0..30 {
+        assert_eq!(b.step(t, 0.01), OK);
+        assert_eq!(other.step(t, 0.01), OK);
+        assert_eq!(a2.step(t, 0.01), OK);
+        t += 0.01;
+    }
+    assert_eq!(b.outputs(), a2.outputs());
+    assert_ne!(b.outputs(), other.outputs());
+
+    // Reset: back to the start values, then the same run again gives the same outputs.
+    assert_eq!(unsafe { fmi2Reset(a2.c) }, OK);
+    assert_eq!(a2.get_int("mode"), 2);
+    assert_eq!(a2.get("vx"), 0.0);
+    assert_eq!(torques(&a2), [0.0; 4]);
+    a2.enter();
+    assert_eq!(a2.set_string("config_file", &deterministic_config()), OK);
+    assert_eq!(a2.exit(), OK);
+    measure(&a2, 0.3);
+    let mut t = 0.0;
+    for _ in 0..30 {
+        assert_eq!(a2.step(t, 0.01), OK);
+        t += 0.01;
+    }
+    assert_eq!(b.outputs(), a2.outputs());
+}
+
+#[test]
+fn a_long_communication_step_runs_the_controller_every_ts() {
+    // One step of 50 ms = five controller samples with the inputs held.
+    let long = controller("long", 2);
+    let short = controller("short", 2);
+    assert_eq!(long.step(0.0, 0.05), OK);
+    for k in 0..5 {
+        assert_eq!(short.step(k as f64 * 0.01, 0.01), OK);
+    }
+    assert_eq!(long.outputs(), short.outputs());
+    // Half-period steps: a sample in every other one, outputs held in between.
+    let half = controller("half", 2);
+    assert_eq!(half.step(0.0, 0.005), OK);
+    let first = half.outputs();
+    assert_eq!(half.step(0.005, 0.005), OK);
+    assert_eq!(half.outputs(), first);
+    measure(&half, 0.1);
+    assert_eq!(half.step(0.01, 0.005), OK);
+    assert_ne!(half.outputs(), first);
+}
+
+#[test]
+fn the_plant_fmu_is_the_simulators_plant() {
+    use evsc_sim::params::SimParams;
+    use evsc_sim::plant::{Input, Plant};
+    use evsc_sim::road::Road;
+    let f = Fmu::new(Kind::Plant, "plant");
+    f.enter();
+    assert_eq!(f.set("vx0", 25.0), OK);
+    assert_eq!(f.set("mu_road", 0.8), OK);
+    assert_eq!(f.set("torque_driver", 40.0), OK);
+    assert_eq!(f.exit(), OK);
+    let p = SimParams::default();
+    let mut plant = Plant::new(&p, Road::Uniform { mu: 0.8 }, 25.0);
+    plant.state.torque = [40.0; 4];
+    let mut t = 0.0;
+    for k in 0..200 {
+        let hw = 1.5 * (k as f64 * 0.02).sin();
+        let add = [20.0, -20.0, 10.0, -10.0];
+        for (w, a) in vars::WHEELS.iter().zip(add) {
+            assert_eq!(f.set(&format!("torque_add_{w}"), a), OK);
+        }
+        assert_eq!(f.set("handwheel", hw), OK);
+        assert_eq!(f.step(t, 0.01), OK);
+        t += 0.01;
+        let u = Input { handwheel: hw, torque_cmd: add.map(|a| 40.0 + a) };
+        for _ in 0..4 {
+            plant.step(&u);
+        }
+    }
+    let s = plant.state;
+    for (name, x) in
+        [("vx", s.vx), ("vy", s.vy), ("yaw_rate", s.yaw_rate), ("x", s.x), ("y", s.y), ("psi", s.psi)]
+    {
+        assert!((f.get(name) - x).abs() <= 1e-9 * x.abs().max(1.0), "{name}: {} vs {x}", f.get(name));
+    }
+    assert!((f.get("beta") - (s.vy / s.vx).atan()).abs() < 1e-12);
+    assert_eq!(f.get("mu"), 0.8);
+    // A non-finite input is an error and the step is not taken.
+    let before = f.get("x");
+    assert_eq!(f.set("handwheel", f64::NAN), OK);
+    assert_eq!(f.step(t, 0.01), ERROR);
+    assert_eq!(f.get("x"), before);
+    assert!(logged("plant").iter().any(|(_, m)| m.contains("handwheel") && m.contains("not finite")));
+}
+
+#[test]
+fn every_variable_of_the_tables_is_reachable_and_value_references_are_unique() {
+    for table in [CONTROLLER, PLANT] {
+        for (i, v) in table.iter().enumerate() {
+            assert!(table[i + 1..].iter().all(|w| w.vr != v.vr && w.name != v.name), "{} twice", v.name);
+        }
+    }
+    let c = Fmu::new(Kind::Controller, "all");
+    for v in CONTROLLER.iter().filter(|v| v.ty == vars::Type::Real) {
+        assert!(c.get(v.name).is_finite(), "{}", v.name);
+    }
+    let x = evsc_fmu::xml::model_description(Kind::Controller);
+    for v in CONTROLLER {
+        assert!(x.contains(&format!("name=\"{}\" valueReference=\"{}\"", v.name, v.vr)), "{}", v.name);
+    }
+}
