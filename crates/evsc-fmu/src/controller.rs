@@ -263,25 +263,15 @@ impl Model for ControllerFmu {
         p.validate().map_err(|e| format!("invalid parameters: {e}"))?;
         self.params = p;
         self.reference = YawReference::new(p.upper.ts);
-        self.nmpc = match self.mode {
-            1 => Some(Nmpc::new(
-                &p,
-                Mode::Fixed,
-                "fixed",
-                NewtonSolver::from_params(&p),
-                DenseIpm::default(),
-                evsc_sim::runner::wall_clock,
-            )),
-            2 => Some(Nmpc::new(
-                &p,
-                Mode::Adaptive,
-                "adaptive",
-                NewtonSolver::from_params(&p),
-                DenseIpm::default(),
-                evsc_sim::runner::wall_clock,
-            )),
+        let mode = match self.mode {
+            1 => Some((Mode::Fixed, "fixed")),
+            2 => Some((Mode::Adaptive, "adaptive")),
             _ => None,
         };
+        self.nmpc = mode.map(|(mode, name)| {
+            let upper = NewtonSolver::from_params(&p);
+            Nmpc::new(&p, mode, name, upper, DenseIpm::default(), evsc_sim::runner::wall_clock)
+        });
         if let Some(c) = &mut self.nmpc {
             c.reset();
         }
