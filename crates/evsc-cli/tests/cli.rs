@@ -73,7 +73,7 @@ fn bad_parameter_files_give_one_clear_line() {
     bad_params("[vehicle]\nmass = nan\n", "vehicle.mass = NaN is not a finite number");
     bad_params("[vehicle]\nmasss = 1650.0\n", "masss");
     bad_params("[vehicle\nmass = 1650.0\n", "p.toml:1:");
-    bad_params("[tire]\nsigma0 = \"stiff\"\n", "p.toml:2:");
+    bad_params("[tire]\nsigma0 = \"stiff\"\n", "p.toml:2:10: tire.sigma0: invalid type");
 }
 
 #[test]
@@ -83,6 +83,22 @@ fn missing_parameter_file_is_reported() {
     let err = stderr(&o);
     assert_eq!(err.lines().count(), 1);
     assert!(err.contains("cannot read /nonexistent/evsc.toml"), "{err}");
+    assert_eq!(err.matches("os error").count(), 1, "the cause once: {err}");
+}
+
+#[test]
+fn negative_numbers_are_values_and_bad_ranges_say_what_is_wrong() {
+    // A list that starts with a minus sign is a value, not an option.
+    let d = tmp_dir("neg");
+    let o = evsc(&["stability-space", "--ax", "-4,0", "--out", d.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = evsc(&["simulate", "dlc-decel", "--speed", "-50", "--out", d.to_str().unwrap()]);
+    assert!(stderr(&o).contains("--speed -50 is outside the allowed range"), "{}", stderr(&o));
+    for (mu, why) in [("0.9:0.3:0.1", "TO must not be below FROM"), ("0.3:0.9:0", "STEP must be positive")] {
+        let o = evsc(&["sweep", "dlc-decel", "--mu", mu, "--out", d.to_str().unwrap()]);
+        assert!(!o.status.success());
+        assert!(stderr(&o).contains(why), "{}", stderr(&o));
+    }
 }
 
 #[test]

@@ -11,8 +11,9 @@ use std::path::{Path, PathBuf};
 /// Why a configuration file could not be used. Every variant displays as one line.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("cannot read {}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    // Not a `source`: the message already carries it, and a chain would print it twice.
+    #[error("cannot read {}: {reason}", path.display())]
+    Io { path: PathBuf, reason: std::io::Error },
     #[error("{origin}:{line}:{column}: {message}")]
     Syntax { origin: String, line: usize, column: usize, message: String },
     #[error("{origin}: {error}")]
@@ -33,8 +34,16 @@ impl Validate for Params {
 /// Parses `text` (named `origin` in messages) over the defaults of `T`, then validates it.
 pub fn from_toml_str<T: DeserializeOwned + Validate>(text: &str, origin: &str) -> Result<T, ConfigError> {
     let value: T = toml::from_str(text).map_err(|e| {
-        let (line, column) = e.span().map(|s| line_col(text, s.start)).unwrap_or((1, 1));
-        ConfigError::Syntax { origin: origin.to_string(), line, column, message: one_line(e.message()) }
+        let start = e.span().map_or(0, |s| s.start);
+        let (line, column) = line_col(text, start);
+        let mut message = one_line(e.message());
+        // A wrong value's message names only the type: say whose value it is.
+        if let Some(key) =
+            key_at(text, start).filter(|k| !message.contains(k.rsplit('.').next().unwrap_or(k)))
+        {
+            message = format!("{key}: {message}");
+        }
+        ConfigError::Syntax { origin: origin.to_string(), line, column, message }
     })?;
     value.validate().map_err(|error| ConfigError::Invalid { origin: origin.to_string(), error })?;
     Ok(value)
@@ -43,7 +52,7 @@ pub fn from_toml_str<T: DeserializeOwned + Validate>(text: &str, origin: &str) -
 /// Loads `T` from a TOML file over its defaults.
 pub fn from_toml_file<T: DeserializeOwned + Validate>(path: &Path) -> Result<T, ConfigError> {
     let text = std::fs::read_to_string(path)
-        .map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })?;
+        .map_err(|reason| ConfigError::Io { path: path.to_path_buf(), reason })?;
     from_toml_str(&text, &path.display().to_string())
 }
 
@@ -66,6 +75,28 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let line = before.matches('\n').count() + 1;
     let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
     (line, column)
+}
+
+/// The dotted key (`section.key`) of the `key = value` line holding `offset`, if it is one.
+fn key_at(text: &str, offset: usize) -> Option<String> {
+    let before = &text[..offset.min(text.len())];
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next()?;
+    let key = line.split_once('=')?.0.trim().trim_matches('"');
+    let bare = |k: &str| !k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c));
+    if !bare(key) {
+        return None;
+    }
+    let section = before[..line_start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('[') && l.ends_with(']'))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    Some(match section {
+        Some(s) if bare(&s) => format!("{s}.{key}"),
+        _ => key.to_string(),
+    })
 }
 
 fn one_line(s: &str) -> String {
@@ -137,13 +168,18 @@ mod tests {
     #[test]
     fn wrong_type_is_refused() {
         let msg = from_toml_str::<Params>("[vehicle]\nmass = \"heavy\"\n", "p.toml").unwrap_err().to_string();
-        assert!(msg.starts_with("p.toml:2:"), "{msg}");
+        assert!(msg.starts_with("p.toml:2:8: vehicle.mass: invalid type"), "{msg}");
+        let msg = from_toml_str::<Params>("[road]\nmu = 1\n[upper]\nhorizon = [1]\n", "p.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.starts_with("p.toml:4:") && msg.contains("upper.horizon: "), "{msg}");
     }
 
     #[test]
     fn missing_file_names_the_path() {
         let e = load_params(Some(Path::new("/nonexistent/params.toml"))).unwrap_err().to_string();
         assert!(e.starts_with("cannot read /nonexistent/params.toml:"), "{e}");
+        assert_eq!(e.matches("No such file").count(), 1, "{e}");
     }
 
     #[test]

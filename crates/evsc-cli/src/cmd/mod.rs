@@ -75,6 +75,11 @@ pub fn make_controller(name: &str, p: &SimParams) -> Result<Box<dyn Controller>>
             DenseIpm::default(),
             clock,
         ))),
+        "adaptive-ipopt" => anyhow::bail!(
+            "controller `adaptive-ipopt` needs a build with IPOPT: cargo build --release --features ipopt \
+             (Debian: apt-get install coinor-libipopt-dev); available here: {}",
+            controllers().join(", ")
+        ),
         _ => anyhow::bail!("unknown controller `{name}`; available: {}", controllers().join(", ")),
     }
 }
@@ -92,10 +97,10 @@ pub fn controllers() -> Vec<&'static str> {
 #[derive(clap::Args, Debug, Clone)]
 pub struct RunArgs {
     /// Road friction for the whole road, replacing the scenario's (a split or patched road becomes uniform).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub mu: Option<f64>,
     /// Initial speed [km/h], replacing the scenario's.
-    #[arg(long, value_name = "KMH")]
+    #[arg(long, value_name = "KMH", allow_negative_numbers = true)]
     pub speed: Option<f64>,
     #[command(flatten)]
     pub params: ParamsArg,

@@ -7,13 +7,13 @@ use std::path::PathBuf;
 #[derive(clap::Args)]
 pub struct Args {
     /// Longitudinal speed [km/h].
-    #[arg(long, value_name = "KMH", default_value_t = 60.0)]
+    #[arg(long, value_name = "KMH", default_value_t = 60.0, allow_negative_numbers = true)]
     vx: f64,
     /// Friction coefficient.
-    #[arg(long, default_value_t = 0.85)]
+    #[arg(long, default_value_t = 0.85, allow_negative_numbers = true)]
     mu: f64,
     /// Longitudinal accelerations of the slices [m/s²].
-    #[arg(long, value_delimiter = ',', default_value = "-4,-2,0,2,4", allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', default_value = "-4,-2,0,2,4", allow_hyphen_values = true)]
     ax: Vec<f64>,
     /// Output directory (created if missing).
     #[arg(long, default_value = "out/stability-space")]

@@ -35,7 +35,9 @@ pub fn parse_mu(text: &str) -> Result<Vec<f64>> {
     let values: Vec<f64> = if text.contains(':') {
         let p: Vec<f64> =
             text.split(':').map(|s| s.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| bad())?;
-        anyhow::ensure!(p.len() == 3 && p[2] > 0.0 && p[1] >= p[0], bad());
+        anyhow::ensure!(p.len() == 3, bad());
+        anyhow::ensure!(p[2] > 0.0 && p[2].is_finite(), "--mu {text}: STEP must be positive");
+        anyhow::ensure!(p[1] >= p[0], "--mu {text}: TO must not be below FROM");
         let n = ((p[1] - p[0]) / p[2] + 1e-9).floor() as usize;
         anyhow::ensure!(n <= 1000, "--mu {text} gives more than 1000 values");
         (0..=n).map(|k| ((p[0] + k as f64 * p[2]) * 1e9).round() / 1e9).collect()

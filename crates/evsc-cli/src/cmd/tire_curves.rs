@@ -7,7 +7,7 @@ use std::path::PathBuf;
 #[derive(clap::Args)]
 pub struct Args {
     /// Friction coefficients, one row of plots each.
-    #[arg(long, value_delimiter = ',', default_value = "0.35,0.85", allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', default_value = "0.35,0.85", allow_hyphen_values = true)]
     mu: Vec<f64>,
     /// Output directory (created if missing).
     #[arg(long, default_value = "out/tire-curves")]
