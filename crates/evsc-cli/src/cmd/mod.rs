@@ -75,6 +75,7 @@ pub fn make_controller(name: &str, p: &SimParams) -> Result<Box<dyn Controller>>
             DenseIpm::default(),
             clock,
         ))),
+        #[cfg(not(feature = "ipopt"))]
         "adaptive-ipopt" => anyhow::bail!(
             "controller `adaptive-ipopt` needs a build with IPOPT: cargo build --release --features ipopt \
              (Debian: apt-get install coinor-libipopt-dev); available here: {}",
