@@ -12,6 +12,9 @@ use evsc_core::reference::{Bicycle, YawReference};
 use evsc_core::stability::stability_index;
 use evsc_core::upper::newton::NewtonSolver;
 
+/// A longer communication step is refused rather than run for minutes inside one call.
+const MAX_SAMPLES_PER_STEP: f64 = 1e6;
+
 /// What the controller hands out, held between samples.
 #[derive(Clone, Copy, Debug, Default)]
 struct Outputs {
@@ -246,16 +249,23 @@ impl Model for ControllerFmu {
                 .map_err(|e| format!("config_file: {e}"))?
                 .core()
         };
-        // The parameters set on the FMU override the file.
+        // The parameters set on the FMU override the file, unless left at their start values:
+        // tools set every parameter, and the file must not be lost to the defaults.
+        let d = Params::default();
+        let (set, upper, lower) = (&self.params, self.params.upper.horizon, self.params.lower.horizon);
         for &vr in &self.set {
             match vr {
-                vars::C_HORIZON_UPPER => p.upper.horizon = self.params.upper.horizon,
-                vars::C_HORIZON_LOWER => p.lower.horizon = self.params.lower.horizon,
-                vars::C_MODE => {}
+                vars::C_HORIZON_UPPER if upper != d.upper.horizon => p.upper.horizon = upper,
+                vars::C_HORIZON_LOWER if lower != d.lower.horizon => p.lower.horizon = lower,
+                vars::C_HORIZON_UPPER | vars::C_HORIZON_LOWER | vars::C_MODE => {}
                 _ => {
-                    let mut from = self.params;
-                    if let (Some(dst), Some(src)) = (real_param(&mut p, vr), real_param(&mut from, vr)) {
-                        *dst = *src;
+                    let (mut from, mut start) = (*set, d);
+                    if let (Some(dst), Some(src), Some(start)) =
+                        (real_param(&mut p, vr), real_param(&mut from, vr), real_param(&mut start, vr))
+                    {
+                        if *src != *start {
+                            *dst = *src;
+                        }
                     }
                 }
             }
@@ -286,6 +296,11 @@ impl Model for ControllerFmu {
             return Err(format!("communication step from t = {t} by h = {h}: h must be positive and finite"));
         }
         let ts = self.params.upper.ts;
+        if h / ts > MAX_SAMPLES_PER_STEP {
+            return Err(format!(
+                "a communication step of {h} s holds more than {MAX_SAMPLES_PER_STEP} controller samples of Ts = {ts} s"
+            ));
+        }
         let mut warning = None;
         // Every sample time start + k Ts in [t, t + h), counted so that no drift accumulates.
         loop {

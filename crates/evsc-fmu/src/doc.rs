@@ -33,8 +33,8 @@ that names the input; 3: inactive below the activation speed (zero additional to
 <h2>Parameters</h2>
 <p>Parameters can be set before <code>fmi2ExitInitializationMode</code>. <code>config_file</code>
 is a TOML parameter file in the format of <code>evsc params show</code> (a relative path is read
-from the importer's working directory); the parameters set on the FMU override it, and the result
-is validated at initialization: an out-of-range value makes
+from the importer's working directory); a parameter set on the FMU to a value other than its start
+value overrides it, and the result is validated at initialization: an out-of-range value makes
 <code>fmi2ExitInitializationMode</code> return fmi2Error with a message naming the key, its value
 and the allowed range.</p>
 "#;

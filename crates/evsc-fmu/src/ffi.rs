@@ -15,6 +15,7 @@ pub const OK: Fmi2Status = 0;
 pub const WARNING: Fmi2Status = 1;
 pub const DISCARD: Fmi2Status = 2;
 pub const ERROR: Fmi2Status = 3;
+/// Never returned: a failure of one instance is fmi2Error.
 pub const FATAL: Fmi2Status = 4;
 
 /// fmi2Type: fmi2ModelExchange = 0, fmi2CoSimulation = 1.
@@ -120,8 +121,10 @@ fn panic_text(e: &(dyn std::any::Any + Send)) -> String {
         .unwrap_or_default()
 }
 
-/// Runs `f` on the instance behind `c`: errors are logged and returned as fmi2Error, a panic
-/// leaves the instance broken and returns fmi2Fatal.
+/// Runs `f` on the instance behind `c`: errors are logged and returned as fmi2Error. A panic is
+/// an error of this instance only (fmi2Error, not fmi2Fatal, which would end every instance in the
+/// process): it is logged and leaves the instance broken, where only getters, fmi2Reset and
+/// fmi2FreeInstance are allowed.
 unsafe fn with(
     c: *mut c_void,
     what: &str,
@@ -132,10 +135,11 @@ unsafe fn with(
     }
     // SAFETY: a non-null component is a pointer made by fmi2Instantiate and not yet freed.
     let inst = unsafe { &mut *(c as *mut Instance) };
-    if inst.phase == Phase::Broken && what != "fmi2Reset" {
+    let allowed_when_broken = what == "fmi2Reset" || what.starts_with("fmi2Get");
+    if inst.phase == Phase::Broken && !allowed_when_broken {
         inst.log(
             ERROR,
-            &format!("{what}: the instance failed earlier; only fmi2Reset and fmi2FreeInstance are allowed"),
+            &format!("{what}: the instance failed earlier; only getters, fmi2Reset and fmi2FreeInstance are allowed"),
         );
         return ERROR;
     }
@@ -147,8 +151,8 @@ unsafe fn with(
         }
         Err(e) => {
             inst.phase = Phase::Broken;
-            inst.log(FATAL, &format!("{what}: internal error: {}", panic_text(e.as_ref())));
-            FATAL
+            inst.log(ERROR, &format!("{what}: internal error: {}", panic_text(e.as_ref())));
+            ERROR
         }
     }
 }
@@ -695,8 +699,10 @@ mod tests {
         };
         assert!(!c.is_null());
         let status = unsafe { with(c, "fmi2DoStep", |_| panic!("boom")) };
-        assert_eq!(status, FATAL);
+        assert_eq!(status, ERROR, "an error of this instance, not fmi2Fatal");
         assert_eq!(unsafe { fmi2EnterInitializationMode(c) }, ERROR, "broken until reset");
+        let (vr, mut x) = (crate::vars::C_MU, 0.0);
+        assert_eq!(unsafe { fmi2GetReal(c, &vr, 1, &mut x) }, OK, "getters still answer");
         assert_eq!(unsafe { fmi2Reset(c) }, OK);
         assert_eq!(unsafe { fmi2EnterInitializationMode(c) }, OK);
         assert_eq!(unsafe { fmi2ExitInitializationMode(c) }, OK);

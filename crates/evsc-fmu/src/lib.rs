@@ -37,8 +37,8 @@ impl Kind {
         }
     }
 
-    /// The GUID: a hash of the model's variable table and the crate version, so that it changes
-    /// whenever the variables do and an FMU's description always matches its binary.
+    /// The GUID: a hash of the model description and the crate version, so that it changes
+    /// whenever the interface does and an FMU's description always matches its binary.
     pub fn guid(self) -> &'static str {
         static GUIDS: std::sync::OnceLock<[String; 2]> = std::sync::OnceLock::new();
         let g = GUIDS.get_or_init(|| [guid_of(Kind::Controller), guid_of(Kind::Plant)]);
@@ -53,12 +53,10 @@ impl Kind {
     }
 }
 
-/// FNV-1a over everything that defines a model's interface, twice with different offsets.
+/// FNV-1a over the model description (written without its GUID) and the crate version, twice
+/// with different offsets: any change of a variable, unit, start value or range gives a new GUID.
 fn guid_of(kind: Kind) -> String {
-    let mut text = format!("{} {}", kind.model_identifier(), env!("CARGO_PKG_VERSION"));
-    for v in vars::table(kind) {
-        text += &format!("|{} {} {:?} {:?} {}", v.name, v.vr, v.ty, v.causality, v.unit);
-    }
+    let text = format!("{} {}", env!("CARGO_PKG_VERSION"), xml::description(kind, ""));
     let fnv =
         |offset: u64| text.bytes().fold(offset, |h, b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3));
     let (a, b) = (fnv(0xcbf2_9ce4_8422_2325), fnv(0x6c62_272e_07bb_0142));

@@ -67,7 +67,11 @@ impl PlantFmu {
 
     /// The plant input for the held FMU inputs: additional torques clipped to their limit.
     fn input(&self) -> Input {
-        let max = self.params.vehicle.torque_add_max;
+        self.input_with(&self.params)
+    }
+
+    fn input_with(&self, p: &SimParams) -> Input {
+        let max = p.vehicle.torque_add_max;
         let td = self.inputs[vars::P_TORQUE_DRIVER as usize];
         Input {
             handwheel: self.inputs[vars::P_HANDWHEEL as usize],
@@ -75,9 +79,63 @@ impl PlantFmu {
         }
     }
 
+    /// The effective parameters (config file, then the values set) and the plant at the start.
+    fn build(&self, start_time: f64) -> Result<(SimParams, Plant), String> {
+        let mut p = if self.config_file.is_empty() {
+            SimParams::default()
+        } else {
+            evsc_sim::params::load(Some(std::path::Path::new(&self.config_file)))
+                .map_err(|e| format!("config_file: {e}"))?
+        };
+        let defaults = SimParams::default();
+        for &vr in &self.set {
+            let (mut from, mut start) = (self.params, defaults);
+            if let (Some(dst), Some(src), Some(start)) =
+                (real_param(&mut p, vr), real_param(&mut from, vr), real_param(&mut start, vr))
+            {
+                // A value left at its start value does not override the file: tools set them all.
+                if *src != *start {
+                    *dst = *src;
+                }
+            }
+        }
+        p.validate().map_err(|e| format!("invalid parameters: {e}"))?;
+        if !(0.0..=100.0).contains(&self.vx0) {
+            return Err(format!("parameter vx0 = {} is outside the allowed range [0, 100] m/s", self.vx0));
+        }
+        let (lo, hi) = evsc_core::params::MU_RANGE;
+        if !(lo..=hi).contains(&self.mu_road) {
+            return Err(format!(
+                "parameter mu_road = {} is outside the allowed range [{lo}, {hi}]",
+                self.mu_road
+            ));
+        }
+        if let Some(k) = self.inputs.iter().position(|x| !x.is_finite()) {
+            return Err(format!(
+                "input {} = {} is not finite at initialization",
+                name(k as u32),
+                self.inputs[k]
+            ));
+        }
+        let mut plant = Plant::new(&p, Road::Uniform { mu: self.mu_road }, self.vx0);
+        plant.t = start_time;
+        // The motors start at the commanded torque, as when the run begins in steady driving.
+        plant.state.torque = self.input_with(&p).torque_cmd;
+        Ok((p, plant))
+    }
+
     fn state_output(&self, vr: u32) -> Option<f64> {
-        let p = self.plant.as_ref()?;
-        let (s, o) = (&p.state, &self.out);
+        let built;
+        let (p, out) = match &self.plant {
+            Some(p) => (p, self.out),
+            None => {
+                // Before initialization ends: the start state from the parameters and inputs so far.
+                built = self.build(0.0).ok()?.1;
+                let out = built.outputs(&self.input());
+                (&built, out)
+            }
+        };
+        let (s, o) = (&p.state, &out);
         Some(match vr {
             100 => s.vx,
             101 => s.vy,
@@ -101,7 +159,7 @@ impl Model for PlantFmu {
     fn get_real(&self, vr: u32) -> Result<f64, String> {
         match vr {
             0..=5 => Ok(self.inputs[vr as usize]),
-            100..=118 => Ok(self.state_output(vr).unwrap_or(0.0)),
+            100..=118 => Ok(self.state_output(vr).unwrap_or(f64::NAN)),
             300 => Ok(self.vx0),
             301 => Ok(self.mu_road),
             _ => {
@@ -159,43 +217,9 @@ impl Model for PlantFmu {
     }
 
     fn initialize(&mut self, start_time: f64) -> Result<(), String> {
-        let mut p = if self.config_file.is_empty() {
-            SimParams::default()
-        } else {
-            evsc_sim::params::load(Some(std::path::Path::new(&self.config_file)))
-                .map_err(|e| format!("config_file: {e}"))?
-        };
-        for &vr in &self.set {
-            let mut from = self.params;
-            if let (Some(dst), Some(src)) = (real_param(&mut p, vr), real_param(&mut from, vr)) {
-                *dst = *src;
-            }
-        }
-        p.validate().map_err(|e| format!("invalid parameters: {e}"))?;
-        if !(0.0..=100.0).contains(&self.vx0) {
-            return Err(format!("parameter vx0 = {} is outside the allowed range [0, 100] m/s", self.vx0));
-        }
-        let (lo, hi) = evsc_core::params::MU_RANGE;
-        if !(lo..=hi).contains(&self.mu_road) {
-            return Err(format!(
-                "parameter mu_road = {} is outside the allowed range [{lo}, {hi}]",
-                self.mu_road
-            ));
-        }
-        if let Some(k) = self.inputs.iter().position(|x| !x.is_finite()) {
-            return Err(format!(
-                "input {} = {} is not finite at initialization",
-                name(k as u32),
-                self.inputs[k]
-            ));
-        }
+        let (p, plant) = self.build(start_time)?;
         self.params = p;
-        let mut plant = Plant::new(&p, Road::Uniform { mu: self.mu_road }, self.vx0);
-        plant.t = start_time;
-        // The motors start at the commanded torque, as when the run begins in steady driving.
-        let u = self.input();
-        plant.state.torque = u.torque_cmd;
-        self.out = plant.outputs(&u);
+        self.out = plant.outputs(&self.input());
         self.plant = Some(plant);
         Ok(())
     }
@@ -213,6 +237,11 @@ impl Model for PlantFmu {
         }
         let u = self.input();
         let step = self.params.plant.step;
+        if h / step > 1e7 {
+            return Err(format!(
+                "a communication step of {h} s holds more than 1e7 integration steps of {step} s"
+            ));
+        }
         let n = ((h / step) - 1e-9).ceil().max(1.0) as usize;
         let plant = self.plant.as_mut().ok_or("the plant is not initialized")?;
         let before = plant.state;
@@ -220,7 +249,7 @@ impl Model for PlantFmu {
             plant.step_by(&u, h / n as f64);
         }
         if !plant.state.is_finite() {
-            plant.state = before;
+            (plant.state, plant.t) = (before, t);
             return Err(format!(
                 "the vehicle state became non-finite in the step from t = {t}; the step was undone"
             ));

@@ -126,7 +126,7 @@ pub const CONTROLLER: &[Var] = &[
         String,
         Parameter,
         "",
-        "TOML parameter file (evsc params show) over the defaults; the parameters set here override it",
+        "TOML parameter file (evsc params show) over the defaults; parameters set here away from their start values override it",
     ),
 ];
 
@@ -175,7 +175,7 @@ pub const PLANT: &[Var] = &[
     v("torque_add_max", 310, Real, Parameter, "N.m", "limit of the additional torque on each wheel"),
     v("steering_ratio", 311, Real, Parameter, "", "handwheel angle over road-wheel angle"),
     v("step", 312, Real, Parameter, "s", "integration step (RK4); a communication step is cut into equal steps no longer than this"),
-    v("config_file", 500, String, Parameter, "", "TOML parameter file (evsc params show, with [plant]) over the defaults; the parameters set here override it"),
+    v("config_file", 500, String, Parameter, "", "TOML parameter file (evsc params show, with [plant]) over the defaults; parameters set here away from their start values override it"),
 ];
 
 /// The table of a model.
@@ -189,4 +189,20 @@ pub fn table(kind: crate::Kind) -> &'static [Var] {
 /// The variable with this value reference and type.
 pub fn find(table: &[Var], vr: u32, ty: Type) -> Option<&Var> {
     table.iter().find(|v| v.vr == vr && v.ty == ty)
+}
+
+/// The allowed range of a parameter, where the model description states one (`min`, `max`); the
+/// others are checked against the parameter set's ranges at initialization.
+pub fn range(kind: crate::Kind, name: &str) -> Option<(f64, f64)> {
+    let (mu_lo, mu_hi) = evsc_core::params::MU_RANGE;
+    match (kind, name) {
+        (crate::Kind::Controller, "mode") => Some((0.0, 2.0)),
+        (crate::Kind::Controller, "horizon_upper") => Some((5.0, 50.0)),
+        (crate::Kind::Controller, "horizon_lower") => Some((1.0, 10.0)),
+        (crate::Kind::Controller, "Ts") => Some((1e-3, 0.1)),
+        (crate::Kind::Plant, "vx0") => Some((0.0, 100.0)),
+        (crate::Kind::Plant, "mu_road") => Some((mu_lo, mu_hi)),
+        (crate::Kind::Plant, "step") => Some((1e-5, 0.01)),
+        _ => None,
+    }
 }

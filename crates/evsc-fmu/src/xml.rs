@@ -31,6 +31,11 @@ fn real(x: f64) -> String {
 
 /// The model description of `kind`.
 pub fn model_description(kind: Kind) -> String {
+    description(kind, kind.guid())
+}
+
+/// The model description with `guid` (empty when the GUID itself is being derived from it).
+pub(crate) fn description(kind: Kind, guid: &str) -> String {
     let vars = table(kind);
     let model = new_model(kind);
     let (name, description, stop) = match kind {
@@ -51,7 +56,7 @@ pub fn model_description(kind: Kind) -> String {
     let _ = writeln!(
         w,
         r#"<fmiModelDescription fmiVersion="2.0" modelName="{name}" guid="{}" description="{}" author="evsc" version="{}" generationTool="evsc {}" variableNamingConvention="flat" numberOfEventIndicators="0">"#,
-        kind.guid(),
+        guid,
         escape(description),
         env!("CARGO_PKG_VERSION"),
         env!("CARGO_PKG_VERSION"),
@@ -95,11 +100,17 @@ pub fn model_description(kind: Kind) -> String {
                 format!(r#" start="{}""#, escape(&model.get_string(v.vr).unwrap_or_default()))
             }
         };
-        let unit = if v.unit.is_empty() || v.ty != Type::Real {
+        let mut unit = if v.unit.is_empty() || v.ty != Type::Real {
             String::new()
         } else {
             format!(r#" unit="{}""#, v.unit)
         };
+        if let Some((lo, hi)) = crate::vars::range(kind, v.name) {
+            let _ = match v.ty {
+                Type::Integer => write!(unit, r#" min="{}" max="{}""#, lo as i64, hi as i64),
+                _ => write!(unit, r#" min="{}" max="{}""#, real(lo), real(hi)),
+            };
+        }
         let ty = match v.ty {
             Type::Real => "Real",
             Type::Integer => "Integer",
@@ -123,8 +134,10 @@ pub fn model_description(kind: Kind) -> String {
         .map(|(i, _)| i + 1)
         .collect();
     let _ = writeln!(w, "    <Outputs>");
+    // No direct feedthrough: outputs change only in fmi2DoStep, so a loop through an FMU is not
+    // an algebraic loop.
     for i in &outputs {
-        let _ = writeln!(w, r#"      <Unknown index="{i}"/>"#);
+        let _ = writeln!(w, r#"      <Unknown index="{i}" dependencies=""/>"#);
     }
     let _ = writeln!(w, "    </Outputs>");
     let _ = writeln!(w, "    <InitialUnknowns>");

@@ -1,5 +1,7 @@
 //! The FMI functions called as an importer calls them: the life cycle, refusals, bad input,
 //! several instances and reset, and the plant FMU against the simulator's plant.
+// The test logger relies on the x86-64 calling convention (see `logger`).
+#![cfg(target_arch = "x86_64")]
 
 use evsc_fmu::ffi::*;
 use evsc_fmu::vars::{self, CONTROLLER, PLANT};
@@ -131,9 +133,14 @@ impl Drop for Fmu {
 
 /// A parameter file that lifts the upper layer's wall-clock cap, so that runs repeat exactly.
 fn deterministic_config() -> String {
-    let f = std::env::temp_dir().join(format!("evsc-fmu-{}-det.toml", std::process::id()));
-    std::fs::write(&f, "[upper]\nmax_time = 1.0\n").unwrap();
-    f.display().to_string()
+    // Written once: tests run in parallel, and a rewrite could be read half-done.
+    static FILE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    FILE.get_or_init(|| {
+        let f = std::env::temp_dir().join(format!("evsc-fmu-{}-det.toml", std::process::id()));
+        std::fs::write(&f, "[upper]\nmax_time = 1.0\n").unwrap();
+        f.display().to_string()
+    })
+    .clone()
 }
 
 /// A controller in `mode`, initialized, with measurements of a car at 80 km/h steering left.
@@ -397,4 +404,62 @@ fn every_variable_of_the_tables_is_reachable_and_value_references_are_unique() {
     for v in CONTROLLER {
         assert!(x.contains(&format!("name=\"{}\" valueReference=\"{}\"", v.name, v.vr)), "{}", v.name);
     }
+}
+
+#[test]
+fn plant_outputs_are_the_start_state_already_in_initialization_mode() {
+    let f = Fmu::new(Kind::Plant, "plant-init");
+    f.enter();
+    assert_eq!(f.set("vx0", 25.0), OK);
+    assert_eq!(f.set("mu_road", 0.7), OK);
+    let r_wheel = f.get("r_wheel");
+    // Read before fmi2ExitInitializationMode, as a master passing values on would.
+    let (vx, mu, omega) = (f.get("vx"), f.get("mu"), f.get("omega_fl"));
+    assert_eq!((vx, mu), (25.0, 0.7));
+    assert!((omega - 25.0 / r_wheel).abs() < 1e-12);
+    assert_eq!(f.exit(), OK);
+    assert_eq!((f.get("vx"), f.get("mu"), f.get("omega_fl")), (vx, mu, omega));
+}
+
+#[test]
+fn parameters_left_at_their_start_values_do_not_override_the_config_file() {
+    let file = std::env::temp_dir().join(format!("evsc-fmu-{}-heavy.toml", std::process::id()));
+    std::fs::write(&file, "[vehicle]\nmass = 2000.0\nyaw_inertia = 3500.0\n[upper]\nhorizon = 20.0\n")
+        .unwrap();
+    let f = Fmu::new(Kind::Controller, "cfg-override");
+    f.enter();
+    // A tool that sets every parameter: all at their start values but Iz.
+    for v in CONTROLLER.iter().filter(|v| v.causality == vars::Causality::Parameter) {
+        let status = match v.ty {
+            vars::Type::Real => f.set(v.name, f.get(v.name)),
+            vars::Type::Integer => f.set_int(v.name, f.get_int(v.name)),
+            vars::Type::String => f.set_string(v.name, file.to_str().unwrap()),
+        };
+        assert_eq!(status, OK, "{}", v.name);
+    }
+    assert_eq!(f.set("Iz", 3000.0), OK);
+    assert_eq!(f.exit(), OK, "{:?}", logged("cfg-override"));
+    assert_eq!(f.get("m"), 2000.0, "from the file");
+    assert_eq!(f.get_int("horizon_upper"), 20, "from the file");
+    assert_eq!(f.get("Iz"), 3000.0, "set on the FMU, over the file");
+}
+
+#[test]
+fn outputs_have_no_direct_feedthrough_and_ranges_are_declared() {
+    for kind in [Kind::Controller, Kind::Plant] {
+        let x = evsc_fmu::xml::model_description(kind);
+        let outputs = &x[x.find("<Outputs>").unwrap()..x.find("</Outputs>").unwrap()];
+        let n = vars::table(kind).iter().filter(|v| v.causality == vars::Causality::Output).count();
+        assert_eq!(outputs.matches(r#"dependencies="""#).count(), n);
+    }
+    let x = evsc_fmu::xml::model_description(Kind::Controller);
+    assert!(x.contains(r#"name="mode""#) && x.contains(r#"<Integer start="2" min="0" max="2"/>"#));
+}
+
+#[test]
+fn an_absurd_communication_step_is_refused_not_run() {
+    let f = controller("huge-step", 2);
+    assert_eq!(f.step(0.0, 1e9), ERROR);
+    assert!(logged("huge-step").iter().any(|(_, m)| m.contains("more than")));
+    assert_eq!(f.step(0.0, 0.01), OK);
 }

@@ -14,8 +14,8 @@ pub struct Args {
     /// The .fmu file to write [default: out/evsc_controller.fmu or out/evsc_plant.fmu].
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
-    /// The evsc-fmu shared library to pack [default: found next to this executable, or in its
-    /// deps/ folder, or from EVSC_FMU_LIB].
+    /// The evsc-fmu shared library to pack [default: EVSC_FMU_LIB, else the newer of the one next
+    /// to this executable and the one in its deps/ folder].
     #[arg(long, value_name = "FILE")]
     lib: Option<PathBuf>,
 }
@@ -36,7 +36,8 @@ fn platform() -> Result<(&'static str, &'static str, &'static str)> {
     }
 }
 
-/// The shared library: `--lib`, then `EVSC_FMU_LIB`, then beside the executable or in its deps/.
+/// The shared library: `--lib`, then `EVSC_FMU_LIB`, then the newer of the copies beside the
+/// executable and in its deps/.
 fn find_library(lib: Option<&Path>, file: &str) -> Result<PathBuf> {
     if let Some(p) = lib {
         anyhow::ensure!(p.is_file(), "--lib {}: no such file", p.display());
@@ -49,8 +50,10 @@ fn find_library(lib: Option<&Path>, file: &str) -> Result<PathBuf> {
     }
     let exe = std::env::current_exe().context("cannot locate the evsc executable")?;
     let dir = exe.parent().unwrap_or(Path::new("."));
+    // The newest of the two: `cargo build -p evsc-cli` refreshes only the one in deps/.
+    let modified = |p: &PathBuf| std::fs::metadata(p).and_then(|m| m.modified()).ok();
     let candidates = [dir.join(file), dir.join("deps").join(file)];
-    candidates.iter().find(|p| p.is_file()).cloned().ok_or_else(|| {
+    candidates.into_iter().filter(|p| p.is_file()).max_by_key(modified).ok_or_else(|| {
         anyhow::anyhow!(
             "the FMU library {file} is not next to {} nor in its deps/ folder; build it with \
              `cargo build --release -p evsc-fmu` and run evsc from the same target folder, or pass --lib FILE",
