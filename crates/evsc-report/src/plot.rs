@@ -215,7 +215,10 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
         let style = ShapeStyle::from(&BLACK.mix(0.6)).stroke_width(1);
         let s = chart.draw_series(DashedLineSeries::new([(x0, *v), (x1, *v)], 6, 4, style)).map_err(e)?;
         if !label.is_empty() {
-            s.label(label.as_str()).legend(move |(x, y)| PathElement::new([(x, y), (x + 22, y)], style));
+            // Drawn dashed, as the line is.
+            s.label(label.as_str()).legend(move |(x, y)| {
+                plotters::element::DashedPathElement::new(vec![(x, y), (x + 22, y)], 8, 5, style)
+            });
         }
     }
     for s in &panel.series {
@@ -235,7 +238,10 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
         drawn.label(s.label.as_str()).legend(move |(x, y)| -> DynElement<'static, DB, (i32, i32)> {
             match kind {
                 Style::Points => TriangleMarker::new((x + 10, y), 4, style.filled()).into_dyn(),
-                Style::Dashed => PathElement::new(vec![(x, y), (x + 8, y)], style).into_dyn(),
+                Style::Dashed => {
+                    plotters::element::DashedPathElement::new(vec![(x, y), (x + 22, y)], 8, 5, style)
+                        .into_dyn()
+                }
                 Style::Solid => PathElement::new(vec![(x, y), (x + 22, y)], style).into_dyn(),
             }
         });

@@ -175,7 +175,15 @@ pub fn plot_compare(runs: &[&RunOutput], base: &Path) -> Result<Vec<PathBuf>> {
     for (k, r) in runs.iter().enumerate() {
         yaw.push(Series::solid(format!("γ {}", r.controller), PALETTE[k], series(&r.log, |s| s.yaw_rate)));
     }
-    yaw.push(Series::dashed("γref", GREY, series(&runs[0].log, |s| s.yaw_rate_ref)));
+    // The bench reference of the longest run (a spun run's ends early); each controller's own
+    // reference is in the per-controller figure.
+    if let Some(r) = runs.iter().max_by_key(|r| r.log.len()) {
+        yaw.push(Series::dashed(
+            format!("γref ({})", r.controller),
+            GREY,
+            series(&r.log, |s| s.yaw_rate_ref),
+        ));
+    }
     let panels = vec![
         path_panel(runs),
         panel("Yaw rate tracking", "γ [rad/s]", yaw),

@@ -443,8 +443,9 @@ fn upper(a: UpperArgs) -> Result<()> {
         println!("(built without IPOPT: rebuild with --features ipopt for the baseline and the cost gaps)");
     }
     println!(
-        "Wrote {} and upper_bench.json",
-        files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", ")
+        "Wrote {} and {}",
+        files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "),
+        a.out.join("upper_bench.json").display()
     );
     Ok(())
 }

@@ -121,6 +121,7 @@ impl RunArgs {
         if let Some(mu) = self.mu {
             check_mu("--mu", mu)?;
             s.road = s.road.with_mu(mu);
+            s.description = format!("{} [--mu {mu}: uniform road]", s.description);
         }
         if let Some(v) = self.speed {
             anyhow::ensure!(
@@ -128,6 +129,7 @@ impl RunArgs {
                 "--speed {v} is outside the allowed range [1, 250] km/h"
             );
             s.speed.initial_kmh = v;
+            s.description = format!("{} [--speed {v} km/h]", s.description);
         }
         Ok((s, params))
     }
