@@ -264,12 +264,27 @@ pub unsafe extern "C" fn fmi2FreeInstance(c: *mut c_void) {
 pub unsafe extern "C" fn fmi2SetDebugLogging(
     c: *mut c_void,
     logging_on: c_int,
-    _n: usize,
-    _categories: *const *const c_char,
+    n: usize,
+    categories: *const *const c_char,
 ) -> Fmi2Status {
     unsafe {
         with(c, "fmi2SetDebugLogging", |i| {
-            i.logging_on = logging_on != 0;
+            // Warnings and errors always reach the logger; the informational messages (logAll)
+            // only when asked for, by no category list or by one that names logAll.
+            let mut all = n == 0;
+            for &p in slice(categories, n)? {
+                let name = if p.is_null() {
+                    String::new()
+                } else {
+                    CStr::from_ptr(p).to_string_lossy().into_owned()
+                };
+                match name.as_str() {
+                    "logAll" => all = true,
+                    "logStatusWarning" | "logStatusError" => {}
+                    other => return Err(format!("unknown log category `{other}`; the FMU has logStatusWarning, logStatusError, logAll")),
+                }
+            }
+            i.logging_on = logging_on != 0 && all;
             Ok(OK)
         })
     }

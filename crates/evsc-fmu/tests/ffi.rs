@@ -463,3 +463,28 @@ fn an_absurd_communication_step_is_refused_not_run() {
     assert!(logged("huge-step").iter().any(|(_, m)| m.contains("more than")));
     assert_eq!(f.step(0.0, 0.01), OK);
 }
+
+#[test]
+fn debug_logging_follows_the_categories_asked_for() {
+    let cats = |f: &Fmu, on: c_int, names: &[&CStr]| {
+        let p: Vec<*const c_char> = names.iter().map(|c| c.as_ptr()).collect();
+        unsafe { fmi2SetDebugLogging(f.c, on, p.len(), p.as_ptr()) }
+    };
+    let infos = |name: &str| logged(name).iter().filter(|(s, _)| *s == OK).count();
+    let quiet = Fmu::new(Kind::Plant, "log-errors-only");
+    assert_eq!(cats(&quiet, 1, &[c"logStatusError"]), OK);
+    quiet.enter();
+    assert_eq!(quiet.exit(), OK);
+    assert_eq!(infos("log-errors-only"), 0);
+    assert_eq!(quiet.step(0.0, -1.0), ERROR);
+    assert_eq!(logged("log-errors-only").len(), 1, "errors are logged all the same");
+
+    let all = Fmu::new(Kind::Plant, "log-all");
+    assert_eq!(cats(&all, 1, &[c"logAll"]), OK);
+    all.enter();
+    assert_eq!(all.exit(), OK);
+    assert_eq!(infos("log-all"), 1, "{:?}", logged("log-all"));
+
+    assert_eq!(cats(&all, 1, &[c"logEverything"]), ERROR);
+    assert!(logged("log-all").iter().any(|(_, m)| m.contains("unknown log category `logEverything`")));
+}
