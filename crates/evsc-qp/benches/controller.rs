@@ -5,9 +5,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use evsc_core::control::{Controller, Measurement};
 use evsc_core::lower::ipm::DenseIpm;
-use evsc_core::lower::{
-    build_qp, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS,
-};
+use evsc_core::lower::{build_qp, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_VARS};
 use evsc_core::nmpc::{Mode, Nmpc};
 use evsc_core::upper::newton::NewtonSolver;
 use evsc_qp::Clarabel;
@@ -67,17 +65,8 @@ fn bench(c: &mut Criterion) {
     // One step's four wheel QPs (braking wheels tracking different slips).
     let s = LowerSettings::from_params(&p.core());
     let mut qps = [DenseQp::default(), DenseQp::default(), DenseQp::default(), DenseQp::default()];
-    for (w, qp) in qps.iter_mut().enumerate() {
-        let wp = WheelProblem {
-            omega: 21.0 * (0.97 + 0.02 * w as f64) / 0.31,
-            vx_wheel: 21.0,
-            torque_driver: -100.0 + 50.0 * w as f64,
-            fx: -400.0 + 300.0 * w as f64,
-            stiffness: 5.0e4,
-            slip_ref: [-0.04 + 0.03 * w as f64; MAX_LOWER_HORIZON],
-            slip_limit: 0.08,
-        };
-        build_qp(&s, &wp, qp);
+    for (wp, qp) in WheelProblem::examples().iter().zip(qps.iter_mut()) {
+        build_qp(&s, wp, qp);
     }
     let mut xs = [[0.0; MAX_VARS]; 4];
     let mut dense = DenseIpm::default();

@@ -293,17 +293,8 @@ mod tests {
     fn the_block_solve_equals_four_separate_solves() {
         let s = settings();
         let mut qps = [DenseQp::default(), DenseQp::default(), DenseQp::default(), DenseQp::default()];
-        for (w, qp) in qps.iter_mut().enumerate() {
-            let wp = WheelProblem {
-                omega: 21.0 * (0.97 + 0.02 * w as f64) / 0.31,
-                vx_wheel: 21.0,
-                torque_driver: -100.0 + 50.0 * w as f64,
-                fx: -400.0 + 300.0 * w as f64,
-                stiffness: 5.0e4,
-                slip_ref: [-0.04 + 0.03 * w as f64; MAX_LOWER_HORIZON],
-                slip_limit: 0.08,
-            };
-            build_qp(&s, &wp, qp);
+        for (wp, qp) in WheelProblem::examples().iter().zip(qps.iter_mut()) {
+            build_qp(&s, wp, qp);
         }
         let mut c = Clarabel::default();
         let mut xs = [[0.0; MAX_VARS]; 4];

@@ -97,6 +97,22 @@ pub struct WheelProblem {
     pub slip_limit: f64,
 }
 
+impl WheelProblem {
+    /// Four representative wheels of one step (at 21 m/s, driver torques and tire forces from
+    /// braking to driving, each asked for a different slip within ±8 %), for tests and benches.
+    pub fn examples() -> [WheelProblem; 4] {
+        core::array::from_fn(|w| WheelProblem {
+            omega: 21.0 * (0.97 + 0.02 * w as f64) / 0.31,
+            vx_wheel: 21.0,
+            torque_driver: -100.0 + 50.0 * w as f64,
+            fx: -400.0 + 300.0 * w as f64,
+            stiffness: 5.0e4,
+            slip_ref: [-0.04 + 0.03 * w as f64; MAX_LOWER_HORIZON],
+            slip_limit: 0.08,
+        })
+    }
+}
+
 /// Lower-layer settings (`[lower]`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LowerSettings {
