@@ -10,5 +10,6 @@ pub mod csv;
 pub mod plot;
 pub mod radar;
 pub mod run;
+pub mod scorecard;
 pub mod stability;
 pub mod tire;

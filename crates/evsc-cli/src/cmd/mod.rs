@@ -11,7 +11,7 @@ pub mod sweep;
 pub mod tire_curves;
 
 use anyhow::{Context, Result};
-use evsc_core::control::{Controller, Off};
+use evsc_core::control::Controller;
 use evsc_sim::params::SimParams;
 use evsc_sim::scenario::Scenario;
 use std::path::{Path, PathBuf};
@@ -40,58 +40,9 @@ pub fn check_mu(option: &str, mu: f64) -> Result<()> {
     Ok(())
 }
 
-/// Names accepted by `--controller` / `--controllers`.
-pub const CONTROLLERS: [&str; 5] = ["off", "fixed", "adaptive", "fixed-clarabel", "adaptive-clarabel"];
-
-/// A controller by name: `off`, `fixed` (the paper's controller B) or `adaptive` (controller A),
-/// the two-layer NMPC with the Newton–Riccati PMP upper layer and the dense interior-point lower
-/// layer; `fixed-clarabel` / `adaptive-clarabel` solve the lower layer's QPs with Clarabel instead;
-/// in a build with the `ipopt` feature `adaptive-ipopt` is A with IPOPT as the upper layer.
-pub fn make_controller(name: &str, p: &SimParams) -> Result<Box<dyn Controller>> {
-    use evsc_core::lower::ipm::DenseIpm;
-    use evsc_core::nmpc::{Mode, Nmpc};
-    let core = p.core();
-    let upper = || bench::newton_solver(&core);
-    let clock = evsc_sim::runner::wall_clock;
-    let nmpc = |mode, name: &'static str, qp_clarabel: bool| -> Box<dyn Controller> {
-        if qp_clarabel {
-            Box::new(Nmpc::new(&core, mode, name, upper(), evsc_qp::Clarabel::default(), clock))
-        } else {
-            Box::new(Nmpc::new(&core, mode, name, upper(), DenseIpm::default(), clock))
-        }
-    };
-    match name {
-        "off" => Ok(Box::new(Off)),
-        "fixed" => Ok(nmpc(Mode::Fixed, "fixed", false)),
-        "adaptive" => Ok(nmpc(Mode::Adaptive, "adaptive", false)),
-        "fixed-clarabel" => Ok(nmpc(Mode::Fixed, "fixed-clarabel", true)),
-        "adaptive-clarabel" => Ok(nmpc(Mode::Adaptive, "adaptive-clarabel", true)),
-        #[cfg(feature = "ipopt")]
-        "adaptive-ipopt" => Ok(Box::new(Nmpc::new(
-            &core,
-            Mode::Adaptive,
-            "adaptive-ipopt",
-            evsc_ipopt::IpoptSolver::default(),
-            DenseIpm::default(),
-            clock,
-        ))),
-        #[cfg(not(feature = "ipopt"))]
-        "adaptive-ipopt" => anyhow::bail!(
-            "controller `adaptive-ipopt` needs a build with IPOPT: cargo build --release --features ipopt \
-             (Debian: apt-get install coinor-libipopt-dev); available here: {}",
-            controllers().join(", ")
-        ),
-        _ => anyhow::bail!("unknown controller `{name}`; available: {}", controllers().join(", ")),
-    }
-}
-
-/// The controllers this build offers (`adaptive-ipopt` only with the `ipopt` feature).
-pub fn controllers() -> Vec<&'static str> {
-    let mut v = CONTROLLERS.to_vec();
-    if cfg!(feature = "ipopt") {
-        v.push("adaptive-ipopt");
-    }
-    v
+/// A controller by name (see [`evsc_campaign::controllers::make`]).
+pub fn make_controller(name: &str, p: &SimParams) -> Result<Box<dyn Controller + Send>> {
+    Ok(evsc_campaign::controllers::make(name, p)?)
 }
 
 /// Overrides shared by `simulate` and `compare`.

@@ -1,0 +1,84 @@
+//! The controllers by name: what `--controller`, `--controllers`, campaign files and the Python
+//! package accept.
+
+use evsc_core::control::{Controller, Off};
+use evsc_sim::params::SimParams;
+
+/// Names of the controllers every build has.
+pub const CONTROLLERS: [&str; 5] = ["off", "fixed", "adaptive", "fixed-clarabel", "adaptive-clarabel"];
+
+/// A name that is not a controller of this build.
+#[derive(Debug, thiserror::Error)]
+pub enum UnknownController {
+    #[error("unknown controller `{0}`; available: {list}", list = available().join(", "))]
+    Unknown(String),
+    #[error(
+        "controller `adaptive-ipopt` needs a build with IPOPT: cargo build --release --features ipopt \
+         (Debian: apt-get install coinor-libipopt-dev); available here: {list}",
+        list = available().join(", ")
+    )]
+    NeedsIpopt,
+}
+
+/// A controller by name: `off`, `fixed` (the paper's controller B) or `adaptive` (controller A),
+/// the two-layer NMPC with the Newton–Riccati PMP upper layer and the dense interior-point lower
+/// layer; `fixed-clarabel` / `adaptive-clarabel` solve the lower layer's QPs with Clarabel instead;
+/// in a build with the `ipopt` feature `adaptive-ipopt` is A with IPOPT as the upper layer.
+pub fn make(name: &str, p: &SimParams) -> Result<Box<dyn Controller + Send>, UnknownController> {
+    use evsc_core::lower::ipm::DenseIpm;
+    use evsc_core::nmpc::{Mode, Nmpc};
+    use evsc_core::upper::newton::NewtonSolver;
+    let core = p.core();
+    let upper = || NewtonSolver::from_params(&core);
+    let clock = evsc_sim::runner::wall_clock;
+    let nmpc = |mode, name: &'static str, qp_clarabel: bool| -> Box<dyn Controller + Send> {
+        if qp_clarabel {
+            Box::new(Nmpc::new(&core, mode, name, upper(), evsc_qp::Clarabel::default(), clock))
+        } else {
+            Box::new(Nmpc::new(&core, mode, name, upper(), DenseIpm::default(), clock))
+        }
+    };
+    match name {
+        "off" => Ok(Box::new(Off)),
+        "fixed" => Ok(nmpc(Mode::Fixed, "fixed", false)),
+        "adaptive" => Ok(nmpc(Mode::Adaptive, "adaptive", false)),
+        "fixed-clarabel" => Ok(nmpc(Mode::Fixed, "fixed-clarabel", true)),
+        "adaptive-clarabel" => Ok(nmpc(Mode::Adaptive, "adaptive-clarabel", true)),
+        #[cfg(feature = "ipopt")]
+        "adaptive-ipopt" => Ok(Box::new(Nmpc::new(
+            &core,
+            Mode::Adaptive,
+            "adaptive-ipopt",
+            evsc_ipopt::IpoptSolver::default(),
+            DenseIpm::default(),
+            clock,
+        ))),
+        #[cfg(not(feature = "ipopt"))]
+        "adaptive-ipopt" => Err(UnknownController::NeedsIpopt),
+        _ => Err(UnknownController::Unknown(name.to_string())),
+    }
+}
+
+/// The controllers this build offers (`adaptive-ipopt` only with the `ipopt` feature).
+pub fn available() -> Vec<&'static str> {
+    let mut v = CONTROLLERS.to_vec();
+    if cfg!(feature = "ipopt") {
+        v.push("adaptive-ipopt");
+    }
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_listed_controller_builds_and_unknown_names_list_them() {
+        let p = SimParams::default();
+        for n in available() {
+            assert_eq!(make(n, &p).unwrap().name(), n);
+        }
+        let e = make("pid", &p).err().unwrap().to_string();
+        assert!(e.contains("pid") && e.contains("adaptive"), "{e}");
+    }
+}
