@@ -1,5 +1,464 @@
 //! # evsc-campaign
 //!
-//! The controller registry ([`controllers`]) and the standard ESC test battery.
+//! The controller registry ([`controllers`]) and the standard ESC test battery: campaign files
+//! ([`spec`]), the tests and their criteria ([`battery`]), and [`run`], which carries a campaign
+//! out for every controller in parallel and writes `campaign-NNN/` with the scorecard
+//! (`scorecard.json`, `scorecard.png`/`.svg`), the self-contained `report.html` and every run's own
+//! folder. The CLI's `evsc campaign` and the Python package call [`run`].
 
+pub mod battery;
 pub mod controllers;
+mod figures;
+pub mod spec;
+
+use anyhow::{Context, Result};
+use battery::{Plan, Row, Single};
+use evsc_report::scorecard::{Cell, Criterion, Scorecard, TestRow, Verdict};
+use evsc_sim::indices::{summarize, Summary};
+use evsc_sim::params::SimParams;
+use evsc_sim::runner::{self, RunOutput};
+use evsc_sim::scenario::Scenario;
+use rayon::prelude::*;
+use spec::Campaign;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+/// Which runs get their `run.png`/`run.svg` (every run always gets its time series, summary and
+/// scenario).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Plots {
+    /// Only the runs the report shows (about one per cell): a full battery stays quick and small.
+    #[default]
+    Key,
+    /// Every run, as `evsc simulate` draws it.
+    All,
+}
+
+/// How a campaign is carried out.
+#[derive(Clone, Debug)]
+pub struct Options {
+    /// Parent folder; the campaign writes a new `campaign-NNN` in it.
+    pub out: PathBuf,
+    pub plots: Plots,
+}
+
+/// What a finished (or interrupted) campaign left.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    pub dir: PathBuf,
+    pub scorecard: Scorecard,
+    /// The files written at the campaign's top level.
+    pub files: Vec<PathBuf>,
+}
+
+/// A new folder `<parent>/<stem>-NNN`, numbered after the existing ones: runs never overwrite.
+pub fn new_run_dir(parent: &Path, stem: &str) -> Result<PathBuf> {
+    std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
+    for n in 1..10_000 {
+        let d = parent.join(format!("{stem}-{n:03}"));
+        match std::fs::create_dir(&d) {
+            Ok(()) => return Ok(d),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e).with_context(|| format!("cannot create {}", d.display())),
+        }
+    }
+    anyhow::bail!("{} holds too many runs named {stem}-NNN", parent.display())
+}
+
+/// Why a run gave no result.
+enum RunError {
+    Cancelled,
+    Failed(String),
+}
+
+/// One finished run: its output (kept only where a figure needs it) and summary.
+struct Done {
+    out: RunOutput,
+    summary: Summary,
+    folder: String,
+}
+
+/// The shared state of a campaign while it runs.
+struct Ctx<'a> {
+    params: &'a SimParams,
+    dir: &'a Path,
+    plots: Plots,
+    cancel: &'a AtomicBool,
+    done: AtomicUsize,
+    total: AtomicUsize,
+    progress: &'a (dyn Fn(usize, usize) + Sync),
+}
+
+impl Ctx<'_> {
+    /// Runs `scenario` with `controller` into `<dir>/<folder>`; a panic, a fault or a file that
+    /// cannot be written is the run's failure.
+    fn execute(&self, scenario: &Scenario, controller: &str, folder: &str, key: bool) -> Result<Done, RunError> {
+        if self.cancel.load(Ordering::Relaxed) {
+            return Err(RunError::Cancelled);
+        }
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<Done, String> {
+            let mut c = controllers::make(controller, self.params).map_err(|e| e.to_string())?;
+            let out = runner::run(scenario, self.params, c.as_mut(), &mut |_| {});
+            let summary = summarize(&out);
+            let path = self.dir.join(folder);
+            write_run(&out, &summary, &path, key || self.plots == Plots::All)
+                .map_err(|e| format!("cannot write {}: {e:#}", path.display()))?;
+            Ok(Done { out, summary, folder: folder.to_string() })
+        }));
+        let n = self.done.fetch_add(1, Ordering::Relaxed) + 1;
+        (self.progress)(n, self.total.load(Ordering::Relaxed));
+        match result {
+            Ok(Ok(d)) => match &d.out.failure {
+                Some(f) => Err(RunError::Failed(format!("{folder}: {f}"))),
+                None => Ok(d),
+            },
+            Ok(Err(e)) => Err(RunError::Failed(format!("{folder}: {e}"))),
+            Err(p) => {
+                let msg = p
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| p.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "unknown panic".into());
+                Err(RunError::Failed(format!("{folder}: internal error: {msg}")))
+            }
+        }
+    }
+}
+
+/// A run's folder as `evsc simulate` writes it (the pictures only when `plots`).
+fn write_run(out: &RunOutput, summary: &Summary, dir: &Path, plots: bool) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    evsc_report::run::write_timeseries(out, &dir.join("timeseries.csv"))?;
+    evsc_report::run::write_json(summary, &dir.join("summary.json"))?;
+    evsc_report::atomic::write(&dir.join("scenario.toml"), out.scenario.to_toml().as_bytes())?;
+    if plots {
+        evsc_report::run::plot_run(out, &dir.join("run"))?;
+    }
+    Ok(())
+}
+
+/// What a cell gives the figures besides its scorecard cell.
+#[derive(Default)]
+struct Kept {
+    /// The run the report plots for this controller.
+    shown: Option<RunOutput>,
+    /// Every run's summary (FMVSS series, ISO 3888-2 search, single runs).
+    summaries: Vec<Summary>,
+    /// ISO 3888-2: (entry speed, passed).
+    tries: Vec<(f64, bool)>,
+}
+
+fn verdict(criteria: &[Criterion]) -> Verdict {
+    if criteria.iter().any(|c| !c.pass) {
+        Verdict::Fail
+    } else if criteria.iter().any(|c| c.source != battery::SANITY) {
+        Verdict::Pass
+    } else {
+        Verdict::Info
+    }
+}
+
+fn judged_cell(
+    controller: &str,
+    criteria: Vec<Criterion>,
+    key_figure: String,
+    figures: BTreeMap<String, f64>,
+    runs: Vec<String>,
+) -> Cell {
+    let verdict = if criteria.is_empty() { Verdict::Info } else { verdict(&criteria) };
+    Cell { controller: controller.to_string(), verdict, key_figure, criteria, figures, error: None, runs }
+}
+
+fn error_cell(controller: &str, verdict: Verdict, why: String, runs: Vec<String>) -> Cell {
+    Cell {
+        controller: controller.to_string(),
+        verdict,
+        key_figure: if verdict == Verdict::NotRun { "not run".into() } else { "error".into() },
+        criteria: vec![],
+        figures: BTreeMap::new(),
+        error: Some(why),
+        runs,
+    }
+}
+
+/// Collects a cell's runs: the first failure makes it an error, a cancelled run makes it not-run.
+fn gather(controller: &str, results: Vec<Result<Done, RunError>>) -> Result<Vec<Done>, Cell> {
+    let mut done = Vec::new();
+    let mut failed = Vec::new();
+    let mut cancelled = false;
+    for r in results {
+        match r {
+            Ok(d) => done.push(d),
+            Err(RunError::Failed(e)) => failed.push(e),
+            Err(RunError::Cancelled) => cancelled = true,
+        }
+    }
+    let runs: Vec<String> = done.iter().map(|d| d.folder.clone()).collect();
+    if !failed.is_empty() {
+        let more = if failed.len() > 1 { format!(" (and {} more failed runs)", failed.len() - 1) } else { String::new() };
+        return Err(error_cell(controller, Verdict::Error, format!("{}{more}", failed[0]), runs));
+    }
+    if cancelled {
+        return Err(error_cell(controller, Verdict::NotRun, "the campaign was interrupted".into(), runs));
+    }
+    Ok(done)
+}
+
+/// The FMVSS 126 vehicle figure A [deg]: the slowly increasing steer at 80 km/h on the dry road of
+/// the built-in `sine-dwell`, uncontrolled. The same A serves the low-μ series (A is a property
+/// of the vehicle, measured on the standard's surface).
+pub fn fmvss_a(params: &SimParams) -> Result<f64> {
+    let s = Scenario::builtin("sine-dwell").context("the built-in scenario sine-dwell is missing")?;
+    let sis = runner::slowly_increasing_steer(&s, params).ok_or_else(|| {
+        anyhow::anyhow!("FMVSS 126: the slowly increasing steer at 80 km/h never reached 0.375 g, so A is undefined")
+    })?;
+    Ok(sis.a_deg)
+}
+
+fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>) -> (Cell, Kept) {
+    let base = format!("{}/{}", row.id, controller);
+    match &row.plan {
+        Plan::Fmvss { mu, amplitudes_a, lateral_applies } => {
+            let a = match a_deg {
+                Ok(a) => *a,
+                Err(e) => return (error_cell(controller, Verdict::Error, e.clone(), vec![]), Kept::default()),
+            };
+            let amps: Vec<f64> = match amplitudes_a {
+                Some(k) => k.iter().map(|k| k * a).collect(),
+                None => battery::fmvss_amplitudes(a),
+            };
+            let last = amps.iter().copied().fold(0.0, f64::max);
+            let jobs: Vec<(&str, f64)> =
+                ["left", "right"].iter().flat_map(|d| amps.iter().map(move |&x| (*d, x))).collect();
+            let results: Vec<_> = jobs
+                .par_iter()
+                .map(|&(dir, amp)| {
+                    let s = battery::builtin_with(
+                        "sine-dwell",
+                        &[
+                            ("road", battery::uniform(*mu)),
+                            ("steering.first", Some(dir.into())),
+                            ("steering.a_deg", Some(a.into())),
+                            ("steering.amplitude_a", None),
+                            ("steering.amplitude_deg", Some(((amp * 1000.0).round() / 1000.0).into())),
+                        ],
+                    )
+                    .map_err(|e| RunError::Failed(format!("{e:#}")))?;
+                    let folder = format!("{base}/{dir}-{:.2}A", amp / a);
+                    ctx.execute(&s, controller, &folder, dir == "left" && amp == last)
+                })
+                .collect();
+            let done = match gather(controller, results) {
+                Ok(d) => d,
+                Err(c) => return (c, Kept::default()),
+            };
+            let sums: Vec<&Summary> = done.iter().map(|d| &d.summary).collect();
+            let (criteria, mut figures, key) = battery::judge_fmvss(&sums, *lateral_applies);
+            figures.insert("final_amplitude_deg".into(), last);
+            let mut kept = Kept { summaries: done.iter().map(|d| d.summary.clone()).collect(), ..Kept::default() };
+            if let Some(d) = done.iter().find(|d| d.folder.contains("/left-") && d.out.sine_dwell_amplitude.is_some_and(|x| (x.0 - last).abs() < 1e-3)) {
+                battery::index_figures(&d.summary, &mut figures);
+                kept.shown = Some(d.out.clone());
+            }
+            let runs = done.iter().map(|d| d.folder.clone()).collect();
+            (judged_cell(controller, criteria, key, figures, runs), kept)
+        }
+        Plan::Iso3888_2 { mu, from_kmh, to_kmh } => {
+            let run_at = |kmh: f64, key: bool| -> Result<Done, RunError> {
+                let s = battery::builtin_with(
+                    "iso3888-2",
+                    &[("road", battery::uniform(*mu)), ("speed.initial_kmh", Some(kmh.into()))],
+                )
+                .map_err(|e| RunError::Failed(format!("{e:#}")))?;
+                ctx.execute(&s, controller, &format!("{base}/{kmh:.0}kmh"), key)
+            };
+            let mut grid: Vec<f64> = Vec::new();
+            let mut v = *from_kmh;
+            while v < *to_kmh - 1e-9 {
+                grid.push(v);
+                v += 5.0;
+            }
+            grid.push(*to_kmh);
+            let coarse: Vec<_> = grid.par_iter().map(|&v| run_at(v, false)).collect();
+            let mut done = match gather(controller, coarse) {
+                Ok(d) => d,
+                Err(c) => return (c, Kept::default()),
+            };
+            let speed = |d: &Done| d.out.scenario.speed.initial_kmh;
+            let tries = |done: &[Done]| -> Vec<(f64, bool)> {
+                done.iter().map(|d| (speed(d), battery::lane_change_passed(&d.summary))).collect()
+            };
+            if let Some(b) = battery::best_speed(&tries(&done)) {
+                let fine: Vec<f64> = (1..5).map(|k| b + k as f64).filter(|&v| v < *to_kmh - 1e-9).collect();
+                ctx.total.fetch_sub(4 - fine.len(), Ordering::Relaxed);
+                let more: Vec<_> = fine.par_iter().map(|&v| run_at(v, false)).collect();
+                match gather(controller, more) {
+                    Ok(d) => done.extend(d),
+                    Err(c) => return (c, Kept::default()),
+                }
+            } else {
+                ctx.total.fetch_sub(4, Ordering::Relaxed);
+            }
+            done.sort_by(|a, b| speed(a).total_cmp(&speed(b)));
+            let t = tries(&done);
+            let best = battery::best_speed(&t);
+            // The run the report shows: the fastest passed, else the slowest tried.
+            let shown = match best {
+                Some(b) => done.iter().position(|d| speed(d) == b),
+                None => Some(0),
+            }
+            .and_then(|i| done.get(i));
+            let mut figures = BTreeMap::new();
+            if let Some(b) = best {
+                figures.insert("max_speed_passed_kmh".into(), b);
+            }
+            figures.insert("speeds_tried".into(), t.len() as f64);
+            if let Some(d) = shown {
+                battery::index_figures(&d.summary, &mut figures);
+                // Its pictures too: the runs were written before the search knew which it would show.
+                let _ = evsc_report::run::plot_run(&d.out, &ctx.dir.join(&d.folder).join("run"));
+            }
+            let key = best.map_or(format!("< {from_kmh:.0} km/h"), |b| format!("{b:.0} km/h"));
+            let cell = judged_cell(controller, vec![], key, figures, done.iter().map(|d| d.folder.clone()).collect());
+            let kept = Kept {
+                shown: shown.map(|d| d.out.clone()),
+                summaries: done.iter().map(|d| d.summary.clone()).collect(),
+                tries: t,
+            };
+            (cell, kept)
+        }
+        Plan::Single { scenario, kind } => {
+            let r = ctx.execute(scenario, controller, &base, true);
+            let done = match gather(controller, vec![r]) {
+                Ok(mut d) => d.remove(0),
+                Err(c) => return (c, Kept::default()),
+            };
+            let (criteria, key) = battery::judge_single(*kind, &done.summary);
+            let mut figures = BTreeMap::new();
+            battery::maneuver_figures(&done.summary, &mut figures);
+            battery::index_figures(&done.summary, &mut figures);
+            let cell = judged_cell(controller, criteria, key, figures, vec![done.folder.clone()]);
+            (cell, Kept { summaries: vec![done.summary.clone()], shown: Some(done.out), tries: vec![] })
+        }
+    }
+}
+
+/// How many runs a row plans per controller (the ISO 3888-2 refinement counted at its largest).
+fn planned_runs(row: &Row, a_deg: Option<f64>) -> usize {
+    match &row.plan {
+        Plan::Fmvss { amplitudes_a, .. } => {
+            2 * match (amplitudes_a, a_deg) {
+                (Some(k), _) => k.len(),
+                (None, Some(a)) => battery::fmvss_amplitudes(a).len(),
+                (None, None) => 0,
+            }
+        }
+        Plan::Iso3888_2 { from_kmh, to_kmh, .. } => ((to_kmh - from_kmh) / 5.0 - 1e-9).ceil() as usize + 1 + 4,
+        Plan::Single { .. } => 1,
+    }
+}
+
+/// The rows of a campaign, with unique ids.
+pub fn plan(campaign: &Campaign) -> Result<Vec<Row>> {
+    let mut rows: Vec<Row> = Vec::new();
+    for t in &campaign.tests {
+        for mut r in battery::rows(t)? {
+            let base = r.id.clone();
+            let mut n = 2;
+            while rows.iter().any(|x| x.id == r.id) {
+                r.id = format!("{base}-{n}");
+                n += 1;
+            }
+            rows.push(r);
+        }
+    }
+    Ok(rows)
+}
+
+/// Carries out `campaign` for its controllers in parallel and writes `<opts.out>/campaign-NNN/`.
+/// `progress(done, total)` is called after every run; when `cancel` is set, runs not yet started
+/// are skipped and the scorecard of what finished is written, marked partial.
+pub fn run(
+    campaign: &Campaign,
+    params: &SimParams,
+    opts: &Options,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    cancel: &AtomicBool,
+) -> Result<Outcome> {
+    let started = std::time::Instant::now();
+    let rows = plan(campaign)?;
+    let dir = new_run_dir(&opts.out, "campaign")?;
+    let needs_a = rows.iter().any(|r| matches!(r.plan, Plan::Fmvss { .. }));
+    let a_deg: Result<f64, String> =
+        if needs_a { fmvss_a(params).map_err(|e| format!("{e:#}")) } else { Err("not needed".into()) };
+    let total: usize =
+        rows.iter().map(|r| planned_runs(r, a_deg.as_ref().ok().copied())).sum::<usize>() * campaign.controllers.len();
+    let ctx = Ctx {
+        params,
+        dir: &dir,
+        plots: opts.plots,
+        cancel,
+        done: AtomicUsize::new(0),
+        total: AtomicUsize::new(total),
+        progress,
+    };
+    let jobs: Vec<(usize, usize)> =
+        (0..rows.len()).flat_map(|r| (0..campaign.controllers.len()).map(move |c| (r, c))).collect();
+    let results: Vec<(Cell, Kept)> =
+        jobs.par_iter().map(|&(r, c)| cell_for(&ctx, &rows[r], &campaign.controllers[c], &a_deg)).collect();
+
+    let mut grid: Vec<Vec<(Cell, Kept)>> = (0..rows.len()).map(|_| Vec::new()).collect();
+    for ((r, _), res) in jobs.iter().zip(results) {
+        grid[*r].push(res);
+    }
+    // The linear-range step steers are judged against the uncontrolled car, when it ran.
+    let off = campaign.controllers.iter().position(|c| c == "off");
+    for (row, cells) in rows.iter().zip(grid.iter_mut()) {
+        let (Plan::Single { kind: Single::StepSteer { do_no_harm: true }, .. }, Some(o)) = (&row.plan, off) else {
+            continue;
+        };
+        let Some(off_summary) = cells[o].1.summaries.first().cloned() else { continue };
+        for (k, (cell, kept)) in cells.iter_mut().enumerate() {
+            if k == o || !matches!(cell.verdict, Verdict::Pass | Verdict::Fail | Verdict::Info) {
+                continue;
+            }
+            if let Some(s) = kept.summaries.first() {
+                cell.criteria.extend(battery::do_no_harm(s, &off_summary));
+                cell.verdict = verdict(&cell.criteria);
+            }
+        }
+    }
+    let partial = cancel.load(Ordering::Relaxed);
+    let tests: Vec<TestRow> = rows
+        .iter()
+        .zip(&grid)
+        .map(|(r, cells)| TestRow {
+            id: r.id.clone(),
+            test: r.test.to_string(),
+            title: r.title.clone(),
+            conditions: r.conditions.clone(),
+            mu: r.mu,
+            key_figure: r.key_figure.clone(),
+            cells: cells.iter().map(|c| c.0.clone()).collect(),
+        })
+        .collect();
+    let mut scorecard = Scorecard {
+        campaign: campaign.name.clone(),
+        partial,
+        controllers: campaign.controllers.clone(),
+        tests,
+        totals: vec![],
+        wall_time_s: 0.0,
+        version: env!("CARGO_PKG_VERSION").to_string(),
+    };
+    scorecard.tally();
+    // The per-test figures, then the scorecard and the page (the scorecard last but one, so a
+    // folder with a scorecard always has its runs).
+    let sections = figures::sections(&rows, &grid, &dir, a_deg.as_ref().ok().copied())?;
+    scorecard.wall_time_s = started.elapsed().as_secs_f64();
+    let mut files = vec![evsc_report::run::write_json(&scorecard, &dir.join("scorecard.json"))?];
+    files.extend(evsc_report::scorecard::save(&scorecard, &dir.join("scorecard"))?);
+    files.push(evsc_report::html::write(&dir.join("report.html"), &scorecard, &sections)?);
+    Ok(Outcome { dir, scorecard, files })
+}

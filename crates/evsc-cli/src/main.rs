@@ -33,6 +33,8 @@ enum Command {
     Sweep(cmd::sweep::Args),
     /// The stability space of the paper's Fig. 2: slices, 3-D view, CSV and JSON.
     StabilitySpace(cmd::stability_space::Args),
+    /// The standard ESC test battery for several controllers: scorecard, its picture, HTML report.
+    Campaign(cmd::campaign::Args),
     /// Write the FMI 2.0 co-simulation FMU of the controller (or of the plant, with --plant).
     ExportFmu(cmd::export_fmu::Args),
     /// Benchmarks measured side by side in one run.
@@ -54,6 +56,7 @@ fn main() -> ExitCode {
         Command::Scenarios(a) => cmd::scenarios::run(a),
         Command::Sweep(a) => cmd::sweep::run(a),
         Command::StabilitySpace(a) => cmd::stability_space::run(a),
+        Command::Campaign(a) => cmd::campaign::run(a),
         Command::ExportFmu(a) => cmd::export_fmu::run(a),
         Command::Bench(c) => cmd::bench::run(c),
     };

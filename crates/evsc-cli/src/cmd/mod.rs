@@ -1,6 +1,7 @@
 //! One module per subcommand, plus the arguments they share.
 
 pub mod bench;
+pub mod campaign;
 pub mod compare;
 pub mod export_fmu;
 pub mod params;
@@ -88,16 +89,7 @@ impl RunArgs {
 
 /// A new folder `<parent>/<stem>-NNN`, numbered after the existing ones: runs never overwrite.
 pub fn new_run_dir(parent: &Path, stem: &str) -> Result<PathBuf> {
-    std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
-    for n in 1..10_000 {
-        let d = parent.join(format!("{stem}-{n:03}"));
-        match std::fs::create_dir(&d) {
-            Ok(()) => return Ok(d),
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(e).with_context(|| format!("cannot create {}", d.display())),
-        }
-    }
-    anyhow::bail!("{} holds too many runs named {stem}-NNN", parent.display())
+    evsc_campaign::new_run_dir(parent, stem)
 }
 
 /// A progress bar on stderr (drawn only on a terminal).

@@ -1,0 +1,155 @@
+//! A small campaign end to end: the files it writes, the scorecard's shape, the report in a
+//! browser, a run that fails, and an interrupted campaign.
+
+use evsc_campaign::spec::Campaign;
+use evsc_campaign::{Options, Plots};
+use evsc_report::scorecard::{Scorecard, Verdict};
+use evsc_sim::params::SimParams;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("evsc-campaign-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// The controllers' upper layer without its wall-clock cap, so runs don't depend on the machine.
+fn params() -> SimParams {
+    let mut p = SimParams::default();
+    p.upper.max_time = 1.0;
+    p
+}
+
+fn run(c: &Campaign, p: &SimParams, out: &Path, cancel: bool) -> evsc_campaign::Outcome {
+    let opts = Options { out: out.to_path_buf(), plots: Plots::Key };
+    evsc_campaign::run(c, p, &opts, &|_, _| {}, &AtomicBool::new(cancel)).unwrap()
+}
+
+#[test]
+fn smoke_campaign_writes_scorecard_report_and_runs() {
+    let out = tmp("smoke");
+    let c = Campaign::resolve("smoke").unwrap();
+    let o = run(&c, &params(), &out, false);
+    assert!(o.dir.starts_with(&out) && o.dir.file_name().unwrap().to_str().unwrap().starts_with("campaign-"));
+    for f in ["scorecard.json", "scorecard.png", "scorecard.svg", "report.html"] {
+        assert!(o.dir.join(f).metadata().map(|m| m.len() > 0).unwrap_or(false), "{f} missing");
+    }
+    // The JSON on disk is the scorecard returned.
+    let text = std::fs::read_to_string(o.dir.join("scorecard.json")).unwrap();
+    let sc: Scorecard = serde_json::from_str(&text).unwrap();
+    assert_eq!(sc, o.scorecard);
+    assert!(!sc.partial);
+    assert_eq!(sc.controllers, c.controllers);
+    // One row per test of the smoke file (one μ, one level each), a cell per controller.
+    assert_eq!(sc.tests.len(), 4, "{:?}", sc.tests.iter().map(|t| &t.id).collect::<Vec<_>>());
+    for row in &sc.tests {
+        assert_eq!(row.cells.len(), c.controllers.len());
+        for cell in &row.cells {
+            assert!(cell.verdict != Verdict::Error && cell.verdict != Verdict::NotRun, "{}: {cell:?}", row.id);
+            assert!(!cell.runs.is_empty());
+            // Every run folder is there, as `evsc simulate` writes it.
+            for r in &cell.runs {
+                for f in ["timeseries.csv", "summary.json", "scenario.toml"] {
+                    assert!(o.dir.join(r).join(f).exists(), "{r}/{f}");
+                }
+            }
+            // Judged cells carry criteria with thresholds and measured values.
+            if matches!(cell.verdict, Verdict::Pass | Verdict::Fail) {
+                assert!(cell.criteria.iter().all(|k| k.threshold.is_finite()));
+                assert_eq!(cell.verdict == Verdict::Pass, cell.criteria.iter().all(|k| k.pass));
+            }
+        }
+    }
+    let fmvss = &sc.tests[0];
+    assert_eq!(fmvss.test, "fmvss126");
+    assert!(fmvss.cells.iter().all(|c| c.figures.contains_key("yaw_ratio_1s_max")));
+    // The uncontrolled default car passes FMVSS 126's yaw criteria at 6.5 A on the dry road?
+    // Whatever it does, the verdict agrees with its figures.
+    for cell in &fmvss.cells {
+        let r1 = cell.figures["yaw_ratio_1s_max"];
+        let c1 = cell.criteria.iter().find(|k| k.source.contains("S5.2.1")).unwrap();
+        assert_eq!(c1.pass, r1 <= 0.35);
+    }
+    // Counts add up.
+    for t in &sc.totals {
+        assert_eq!(t.pass + t.fail + t.info + t.error + t.not_run, sc.tests.len());
+    }
+    // The page names every test row and every controller.
+    let html = std::fs::read_to_string(o.dir.join("report.html")).unwrap();
+    for row in &sc.tests {
+        assert!(html.contains(&format!("id=\"{}\"", row.id)), "section {} missing", row.id);
+    }
+    for c in &sc.controllers {
+        assert!(html.contains(c.as_str()));
+    }
+    chromium_renders(&o.dir.join("report.html"));
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// Debian's headless Chromium renders the report (CI installs it).
+fn chromium_renders(html: &Path) {
+    if std::env::var_os("EVSC_SKIP_CHROMIUM").is_some() {
+        return;
+    }
+    let shot = html.with_file_name("report-screenshot.png");
+    let o = std::process::Command::new("chromium")
+        .args(["--headless", "--no-sandbox", "--disable-gpu", "--window-size=1280,2400"])
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg(format!("file://{}", html.display()))
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run chromium ({e}); install it: apt-get install chromium"));
+    assert!(o.status.success(), "chromium failed: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(shot.metadata().map(|m| m.len() > 10_000).unwrap_or(false), "no screenshot");
+}
+
+#[test]
+fn a_failing_run_is_an_error_cell_and_the_campaign_goes_on() {
+    let out = tmp("fault");
+    let text = "name = \"fault\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"mu-split-braking\"\n\
+                [[test]]\nkind = \"iso3888-1\"\n";
+    let c = Campaign::parse(text, "fault.toml").unwrap();
+    // A legal but unstable plant setting: every run becomes non-finite.
+    let mut p = params();
+    p.plant.relaxation_long = 0.01;
+    let o = run(&c, &p, &out, false);
+    assert_eq!(o.scorecard.tests.len(), 2);
+    for row in &o.scorecard.tests {
+        let cell = &row.cells[0];
+        assert_eq!(cell.verdict, Verdict::Error, "{cell:?}");
+        assert!(cell.error.as_deref().unwrap_or("").contains("non-finite"), "{cell:?}");
+    }
+    assert_eq!(o.scorecard.totals[0].error, 2);
+    assert!(o.dir.join("report.html").exists());
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn an_interrupted_campaign_writes_a_partial_scorecard() {
+    let out = tmp("cancel");
+    let c = Campaign::resolve("smoke").unwrap();
+    let o = run(&c, &params(), &out, true);
+    let sc = &o.scorecard;
+    assert!(sc.partial);
+    assert!(sc.tests.iter().flat_map(|t| &t.cells).all(|c| c.verdict == Verdict::NotRun));
+    let on_disk: Scorecard =
+        serde_json::from_str(&std::fs::read_to_string(o.dir.join("scorecard.json")).unwrap()).unwrap();
+    assert!(on_disk.partial);
+    let html = std::fs::read_to_string(o.dir.join("report.html")).unwrap();
+    assert!(html.to_lowercase().contains("partial"));
+    // Nothing half-written is left: no temporary files anywhere in the folder.
+    fn walk(d: &Path, found: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, found);
+            } else if p.file_name().unwrap().to_string_lossy().contains(".tmp") {
+                found.push(p);
+            }
+        }
+    }
+    let mut tmps = Vec::new();
+    walk(&o.dir, &mut tmps);
+    assert!(tmps.is_empty(), "{tmps:?}");
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -1,0 +1,125 @@
+//! `evsc campaign`: the standard ESC test battery for several controllers, with a scorecard.
+
+use super::{progress_bar, ParamsArg};
+use anyhow::Result;
+use evsc_campaign::spec::{Campaign, BUILTIN};
+use evsc_report::scorecard::{Scorecard, Verdict};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A built-in campaign (`default`, `smoke`) or a campaign TOML file.
+    #[arg(default_value = "default")]
+    campaign: String,
+    /// Controllers, comma-separated, replacing the campaign's.
+    #[arg(long, value_delimiter = ',')]
+    controllers: Option<Vec<String>>,
+    #[command(flatten)]
+    params: ParamsArg,
+    /// Parent directory of the campaign folder (a new `campaign-NNN` every time).
+    #[arg(long, value_name = "DIR", default_value = "out")]
+    out: PathBuf,
+    /// Print the scorecard JSON to stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Which runs get their run.png/run.svg: `key` (the ones the report shows) or `all`.
+    #[arg(long, default_value = "key", value_parser = ["key", "all"])]
+    plots: String,
+    /// Print a built-in campaign's TOML (a starting point for your own file) and stop.
+    #[arg(long, value_name = "NAME")]
+    show: Option<String>,
+}
+
+static CANCEL: AtomicBool = AtomicBool::new(false);
+
+pub fn run(a: Args) -> Result<()> {
+    if let Some(name) = a.show {
+        let text = Campaign::builtin_text(&name).ok_or_else(|| {
+            anyhow::anyhow!(
+                "unknown campaign `{name}`; built-in campaigns: {}",
+                BUILTIN.map(|b| b.0).join(", ")
+            )
+        })?;
+        print!("{text}");
+        return Ok(());
+    }
+    // Everything is checked before anything runs.
+    let params = a.params.load()?;
+    let mut campaign = Campaign::resolve(&a.campaign)?;
+    if let Some(c) = a.controllers {
+        campaign = campaign.with_controllers(c, "--controllers")?;
+    }
+    // First Ctrl-C: finish the runs under way, write the partial scorecard; a second one quits.
+    let _ = ctrlc::set_handler(|| {
+        if CANCEL.swap(true, Ordering::SeqCst) {
+            eprintln!("\ninterrupted again: stopping now");
+            std::process::exit(130);
+        }
+        eprintln!("\ninterrupted: finishing the runs under way, then writing the partial scorecard");
+    });
+    let bar = progress_bar(1, &format!("campaign {}", campaign.name));
+    let progress = |done: usize, total: usize| {
+        bar.set_length(total.max(done) as u64);
+        bar.set_position(done as u64);
+    };
+    let opts = evsc_campaign::Options {
+        out: a.out,
+        plots: if a.plots == "all" { evsc_campaign::Plots::All } else { evsc_campaign::Plots::Key },
+    };
+    let outcome = evsc_campaign::run(&campaign, &params, &opts, &progress, &CANCEL)?;
+    bar.finish_and_clear();
+    let sc = &outcome.scorecard;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(sc)?);
+    } else {
+        print_scorecard(sc);
+        println!("Wrote {} (scorecard.json, scorecard.png/.svg, report.html)", outcome.dir.display());
+    }
+    if sc.partial {
+        anyhow::bail!("the campaign was interrupted; {} holds the partial scorecard", outcome.dir.display());
+    }
+    let errors: usize = sc.totals.iter().map(|t| t.error).sum();
+    if errors > 0 {
+        anyhow::bail!("{errors} cells could not be run; the scorecard in {} says why", outcome.dir.display());
+    }
+    Ok(())
+}
+
+fn mark(v: Verdict) -> &'static str {
+    match v {
+        Verdict::Pass => "PASS",
+        Verdict::Fail => "FAIL",
+        Verdict::Info => "    ",
+        Verdict::Error => "ERR ",
+        Verdict::NotRun => "--  ",
+    }
+}
+
+/// The scorecard as a table: one line per test row, a column per controller.
+pub fn print_scorecard(sc: &Scorecard) {
+    const W: usize = 30;
+    print!("{:<34}", format!("campaign {}{}", sc.campaign, if sc.partial { " (partial)" } else { "" }));
+    for c in &sc.controllers {
+        print!(" {c:<W$}");
+    }
+    println!();
+    for row in &sc.tests {
+        let mut id = row.id.clone();
+        id.truncate(33);
+        print!("{id:<34}");
+        for cell in &row.cells {
+            let mut k = cell.key_figure.clone();
+            if k.chars().count() > W - 5 {
+                k = k.chars().take(W - 6).collect::<String>() + "…";
+            }
+            print!(" {} {k:<w$}", mark(cell.verdict), w = W - 5);
+        }
+        println!();
+    }
+    print!("{:<34}", "passed / judged");
+    for t in &sc.totals {
+        print!(" {:<W$}", format!("{} / {}", t.pass, t.pass + t.fail + t.error));
+    }
+    println!();
+}
