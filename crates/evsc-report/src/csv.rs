@@ -1,4 +1,5 @@
-//! A small CSV writer: a header line, then rows of numbers or text.
+//! A small CSV writer: a header line, then rows of numbers or text. The file is written under a
+//! temporary name and appears under its own name only when [`CsvWriter::finish`] succeeds.
 
 use anyhow::{Context, Result};
 use std::fs::File;
@@ -23,17 +24,27 @@ impl<'a> From<&'a str> for Cell<'a> {
     }
 }
 
-/// Writes one CSV file; every row must have as many cells as the header.
+/// Writes one CSV file; every row must have as many cells as the header. Dropped without
+/// [`finish`](CsvWriter::finish), it removes its temporary file and leaves no CSV.
 pub struct CsvWriter {
     out: BufWriter<File>,
     path: PathBuf,
+    tmp: PathBuf,
     columns: usize,
+    finished: bool,
 }
 
 impl CsvWriter {
     pub fn create(path: &Path, header: &[&str]) -> Result<Self> {
-        let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        let mut w = CsvWriter { out: BufWriter::new(file), path: path.to_path_buf(), columns: header.len() };
+        let tmp = crate::atomic::temp_path(path);
+        let file = File::create(&tmp).with_context(|| format!("cannot create {}", path.display()))?;
+        let mut w = CsvWriter {
+            out: BufWriter::new(file),
+            path: path.to_path_buf(),
+            tmp,
+            columns: header.len(),
+            finished: false,
+        };
         writeln!(w.out, "{}", header.join(","))
             .with_context(|| format!("cannot write {}", path.display()))?;
         Ok(w)
@@ -67,8 +78,45 @@ impl CsvWriter {
         self.row(&cells)
     }
 
+    /// Flushes the rows and moves the file to its name; returns that path.
     pub fn finish(mut self) -> Result<PathBuf> {
         self.out.flush().with_context(|| format!("cannot write {}", self.path.display()))?;
-        Ok(self.path)
+        crate::atomic::commit(&self.tmp, &self.path)
+            .with_context(|| format!("cannot write {}", self.path.display()))?;
+        self.finished = true;
+        Ok(self.path.clone())
+    }
+}
+
+impl Drop for CsvWriter {
+    fn drop(&mut self) {
+        if !self.finished {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_file_appears_only_when_finished() {
+        let d = std::env::temp_dir().join(format!("evsc-csv-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join("t.csv");
+        let mut w = CsvWriter::create(&p, &["t_s", "name"]).unwrap();
+        w.row(&[1.5.into(), "a".into()]).unwrap();
+        assert!(!p.exists());
+        assert_eq!(w.finish().unwrap(), p);
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "t_s,name\n1.5,a\n");
+        // Dropped unfinished: neither the CSV nor its temporary is left.
+        let q = d.join("u.csv");
+        let mut w = CsvWriter::create(&q, &["x"]).unwrap();
+        assert!(w.nums(&[1.0, 2.0]).is_err());
+        drop(w);
+        let left: Vec<_> = std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(left, ["t.csv"]);
+        std::fs::remove_dir_all(&d).unwrap();
     }
 }

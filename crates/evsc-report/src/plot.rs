@@ -123,6 +123,56 @@ pub(crate) fn register_font() -> Result<()> {
     }
 }
 
+/// `<base>.<ext>`: the extension is appended, so a base such as `fmvss126-mu0.9` keeps its `.9`.
+pub fn with_ext(base: &Path, ext: &str) -> PathBuf {
+    let mut name = base.as_os_str().to_owned();
+    name.push(".");
+    name.push(ext);
+    PathBuf::from(name)
+}
+
+/// Draws one picture into a PNG at `path`, atomically.
+pub(crate) fn write_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<PathBuf> {
+    register_font()?;
+    crate::atomic::replace_with(path, |tmp| {
+        // The temporary keeps the `.png` ending: the encoder picks the format from it.
+        let root = BitMapBackend::new(tmp, size).into_drawing_area();
+        draw(&root).map_err(|e| anyhow!("cannot draw {}: {e}", path.display()))
+    })
+}
+
+/// Draws one picture as SVG text.
+pub(crate) fn svg_string(
+    size: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<String> {
+    register_font()?;
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
+        draw(&root).map_err(|e| anyhow!("cannot draw an SVG: {e}"))?;
+    }
+    Ok(text)
+}
+
+/// Writes `<base>.png` and `<base>.svg` of one picture, each atomically; returns both paths.
+pub(crate) fn save_png_svg(
+    base: &Path,
+    size: (u32, u32),
+    png: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+    svg: impl FnOnce(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<Vec<PathBuf>> {
+    let png = write_png(&with_ext(base, "png"), size, png)?;
+    let svg_path = with_ext(base, "svg");
+    let text = svg_string(size, svg).map_err(|e| anyhow!("cannot draw {}: {e}", svg_path.display()))?;
+    let svg = crate::atomic::write(&svg_path, text.as_bytes())?;
+    Ok(vec![png, svg])
+}
+
 impl Figure {
     fn size(&self) -> (u32, u32) {
         let cols = self.columns.max(1);
@@ -130,20 +180,14 @@ impl Figure {
         (self.panel_size.0 * cols as u32, self.panel_size.1 * rows as u32 + 40)
     }
 
-    /// Writes `<base>.png` and `<base>.svg`; returns both paths.
+    /// Writes `<base>.png` and `<base>.svg` (each atomically); returns both paths.
     pub fn save(&self, base: &Path) -> Result<Vec<PathBuf>> {
-        register_font()?;
-        let png = base.with_extension("png");
-        let svg = base.with_extension("svg");
-        {
-            let root = BitMapBackend::new(&png, self.size()).into_drawing_area();
-            self.draw(&root).map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
-        }
-        {
-            let root = SVGBackend::new(&svg, self.size()).into_drawing_area();
-            self.draw(&root).map_err(|e| anyhow!("cannot draw {}: {e}", svg.display()))?;
-        }
-        Ok(vec![png, svg])
+        save_png_svg(base, self.size(), |root| self.draw(root), |root| self.draw(root))
+    }
+
+    /// The figure as SVG text, as [`save`](Figure::save) writes it.
+    pub fn to_svg(&self) -> Result<String> {
+        svg_string(self.size(), |root| self.draw(root))
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {

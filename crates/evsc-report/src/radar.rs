@@ -1,7 +1,7 @@
 //! Radar ("web") chart of normalized indices, as in the paper's Figs. 14 and 20.
 
 use crate::plot::PALETTE;
-use anyhow::{anyhow, Result};
+use anyhow::Result;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::f64::consts::PI;
@@ -13,21 +13,15 @@ pub struct RadarSeries {
     pub values: Vec<f64>,
 }
 
-/// Writes `<base>.png` and `<base>.svg`.
+/// Writes `<base>.png` and `<base>.svg` (each atomically).
 pub fn save(base: &Path, title: &str, axes: &[&str], polygons: &[RadarSeries]) -> Result<Vec<PathBuf>> {
-    crate::plot::register_font()?;
-    let png = base.with_extension("png");
-    let svg = base.with_extension("svg");
     let size = (640, 640);
-    {
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
-        draw(&root, title, axes, polygons).map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
-    }
-    {
-        let root = SVGBackend::new(&svg, size).into_drawing_area();
-        draw(&root, title, axes, polygons).map_err(|e| anyhow!("cannot draw {}: {e}", svg.display()))?;
-    }
-    Ok(vec![png, svg])
+    crate::plot::save_png_svg(
+        base,
+        size,
+        |root| draw(root, title, axes, polygons),
+        |root| draw(root, title, axes, polygons),
+    )
 }
 
 fn draw<DB: DrawingBackend>(

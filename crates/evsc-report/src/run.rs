@@ -4,7 +4,7 @@
 use crate::csv::CsvWriter;
 use crate::plot::{Figure, Legend, Panel, Series, PALETTE};
 use crate::radar::{self, RadarSeries};
-use anyhow::{Context, Result};
+use anyhow::Result;
 use evsc_core::WHEEL_NAMES;
 use evsc_sim::indices::{Summary, EVAL_SLIP_LIMIT};
 use evsc_sim::log::Sample;
@@ -31,8 +31,7 @@ pub fn write_timeseries(out: &RunOutput, path: &Path) -> Result<PathBuf> {
 /// Writes pretty JSON.
 pub fn write_json(value: &impl serde::Serialize, path: &Path) -> Result<PathBuf> {
     let text = serde_json::to_string_pretty(value)?;
-    std::fs::write(path, text + "\n").with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(path.to_path_buf())
+    crate::atomic::write(path, (text + "\n").as_bytes())
 }
 
 fn series(log: &[Sample], f: impl Fn(&Sample) -> f64) -> Vec<(f64, f64)> {
@@ -339,5 +338,6 @@ mod tests {
         for f in files {
             assert!(std::fs::metadata(&f).unwrap().len() > 1000);
         }
+        std::fs::remove_dir_all(&d).unwrap();
     }
 }

@@ -4,7 +4,7 @@
 
 use crate::csv::{Cell, CsvWriter};
 use crate::plot::{Figure, Legend, Panel, Series, PALETTE};
-use anyhow::{anyhow, Result};
+use anyhow::Result;
 use evsc_core::params::Params;
 use evsc_core::stability::Space;
 use plotters::prelude::*;
@@ -180,20 +180,14 @@ pub fn write(p: &Params, r: &Report, dir: &Path) -> Result<Vec<PathBuf>> {
 
 /// 3-D wire frame of the stability boundary over Ax from −0.9 μg to 0.9 μg.
 fn plot_3d(p: &Params, r: &Report, base: &Path) -> Result<Vec<PathBuf>> {
-    crate::plot::register_font()?;
     let levels: Vec<f64> = (0..=18).map(|k| (-0.9 + 0.1 * k as f64) * r.mu * evsc_core::G).collect();
     let slices: Vec<Slice> = levels.iter().map(|&ax| slice(p, r.vx_mps, r.mu, ax)).collect();
-    let png = base.with_extension("png");
-    let svg = base.with_extension("svg");
-    {
-        let root = BitMapBackend::new(&png, (900, 760)).into_drawing_area();
-        draw_3d(&root, r, &slices).map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
-    }
-    {
-        let root = SVGBackend::new(&svg, (900, 760)).into_drawing_area();
-        draw_3d(&root, r, &slices).map_err(|e| anyhow!("cannot draw {}: {e}", svg.display()))?;
-    }
-    Ok(vec![png, svg])
+    crate::plot::save_png_svg(
+        base,
+        (900, 760),
+        |root| draw_3d(root, r, &slices),
+        |root| draw_3d(root, r, &slices),
+    )
 }
 
 fn draw_3d<DB: DrawingBackend>(
