@@ -5,7 +5,7 @@ use evsc_core::control::{Controller, Off};
 use evsc_sim::params::SimParams;
 
 /// Names of the controllers every build has.
-pub const CONTROLLERS: [&str; 5] = ["off", "fixed", "adaptive", "fixed-clarabel", "adaptive-clarabel"];
+pub const CONTROLLERS: [&str; 6] = ["off", "fixed", "adaptive", "esc", "fixed-clarabel", "adaptive-clarabel"];
 
 /// A name that is not a controller of this build.
 #[derive(Debug, thiserror::Error)]
@@ -20,8 +20,8 @@ pub enum UnknownController {
     NeedsIpopt,
 }
 
-/// A controller by name: `off`, `fixed` (the paper's controller B) or `adaptive` (controller A),
-/// the two-layer NMPC with the Newton–Riccati PMP upper layer and the dense interior-point lower
+/// A controller by name: `off`; `esc`, the production-style ESC baseline (`docs/esc.md`);
+/// `fixed` (the paper's controller B) or `adaptive` (controller A), the two-layer NMPC with the Newton–Riccati PMP upper layer and the dense interior-point lower
 /// layer; `fixed-clarabel` / `adaptive-clarabel` solve the lower layer's QPs with Clarabel instead;
 /// in a build with the `ipopt` feature `adaptive-ipopt` is A with IPOPT as the upper layer.
 pub fn make(name: &str, p: &SimParams) -> Result<Box<dyn Controller + Send>, UnknownController> {
@@ -40,6 +40,7 @@ pub fn make(name: &str, p: &SimParams) -> Result<Box<dyn Controller + Send>, Unk
     };
     match name {
         "off" => Ok(Box::new(Off)),
+        "esc" => Ok(Box::new(evsc_core::esc::Esc::new(&core))),
         "fixed" => Ok(nmpc(Mode::Fixed, "fixed", false)),
         "adaptive" => Ok(nmpc(Mode::Adaptive, "adaptive", false)),
         "fixed-clarabel" => Ok(nmpc(Mode::Fixed, "fixed-clarabel", true)),

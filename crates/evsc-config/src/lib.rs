@@ -205,7 +205,9 @@ mod tests {
             assert!(table[sec].get(key).is_some(), "{} is not in the TOML", f.key);
             n += 1;
         }
-        let total: usize = table.values().map(|s| s.as_table().unwrap().len()).sum();
-        assert_eq!(n, total, "every TOML key needs a range");
+        // Switches (`esc.brake_only`, …) have no range; every number needs one.
+        let total: usize =
+            table.values().map(|s| s.as_table().unwrap().values().filter(|v| !v.is_bool()).count()).sum();
+        assert_eq!(n, total, "every numeric TOML key needs a range");
     }
 }

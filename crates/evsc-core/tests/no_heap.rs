@@ -97,3 +97,37 @@ fn a_whole_controller_step_with_the_dense_lower_layer_does_not_allocate() {
         assert_eq!(after, before, "{mode:?}: the step allocated {} times", after - before);
     }
 }
+
+#[test]
+fn an_esc_step_does_not_allocate() {
+    use evsc_core::control::{Controller, Measurement};
+    use evsc_core::esc::Esc;
+    let probe = allocations();
+    drop(std::hint::black_box(vec![0u8; 16]));
+    assert_eq!(allocations(), probe + 1);
+    let p = Params::default();
+    let mut c = Esc::new(&p);
+    let before = allocations();
+    for k in 0..100 {
+        // Oversteer growing in a braked turn, the right wheels locking: every block is active.
+        let f = k as f64 * 0.01;
+        let vx = 22.0 - f;
+        let m = Measurement {
+            t: k as f64 * 0.01,
+            vx,
+            vy: -2.0 * f,
+            yaw_rate: 0.2 + 0.4 * f,
+            ax: -4.0,
+            ay: 6.0,
+            delta_f: 0.04 - 0.06 * f,
+            omega: [vx / 0.31, 0.5 * vx / 0.31, vx * 0.97 / 0.31, 0.3 * vx / 0.31],
+            torque_driver: -700.0,
+            mu: 0.5,
+        };
+        let out = c.step(&m);
+        assert!(out.torque_add.iter().all(|t| t.is_finite()));
+        assert!(out.torque_add.iter().any(|t| *t != 0.0));
+    }
+    let after = allocations();
+    assert_eq!(after, before, "the esc step allocated {} times", after - before);
+}

@@ -1,10 +1,12 @@
 //! The controller FMU: every `Ts` inside a communication step it reads the held inputs, runs
 //! controller off / B (`fixed`) / A (`adaptive`) — the two-layer NMPC with the PMP-Newton upper
-//! layer and the heap-free dense lower layer — and holds its outputs until the next sample.
+//! layer and the heap-free dense lower layer — or the ESC baseline (`esc`), and holds its outputs
+//! until the next sample.
 
 use crate::vars::{self, Type, CONTROLLER};
 use crate::Model;
 use evsc_core::control::{Controller, Measurement, Status};
+use evsc_core::esc::Esc;
 use evsc_core::lower::ipm::DenseIpm;
 use evsc_core::nmpc::{Mode, Nmpc};
 use evsc_core::params::Params;
@@ -37,7 +39,9 @@ pub struct ControllerFmu {
     inputs: [f64; 11],
     out: Outputs,
     nmpc: Option<Nmpc<NewtonSolver, DenseIpm>>,
-    /// The reference for mode 0 (off), which has no NMPC.
+    /// The ESC baseline of mode 3.
+    esc: Option<Esc>,
+    /// The reference for mode 0 (off), which has no controller.
     reference: YawReference,
     start: f64,
     /// Samples taken so far; sample k is at start + k Ts.
@@ -94,6 +98,7 @@ impl ControllerFmu {
             inputs,
             out: Outputs::default(),
             nmpc: None,
+            esc: None,
             reference: YawReference::new(params.upper.ts),
             start: 0.0,
             samples: 0,
@@ -137,7 +142,12 @@ impl ControllerFmu {
             stability_index(&p.vehicle, &p.tire, &p.stability, m.vx, m.ax, m.delta_f, m.mu, m.vy, m.yaw_rate)
                 .map_or(-2.0, |i| i.xi)
         };
-        self.out = match (&mut self.nmpc, warning.is_some()) {
+        let active: Option<&mut dyn Controller> = match (&mut self.nmpc, &mut self.esc) {
+            (Some(c), _) => Some(c),
+            (None, Some(c)) => Some(c),
+            (None, None) => None,
+        };
+        self.out = match (active, warning.is_some()) {
             (_, true) => Outputs { status: Status::InvalidInput.code() as i32, ..Outputs::default() },
             (None, false) => {
                 let bike = Bicycle::from_params(&p.vehicle, &p.tire, m.vx);
@@ -208,10 +218,10 @@ impl Model for ControllerFmu {
 
     fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), String> {
         match vr {
-            vars::C_MODE if (0..=2).contains(&value) => self.mode = value,
+            vars::C_MODE if (0..=3).contains(&value) => self.mode = value,
             vars::C_MODE => {
                 return Err(format!(
-                    "parameter mode = {value} is outside the allowed values 0 (off), 1 (fixed), 2 (adaptive)"
+                    "parameter mode = {value} is outside the allowed values 0 (off), 1 (fixed), 2 (adaptive), 3 (esc)"
                 ))
             }
             vars::C_HORIZON_UPPER => self.params.upper.horizon = value as f64,
@@ -285,6 +295,7 @@ impl Model for ControllerFmu {
         if let Some(c) = &mut self.nmpc {
             c.reset();
         }
+        self.esc = (self.mode == 3).then(|| Esc::new(&p));
         self.start = start_time;
         self.samples = 0;
         self.out = Outputs::default();

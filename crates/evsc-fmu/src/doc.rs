@@ -25,7 +25,9 @@ step, a longer one several (with the inputs held), a shorter one a step without 
 <ul>
 <li><code>mode</code> 0: off (outputs zero torque; the stability index and the yaw-rate reference
 are still computed), 1: fixed weights and slip limits (the paper's controller B), 2: adaptive
-(controller A, the default).</li>
+(controller A, the default), 3: esc, the production-style ESC baseline (yaw-rate PID with
+deadband, sideslip limit, differential motor torque, per-wheel slip control; its parameters come
+from the <code>[esc]</code> section of <code>config_file</code>).</li>
 <li><code>status</code> 0: ok; 1: a solver fell back (the step still gives usable torques);
 2: invalid input (a non-finite input or mu &le; 0): zero additional torque and an fmi2Warning
 that names the input; 3: inactive below the activation speed (zero additional torque).</li>

@@ -117,7 +117,7 @@ pub const CONTROLLER: &[Var] = &[
     v("stribeck_c3", 315, Real, Parameter, "m/s", "LuGre Stribeck velocity"),
     v("decay_c1", 316, Real, Parameter, "", "lateral-force decay rho = c1 mu + c2: c1"),
     v("decay_c2", 317, Real, Parameter, "", "lateral-force decay rho = c1 mu + c2: c2"),
-    v("mode", 400, Integer, Parameter, "", "0 off, 1 fixed (controller B), 2 adaptive (controller A)"),
+    v("mode", 400, Integer, Parameter, "", "0 off, 1 fixed (controller B), 2 adaptive (controller A), 3 esc (ESC baseline)"),
     v("horizon_upper", 401, Integer, Parameter, "", "upper-layer horizon N (5-50)"),
     v("horizon_lower", 402, Integer, Parameter, "", "lower-layer horizon n (1-10)"),
     v(
@@ -196,7 +196,7 @@ pub fn find(table: &[Var], vr: u32, ty: Type) -> Option<&Var> {
 pub fn range(kind: crate::Kind, name: &str) -> Option<(f64, f64)> {
     let (mu_lo, mu_hi) = evsc_core::params::MU_RANGE;
     match (kind, name) {
-        (crate::Kind::Controller, "mode") => Some((0.0, 2.0)),
+        (crate::Kind::Controller, "mode") => Some((0.0, 3.0)),
         (crate::Kind::Controller, "horizon_upper") => Some((5.0, 50.0)),
         (crate::Kind::Controller, "horizon_lower") => Some((1.0, 10.0)),
         (crate::Kind::Controller, "Ts") => Some((1e-3, 0.1)),

@@ -219,6 +219,26 @@ fn the_controller_acts_when_the_car_oversteers_and_not_when_off() {
 }
 
 #[test]
+fn mode_3_runs_the_esc_baseline_against_the_oversteer() {
+    let e = controller("act-esc", 3);
+    for k in 0..20 {
+        assert_eq!(e.step(k as f64 * 0.01, 0.01), OK, "{:?}", logged("act-esc"));
+    }
+    let t = torques(&e);
+    // Yaw rate far above the reference: a moment against it on the front axle, nothing at the rear.
+    let moment = (t[1] + t[3]) - (t[0] + t[2]);
+    assert!(moment < -1.0, "torques {t:?}");
+    assert_eq!([t[2], t[3]], [0.0, 0.0]);
+    assert_eq!(e.get_int("status"), 0);
+    assert!(e.get("yaw_rate_ref") > 0.0 && e.get("yaw_rate_ref") <= 0.6 * 9.81 / (80.0 / 3.6) + 1e-9);
+    assert!(e.get("stability_index").is_finite());
+    assert_eq!(e.get("upper_solve_time"), 0.0);
+    let bad = Fmu::new(Kind::Controller, "mode-4");
+    assert_eq!(bad.set_int("mode", 4), ERROR);
+    assert!(logged("mode-4").iter().any(|(_, s)| s.contains("3 (esc)")));
+}
+
+#[test]
 fn a_non_finite_input_gives_status_2_zero_torque_and_a_warning() {
     for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
         let name = format!("nan-{bad}");
@@ -453,7 +473,7 @@ fn outputs_have_no_direct_feedthrough_and_ranges_are_declared() {
         assert_eq!(outputs.matches(r#"dependencies="""#).count(), n);
     }
     let x = evsc_fmu::xml::model_description(Kind::Controller);
-    assert!(x.contains(r#"name="mode""#) && x.contains(r#"<Integer start="2" min="0" max="2"/>"#));
+    assert!(x.contains(r#"name="mode""#) && x.contains(r#"<Integer start="2" min="0" max="3"/>"#));
 }
 
 #[test]

@@ -1,7 +1,10 @@
-//! The simulator's parameter file: `[vehicle]`, `[tire]` and `[road]` as in `evsc-core` (the
-//! controller's view of the car), plus `[plant]`, what only the simulated vehicle has.
+//! The simulator's parameter file: the sections of `evsc-core`'s `Params` (`[vehicle]`, `[tire]`,
+//! `[road]`, the controllers' sections; the controller's view of the car), plus `[plant]`, what
+//! only the simulated vehicle has.
 
-use evsc_core::params::{Adaptive, Field, Lower, ParamError, Params, Road, Stability, Tire, Upper, Vehicle};
+use evsc_core::params::{
+    Adaptive, Esc, Field, Lower, ParamError, Params, Road, Stability, Tire, Upper, Vehicle,
+};
 use serde::{Deserialize, Serialize};
 
 /// Plant-only parameters. The plant uses `[vehicle]` for mass, geometry, inertias, motors and
@@ -65,6 +68,7 @@ pub struct SimParams {
     pub adaptive: Adaptive,
     pub upper: Upper,
     pub lower: Lower,
+    pub esc: Esc,
     pub plant: Plant,
 }
 
@@ -79,6 +83,7 @@ impl SimParams {
             adaptive: self.adaptive,
             upper: self.upper,
             lower: self.lower,
+            esc: self.esc,
         }
     }
 
