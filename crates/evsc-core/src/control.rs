@@ -102,6 +102,13 @@ pub struct Output {
     pub diag: Diagnostics,
 }
 
+/// The range an additional torque may take on a wheel whose driver demand is `torque_driver`:
+/// ±`limit`, widened so that it can always cancel the driver's torque (release a locking wheel's
+/// brake or a spinning wheel's drive completely, as an ABS or a TCS does). [N·m]
+pub fn additional_torque_range(torque_driver: f64, limit: f64) -> (f64, f64) {
+    (f64::min(-limit, -torque_driver), f64::max(limit, -torque_driver))
+}
+
 /// A stability controller, called once per control period with a zero-order hold in between.
 pub trait Controller {
     /// Short name used on the command line and in logs (`off`, `fixed`, `adaptive`, …).
@@ -132,6 +139,14 @@ impl Controller for Off {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_addition_can_always_cancel_the_driver() {
+        assert_eq!(additional_torque_range(0.0, 600.0), (-600.0, 600.0));
+        assert_eq!(additional_torque_range(-200.0, 600.0), (-600.0, 600.0));
+        assert_eq!(additional_torque_range(-1200.0, 600.0), (-600.0, 1200.0));
+        assert_eq!(additional_torque_range(900.0, 600.0), (-900.0, 600.0));
+    }
 
     #[test]
     fn off_gives_zero_torque_and_flags_bad_input() {

@@ -17,7 +17,7 @@
 //! yaw moment −y Fx, so braking a left wheel turns the car left (Mz > 0) and braking a right wheel
 //! turns it right. No heap, no state beyond a few filters and integrators.
 
-use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
+use crate::control::{additional_torque_range, Controller, Diagnostics, Measurement, Output, Status};
 use crate::params::{Esc as EscParams, Params, Tire, Vehicle};
 use crate::reference::{Bicycle, YawReference, REFERENCE_VX_MIN};
 use crate::vehicle::kinematics::wheel_speed_coeffs;
@@ -346,15 +346,15 @@ impl Controller for Esc {
         let slip = slip_ratios(v, m);
         let scale = v.wheel_inertia * m.vx / v.wheel_radius;
         let fade = ramp(m.vx, e.vx_min, e.vx_slip);
-        let lim = v.torque_add_max;
+        let (lo, hi) = additional_torque_range(m.torque_driver, v.torque_add_max);
         let mut dir = [1.0; 4];
         let mut cap = [0.0; 4];
         let mut correction = [0.0; 4];
         for i in 0..4 {
             let applied = m.torque_driver + yaw_torque[i];
             dir[i] = if applied < 0.0 { -1.0 } else { 1.0 };
-            // |ΔT| ≤ limit with ΔT = yaw − dir · c.
-            let max_correction = lim + dir[i] * yaw_torque[i];
+            // ΔT = yaw − dir · c within [lo, hi]: a release may cancel the driver's whole torque.
+            let max_correction = if dir[i] < 0.0 { hi - yaw_torque[i] } else { yaw_torque[i] - lo };
             cap[i] = applied.abs().min(max_correction).max(0.0);
             let input = SlipInput {
                 slip: slip[i],
@@ -376,7 +376,7 @@ impl Controller for Esc {
         }
         // 6. Limits.
         let torque: [f64; 4] =
-            core::array::from_fn(|i| (yaw_torque[i] - dir[i] * fade * correction[i]).clamp(-lim, lim));
+            core::array::from_fn(|i| (yaw_torque[i] - dir[i] * fade * correction[i]).clamp(lo, hi));
         Output { torque_add: torque, diag }
     }
 }
@@ -549,6 +549,16 @@ mod tests {
         assert!(m.torque_driver + o.torque_add[2] >= 0.0, "drive turned into braking");
         assert_eq!([o.torque_add[0], o.torque_add[1], o.torque_add[3]], [0.0; 3]);
         assert!(o.torque_add.iter().all(|t| t.abs() <= v.torque_add_max));
+        // A brake harder than the addition's limit can still be released completely.
+        let mut c = Esc::new(&p);
+        let mut m = rolling(&p, 0.0, 0.0, 0.0, -1.5 * v.torque_add_max);
+        m.omega[1] = 0.2 * VX / v.wheel_radius; // κ = −0.8
+        let mut t = 0.0;
+        for _ in 0..30 {
+            t = c.step(&m).torque_add[1];
+        }
+        assert!(t > v.torque_add_max, "released only {t} N·m");
+        assert!(m.torque_driver + t <= 1e-9, "braking turned into drive");
     }
 
     #[test]
