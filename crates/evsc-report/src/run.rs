@@ -320,6 +320,7 @@ mod tests {
             step_us: Default::default(),
             fallbacks: 0,
             failure: None,
+            torque_oscillation: Default::default(),
             maneuver: Map::new(),
         }
     }

@@ -5,6 +5,12 @@
 //! section 3 (the offset lane) 25 m long and 1.2 w + 0.25 m wide; a 25 m gap; section 5 15 m long
 //! and 1.3 w + 0.25 m wide. The offset is taken between the lane centre lines (3.5 m by default;
 //! sources differ on the reference line). Cones stand on both lane edges every 2.5 m.
+//!
+//! ISO 3888-2 (obstacle avoidance): section 1 is 12 m long and 1.1 w + 0.25 m wide; a 13.5 m gap;
+//! section 2 (the offset lane) 11 m long and w + 1 m wide; a 12.5 m gap; section 3 12 m long and
+//! 3 m wide. Our reading of the lateral layout: lane 2's right edge lies 1 m left of lane 1's left
+//! edge (so the centre lines are w₁/2 + 1 m + w₂/2 apart), and lane 3's right edge is on the line
+//! of lane 1's right edge. Cones every ≤ 2.5 m along each lane edge, as for part 1.
 
 use serde::{Deserialize, Serialize};
 
@@ -29,7 +35,32 @@ pub enum CourseSpec {
         #[serde(default = "default_lead")]
         lead: f64,
     },
+    /// ISO 3888-2 obstacle avoidance starting at `start_x` [m]. Each of the reference line's two
+    /// transitions (lane 1 → offset lane, offset lane → lane 3, between the lane centres) starts
+    /// `turn_in` [m] past the end of the lane it leaves and ends `arrive` [m] past the start of
+    /// the lane it reaches (negative: before). A previewing driver turns before the line does,
+    /// so the line starts late.
+    Iso3888_2 {
+        start_x: f64,
+        #[serde(default = "default_turn_in")]
+        turn_in: f64,
+        #[serde(default = "default_arrive")]
+        arrive: f64,
+    },
 }
+
+fn default_turn_in() -> f64 {
+    TURN_IN_2
+}
+
+fn default_arrive() -> f64 {
+    ARRIVE_2
+}
+
+/// Default `turn_in` of the ISO 3888-2 reference line [m] (tuned, docs/scenarios.md).
+pub const TURN_IN_2: f64 = 3.0;
+/// Default `arrive` of the ISO 3888-2 reference line [m].
+pub const ARRIVE_2: f64 = -3.0;
 
 fn default_offset() -> f64 {
     3.5
@@ -51,10 +82,26 @@ pub struct Lane {
 /// A course built for a vehicle of a given width.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Course {
+    /// `"iso3888-1"`, `"iso3888-2"` or `"straight"`.
+    pub name: &'static str,
     pub lanes: Vec<Lane>,
     pub cones: Vec<(f64, f64)>,
     /// Reference line: `(x_from, x_to, y_from, y_to)` transitions, constant in between.
     transitions: Vec<(f64, f64, f64, f64)>,
+}
+
+/// Cones on both edges of every lane, at most [`CONE_SPACING`] apart.
+fn cones(lanes: &[Lane]) -> Vec<(f64, f64)> {
+    let mut cones = Vec::new();
+    for l in lanes {
+        let n = ((l.x_to - l.x_from) / CONE_SPACING).ceil().max(1.0) as usize;
+        for k in 0..=n {
+            let x = l.x_from + (l.x_to - l.x_from) * k as f64 / n as f64;
+            cones.push((x, l.y_center - 0.5 * l.width));
+            cones.push((x, l.y_center + 0.5 * l.width));
+        }
+    }
+    cones
 }
 
 /// Quintic smooth step with zero slope and curvature at both ends, and its derivatives.
@@ -69,7 +116,9 @@ fn smoothstep(u: f64) -> (f64, f64, f64) {
 impl Course {
     pub fn build(spec: &CourseSpec, vehicle_width: f64) -> Course {
         match *spec {
-            CourseSpec::Straight => Course { lanes: vec![], cones: vec![], transitions: vec![] },
+            CourseSpec::Straight => {
+                Course { name: "straight", lanes: vec![], cones: vec![], transitions: vec![] }
+            }
             CourseSpec::Iso3888_1 { start_x: x0, offset, lead } => {
                 let w = vehicle_width;
                 let lanes = vec![
@@ -77,20 +126,29 @@ impl Course {
                     Lane { x_from: x0 + 45.0, x_to: x0 + 70.0, y_center: offset, width: 1.2 * w + 0.25 },
                     Lane { x_from: x0 + 95.0, x_to: x0 + 110.0, y_center: 0.0, width: 1.3 * w + 0.25 },
                 ];
-                let mut cones = Vec::new();
-                for l in &lanes {
-                    let n = ((l.x_to - l.x_from) / CONE_SPACING).round() as usize;
-                    for k in 0..=n {
-                        let x = l.x_from + (l.x_to - l.x_from) * k as f64 / n as f64;
-                        cones.push((x, l.y_center - 0.5 * l.width));
-                        cones.push((x, l.y_center + 0.5 * l.width));
-                    }
-                }
+                let cones = cones(&lanes);
                 let transitions = vec![
                     (x0 + 15.0 - lead, x0 + 45.0 + lead, 0.0, offset),
                     (x0 + 70.0 - lead, x0 + 95.0 + lead, offset, 0.0),
                 ];
-                Course { lanes, cones, transitions }
+                Course { name: "iso3888-1", lanes, cones, transitions }
+            }
+            CourseSpec::Iso3888_2 { start_x: x0, turn_in, arrive } => {
+                let w = vehicle_width;
+                let (w1, w2, w3) = (1.1 * w + 0.25, w + 1.0, 3.0);
+                let y2 = 0.5 * w1 + 1.0 + 0.5 * w2;
+                let y3 = -0.5 * w1 + 0.5 * w3;
+                let lanes = vec![
+                    Lane { x_from: x0, x_to: x0 + 12.0, y_center: 0.0, width: w1 },
+                    Lane { x_from: x0 + 25.5, x_to: x0 + 36.5, y_center: y2, width: w2 },
+                    Lane { x_from: x0 + 49.0, x_to: x0 + 61.0, y_center: y3, width: w3 },
+                ];
+                let cones = cones(&lanes);
+                let transitions = vec![
+                    (x0 + 12.0 + turn_in, x0 + 25.5 + arrive, 0.0, y2),
+                    (x0 + 36.5 + turn_in, x0 + 49.0 + arrive, y2, y3),
+                ];
+                Course { name: "iso3888-2", lanes, cones, transitions }
             }
         }
     }
@@ -111,6 +169,11 @@ impl Course {
             y = y1;
         }
         (y, 0.0, 0.0)
+    }
+
+    /// X of the entry gate (start of the first lane), if the course has lanes.
+    pub fn entry_x(&self) -> Option<f64> {
+        self.lanes.first().map(|l| l.x_from)
     }
 
     /// X at which the course is complete (end of the last lane), if it has lanes.
@@ -161,5 +224,34 @@ mod tests {
         // A car centred in lane 1 touches nothing; one 0.3 m off does.
         assert_eq!(c.cones_hit(107.0, 0.0, 0.0, 4.7, 1.725).count(), 0);
         assert!(c.cones_hit(107.0, 0.3, 0.0, 4.7, 1.725).count() > 0);
+    }
+
+    #[test]
+    fn iso_3888_2_geometry() {
+        let w = 1.725;
+        let c = Course::build(&CourseSpec::Iso3888_2 { start_x: 50.0, turn_in: 3.0, arrive: -3.0 }, w);
+        assert_eq!(c.name, "iso3888-2");
+        let l = &c.lanes;
+        // Lengths and gaps: 12, 13.5, 11, 12.5, 12 m; 61 m in all.
+        assert_eq!((l[0].x_from, l[0].x_to, l[1].x_from, l[1].x_to), (50.0, 62.0, 75.5, 86.5));
+        assert_eq!((l[2].x_from, l[2].x_to), (99.0, 111.0));
+        assert_eq!((c.entry_x(), c.exit_x()), (Some(50.0), Some(111.0)));
+        // Widths.
+        assert!((l[0].width - (1.1 * w + 0.25)).abs() < 1e-12);
+        assert!((l[1].width - (w + 1.0)).abs() < 1e-12);
+        assert_eq!(l[2].width, 3.0);
+        // Lane 2's right edge 1 m left of lane 1's left edge; lane 3's right edge on lane 1's.
+        let right = |l: &Lane| l.y_center - 0.5 * l.width;
+        let left = |l: &Lane| l.y_center + 0.5 * l.width;
+        assert!((right(&l[1]) - left(&l[0]) - 1.0).abs() < 1e-12);
+        assert!((right(&l[2]) - right(&l[0])).abs() < 1e-12);
+        assert!((l[1].y_center - (0.5 * (1.1 * w + 0.25) + 1.0 + 0.5 * (w + 1.0))).abs() < 1e-12);
+        // Cones no more than 2.5 m apart on every edge, both ends included.
+        assert_eq!(c.cones.iter().filter(|p| p.0 == 50.0 || p.0 == 62.0).count(), 4);
+        // The reference line is in each lane's centre inside the lane.
+        assert_eq!(c.reference(55.0).0, 0.0);
+        assert_eq!(c.reference(64.9).0, 0.0);
+        assert!((c.reference(81.0).0 - l[1].y_center).abs() < 1e-12);
+        assert!((c.reference(105.0).0 - l[2].y_center).abs() < 1e-12);
     }
 }

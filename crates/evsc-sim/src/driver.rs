@@ -171,8 +171,12 @@ impl SteeringDriver {
 pub enum SpeedMode {
     /// Follow the speed profile.
     Track,
-    /// Hold the initial speed until `t_start`, then release (Td = 0).
+    /// Hold the initial speed until `t_start` (or until the CG reaches `release_x`), then
+    /// release (Td = 0).
     Coast,
+    /// Hold the initial speed until `t_start`, then ask every motor for its full torque
+    /// (`plant.motor_torque_max`); the run ends at `limit_kmh`.
+    Full,
 }
 
 /// Speed profile: hold `initial_kmh`, then from `t_start` change speed at `ax` until `limit_kmh`.
@@ -191,6 +195,10 @@ pub struct SpeedProfile {
     /// accelerating) [km/h].
     #[serde(default)]
     pub limit_kmh: Option<f64>,
+    /// Coasting only: the pedal is released when the CG reaches this X [m] (a course's entry
+    /// gate), in place of `t_start`.
+    #[serde(default)]
+    pub release_x: Option<f64>,
 }
 
 fn track() -> SpeedMode {
@@ -220,6 +228,8 @@ pub struct SpeedController {
     sim: SimParams,
     integral: f64,
     period: f64,
+    /// The pedal has been released at `release_x` (latched).
+    released: bool,
 }
 
 /// Proportional and integral gains of the speed loop [1/s], [1/s²].
@@ -228,7 +238,7 @@ const SPEED_KI: f64 = 0.5;
 
 impl SpeedController {
     pub fn new(profile: SpeedProfile, sim: &SimParams, period: f64) -> Self {
-        SpeedController { profile, sim: *sim, integral: 0.0, period }
+        SpeedController { profile, sim: *sim, integral: 0.0, period, released: false }
     }
 
     /// Torque per wheel that holds speed `vx` against drag and rolling resistance, plus `ax`.
@@ -239,16 +249,24 @@ impl SpeedController {
         (m_eff * ax + drag + v.rolling_resistance * v.mass * G) * v.wheel_radius / 4.0
     }
 
-    /// One control period at time `t` and speed `vx`: Td per wheel [N·m].
-    pub fn step(&mut self, t: f64, vx: f64) -> f64 {
-        if self.profile.mode == SpeedMode::Coast && t >= self.profile.t_start {
-            return 0.0;
+    /// One control period at time `t`, CG position `x` and speed `vx`: Td per wheel [N·m].
+    pub fn step(&mut self, t: f64, x: f64, vx: f64) -> f64 {
+        let limit = self.sim.plant.motor_torque_max;
+        match (self.profile.mode, self.profile.release_x) {
+            (SpeedMode::Coast, Some(rx)) => {
+                self.released |= x >= rx;
+                if self.released {
+                    return 0.0;
+                }
+            }
+            (SpeedMode::Coast, None) if t >= self.profile.t_start => return 0.0,
+            (SpeedMode::Full, _) if t >= self.profile.t_start => return limit,
+            _ => {}
         }
         let (vref, aref) = self.profile.reference(t);
         let v = &self.sim.vehicle;
         let err = vref - vx;
         let k = v.mass * v.wheel_radius / 4.0;
-        let limit = self.sim.plant.motor_torque_max;
         let ff = self.feedforward(vref, aref);
         let unclamped = ff + k * (SPEED_KP * err + SPEED_KI * self.integral);
         // Integrate only while the demand is within the motor limit (anti-windup).
@@ -271,12 +289,41 @@ mod tests {
             t_start: 2.0,
             ax: -2.0,
             limit_kmh: Some(36.0),
+            release_x: None,
         };
         assert_eq!(p.reference(1.0), (20.0, 0.0));
         assert_eq!(p.reference(3.0), (18.0, -2.0));
         assert_eq!(p.reference(100.0), (10.0, 0.0));
         let q = SpeedProfile { limit_kmh: None, ..p };
         assert_eq!(q.reference(100.0), (0.0, 0.0));
+    }
+
+    #[test]
+    fn coasting_from_a_gate_and_full_demand() {
+        let sim = SimParams::default();
+        let coast = SpeedProfile {
+            initial_kmh: 72.0,
+            mode: SpeedMode::Coast,
+            t_start: 0.0,
+            ax: 0.0,
+            limit_kmh: None,
+            release_x: Some(50.0),
+        };
+        let mut c = SpeedController::new(coast, &sim, 0.01);
+        assert!(c.step(0.0, 10.0, 20.0) > 0.0);
+        assert_eq!(c.step(1.0, 50.0, 20.0), 0.0);
+        // Released once, released for good.
+        assert_eq!(c.step(1.1, 49.0, 20.0), 0.0);
+        let full = SpeedProfile {
+            mode: SpeedMode::Full,
+            t_start: 1.0,
+            release_x: None,
+            limit_kmh: Some(90.0),
+            ..coast
+        };
+        let mut f = SpeedController::new(full, &sim, 0.01);
+        assert!(f.step(0.5, 0.0, 20.0) < sim.plant.motor_torque_max);
+        assert_eq!(f.step(1.0, 0.0, 20.0), sim.plant.motor_torque_max);
     }
 
     #[test]

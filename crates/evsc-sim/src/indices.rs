@@ -2,9 +2,12 @@
 //! figures of the standard maneuvers. Definitions in `docs/indices.md`.
 
 use crate::course::Course;
+use crate::driver::SpeedMode;
 use crate::log::Sample;
+use crate::metrics;
+use crate::road::Road;
 use crate::runner::RunOutput;
-use crate::scenario::Steering;
+use crate::scenario::{Direction, Scenario, Steering};
 use serde::Serialize;
 use serde_json::{json, Map, Value};
 
@@ -64,8 +67,13 @@ pub struct Summary {
     pub step_us: StepTimes,
     /// Control steps in which the controller fell back (a solver did not converge).
     pub fallbacks: usize,
-    /// Why the run stopped early, if a fault stopped it.
+    /// Why the run is not `completed`, in words, whenever it is not: the fault ("the simulation
+    /// became non-finite …", a target out of reach), "spun at 9.70 s", or the unfinished maneuver
+    /// ("time ran out 63 m before the end of the course", "stopped 12 m before the end of the
+    /// course"). Null for a completed run.
     pub failure: Option<String>,
+    /// Chatter of the additional torques.
+    pub torque_oscillation: TorqueOscillation,
     /// Figures of the maneuver (sine with dwell, step steer, lane change, μ-split).
     pub maneuver: Map<String, Value>,
 }
@@ -116,63 +124,137 @@ fn value_at(log: &[Sample], t: f64, f: impl Fn(&Sample) -> f64) -> Option<f64> {
     Some(f(a) + w * (f(b) - f(a)))
 }
 
-/// FMVSS 126 figures of a sine with dwell steered left first.
-fn sine_dwell(out: &RunOutput, frequency: f64, dwell: f64, t_start: f64) -> Map<String, Value> {
+/// One column of the log.
+fn col(log: &[Sample], f: impl Fn(&Sample) -> f64) -> Vec<f64> {
+    log.iter().map(f).collect()
+}
+
+/// NaN and infinities become null in the JSON.
+fn num(v: f64) -> Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        Value::Null
+    }
+}
+
+fn opt(v: Option<f64>) -> Value {
+    v.map_or(Value::Null, num)
+}
+
+/// FMVSS 126 figures of a sine with dwell (from the whole log: the standard's instants come after
+/// the steering ends).
+fn sine_dwell(
+    out: &RunOutput,
+    frequency: f64,
+    dwell: f64,
+    t_start: f64,
+    first: Direction,
+) -> Map<String, Value> {
     let log = &out.log;
     let (amp, a) = out.sine_dwell_amplitude.unwrap_or((f64::NAN, f64::NAN));
-    let t_sign = t_start + 0.5 / frequency;
+    let sign = first.sign();
+    let t = col(log, |s| s.t);
+    let t_reversal = t_start + 0.5 / frequency;
     let t_cos = t_start + 1.0 / frequency + dwell;
-    // First peak of yaw rate after the steering changes sign (negative lobe).
-    let peak = log
-        .iter()
-        .filter(|s| s.t >= t_sign && s.t <= t_cos + 1.0)
-        .map(|s| -s.yaw_rate)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let r1 = value_at(log, t_cos + 1.0, |s| -s.yaw_rate).map(|v| v / peak);
-    let r175 = value_at(log, t_cos + 1.75, |s| -s.yaw_rate).map(|v| v / peak);
-    // Lateral displacement of the CG 1.07 s after the beginning of steer, in the initial frame.
-    let start = value_at(log, t_start, |s| s.psi).unwrap_or(0.0);
-    let x0 = value_at(log, t_start, |s| s.x).unwrap_or(0.0);
-    let y0 = value_at(log, t_start, |s| s.y).unwrap_or(0.0);
-    let lat = value_at(log, t_start + 1.07, |s| -(s.x - x0) * start.sin() + (s.y - y0) * start.cos());
-    let mut m = Map::new();
-    m.insert("kind".into(), json!("sine-dwell"));
-    m.insert("amplitude_deg".into(), json!(amp));
-    m.insert("a_deg".into(), json!(a));
-    m.insert("yaw_rate_peak_radps".into(), json!(peak));
-    m.insert("yaw_ratio_1s".into(), json!(r1));
-    m.insert("yaw_ratio_1_75s".into(), json!(r175));
-    m.insert("lateral_displacement_m".into(), json!(lat));
-    m.insert("pass_yaw_1s".into(), json!(r1.map(|r| r <= 0.35)));
-    m.insert("pass_yaw_1_75s".into(), json!(r175.map(|r| r <= 0.20)));
+    let (peak, r1, r175) = metrics::sine_dwell_yaw(&t, &col(log, |s| s.yaw_rate), sign, t_reversal, t_cos);
+    let lat = metrics::lateral_displacement(
+        &t,
+        &col(log, |s| s.x),
+        &col(log, |s| s.y),
+        &col(log, |s| s.psi),
+        t_start,
+        1.07,
+        sign,
+    );
+    let pass_1 = r1.map(|r| r <= 0.35);
+    let pass_175 = r175.map(|r| r <= 0.20);
     // The lateral-displacement criterion applies from 5 A on.
     let applies = a.is_finite() && amp >= 5.0 * a - 1e-9;
-    m.insert("pass_lateral".into(), json!(if applies { lat.map(|l| l >= 1.83) } else { None }));
+    let pass_lat = if applies { Some(lat.is_some_and(|l| l >= 1.83)) } else { None };
+    let pass = pass_1 == Some(true) && pass_175 == Some(true) && pass_lat != Some(false);
+    let mut m = Map::new();
+    m.insert("kind".into(), json!("sine-dwell"));
+    m.insert("direction".into(), json!(first.name()));
+    m.insert("amplitude_deg".into(), num(amp));
+    m.insert("a_deg".into(), num(a));
+    m.insert("amplitude_over_a".into(), num(amp / a));
+    m.insert("yaw_rate_peak_radps".into(), opt(peak));
+    m.insert("yaw_ratio_1s".into(), opt(r1));
+    m.insert("yaw_ratio_1_75s".into(), opt(r175));
+    m.insert("lateral_displacement_m".into(), opt(lat));
+    m.insert("pass_yaw_1s".into(), json!(pass_1));
+    m.insert("pass_yaw_1_75s".into(), json!(pass_175));
+    m.insert("pass_lateral".into(), json!(pass_lat));
+    m.insert("pass".into(), json!(pass));
+    if let Some(sis) = &out.sis {
+        m.insert("sis_slope_g_per_deg".into(), num(sis.slope_g_per_deg));
+        m.insert("sis_max_ay_g".into(), num(sis.max_ay_g));
+    }
     m
 }
 
-fn step_steer(log: &[Sample], angle_deg: f64, rate_degps: f64, t_start: f64) -> Map<String, Value> {
+/// Mean of `f` over the samples in `[from, to]`.
+fn mean_over(log: &[Sample], from: f64, to: f64, f: impl Fn(&Sample) -> f64) -> Option<f64> {
+    let v: Vec<f64> = log.iter().filter(|s| s.t >= from - 1e-9 && s.t <= to + 1e-9).map(f).collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+fn step_steer(
+    out: &RunOutput,
+    log: &[Sample],
+    angle_deg: Option<f64>,
+    ay_g: Option<f64>,
+    rate_degps: f64,
+    t_start: f64,
+) -> Map<String, Value> {
+    let angle = angle_deg.or(out.handwheel_deg).unwrap_or(f64::NAN);
     let t_end = log.last().map_or(0.0, |s| s.t);
-    let tail: Vec<f64> = log.iter().filter(|s| s.t >= t_end - 0.5).map(|s| s.yaw_rate).collect();
-    let steady = tail.iter().sum::<f64>() / tail.len().max(1) as f64;
-    let t50 = t_start + 0.5 * angle_deg.abs() / rate_degps;
-    let t90 = log.iter().find(|s| s.t >= t_start && s.yaw_rate.abs() >= 0.9 * steady.abs()).map(|s| s.t);
-    let peak = max_abs(log, |s| s.yaw_rate);
+    // Steady state: the means of the last 0.5 s.
+    let steady = |f: fn(&Sample) -> f64| mean_over(log, t_end - 0.5, t_end, f).unwrap_or(f64::NAN);
+    let (gamma, ay, beta) = (steady(|s| s.yaw_rate), steady(|s| s.ay), steady(|s| s.beta));
+    let t50 = t_start + 0.5 * angle.abs() / rate_degps;
+    let after: Vec<&Sample> = log.iter().filter(|s| s.t >= t_start - 1e-9).collect();
+    let t: Vec<f64> = after.iter().map(|s| s.t).collect();
+    let yaw = metrics::step_response(&t, &after.iter().map(|s| s.yaw_rate).collect::<Vec<_>>(), t50, gamma);
+    let lat = metrics::step_response(&t, &after.iter().map(|s| s.ay).collect::<Vec<_>>(), t50, ay);
     let mut m = Map::new();
     m.insert("kind".into(), json!("step-steer"));
-    m.insert("steady_yaw_rate_radps".into(), json!(steady));
-    m.insert("response_time_s".into(), json!(t90.map(|t| t - t50)));
-    m.insert("overshoot".into(), json!(peak / steady.abs() - 1.0));
+    m.insert("angle_deg".into(), num(angle));
+    m.insert("target_ay_g".into(), opt(ay_g));
+    m.insert("steady_yaw_rate_radps".into(), num(gamma));
+    m.insert("steady_ay_mps2".into(), num(ay));
+    m.insert("yaw_rate_gain_1ps".into(), num(gamma / angle.to_radians()));
+    m.insert("steady_beta_deg".into(), num(beta.to_degrees()));
+    m.insert("response_time_s".into(), opt(yaw.response_time));
+    m.insert("peak_response_time_s".into(), opt(yaw.peak_response_time));
+    m.insert("overshoot".into(), num(yaw.overshoot));
+    m.insert("lateral_acceleration_response_time_s".into(), opt(lat.response_time));
+    m.insert("lateral_acceleration_overshoot".into(), num(lat.overshoot));
     m
 }
 
 fn lane_change(log: &[Sample], course: &Course) -> Map<String, Value> {
     let exit = course.exit_x();
     let t_exit = exit.and_then(|x| log.iter().find(|s| s.x >= x).map(|s| s.t));
+    let speed_at_x = |x: Option<f64>| {
+        let x = x?;
+        // Interpolate the speed at the crossing of X.
+        let i = log.iter().position(|s| s.x >= x)?;
+        if i == 0 {
+            return Some(log[0].vx * 3.6);
+        }
+        let (a, b) = (&log[i - 1], &log[i]);
+        let w = (x - a.x) / (b.x - a.x);
+        Some((a.vx + w * (b.vx - a.vx)) * 3.6)
+    };
     let mut m = Map::new();
     m.insert("kind".into(), json!("lane-change"));
+    m.insert("course".into(), json!(course.name));
     m.insert("exit_time_s".into(), json!(t_exit));
     m.insert("max_abs_path_error_m".into(), json!(max_abs(log, |s| s.y - s.y_ref)));
+    m.insert("entry_speed_kmh".into(), opt(speed_at_x(course.entry_x())));
+    m.insert("exit_speed_kmh".into(), opt(speed_at_x(exit)));
     m
 }
 
@@ -186,20 +268,154 @@ fn straight(log: &[Sample], t_brake: f64) -> Map<String, Value> {
     m
 }
 
+/// Wheel slip beyond which the μ-split figures count a wheel as slipping [-].
+pub const SPLIT_SLIP: f64 = 0.2;
+
+/// μ-split braking or acceleration: the straight figures plus distance or time, yaw, sideslip,
+/// the driver's correction and the slip stretches.
+fn mu_split(log: &[Sample], scenario: &Scenario, braking: bool) -> Map<String, Value> {
+    let mut m = straight(log, scenario.speed.t_start);
+    let t0 = scenario.speed.t_start;
+    let during: Vec<&Sample> = log.iter().filter(|s| s.t >= t0 - 1e-9).collect();
+    let first = during.first().copied();
+    let last = log.last();
+    m.insert("kind".into(), json!(if braking { "mu-split-braking" } else { "mu-split-accel" }));
+    if braking {
+        let d = first.zip(last).map(|(a, b)| b.x - a.x);
+        m.insert("stopping_distance_m".into(), opt(d));
+    } else {
+        let target = scenario.speed.limit_kmh.map(|k| k / 3.6);
+        let t_reach = target.and_then(|v| during.iter().find(|s| s.vx >= v - 0.5 / 3.6)).map(|s| s.t - t0);
+        m.insert("time_to_target_s".into(), opt(t_reach));
+    }
+    let mean = first.zip(last).and_then(|(a, b)| {
+        let dt = b.t - a.t;
+        (dt > 0.0).then(|| (b.vx - a.vx) / dt)
+    });
+    m.insert(if braking { "mean_decel_mps2" } else { "mean_accel_mps2" }.into(), opt(mean.map(|a| a.abs())));
+    m.insert("max_abs_yaw_rate_radps".into(), json!(max_abs(log, |s| s.yaw_rate)));
+    m.insert("max_abs_beta_deg".into(), json!(max_abs(log, |s| s.beta).to_degrees()));
+    m.insert("max_abs_handwheel_deg".into(), json!(max_abs(log, |s| s.handwheel).to_degrees()));
+    let dt = if log.len() > 1 { log[1].t - log[0].t } else { 0.0 };
+    let over: Vec<bool> = log.iter().skip(1).map(|s| s.slip.iter().any(|k| k.abs() > SPLIT_SLIP)).collect();
+    let (total, longest) = metrics::time_over(&over, dt);
+    m.insert("time_slip_over_0_2_s".into(), json!(total));
+    m.insert("longest_slip_over_0_2_s".into(), json!(longest));
+    m
+}
+
+/// ISO 7975 braking in a turn.
+fn braking_in_turn(out: &RunOutput, log: &[Sample], radius_m: Option<f64>) -> Map<String, Value> {
+    let sc = &out.scenario;
+    let tb = sc.speed.t_start;
+    let steady = |f: fn(&Sample) -> f64| mean_over(log, tb - 0.5, tb, f);
+    let (gamma, beta, speed) = (steady(|s| s.yaw_rate), steady(|s| s.beta), steady(|s| s.vx.hypot(s.vy)));
+    // The steady circle: tangent to the velocity at brake start, of radius V/γ (the means over
+    // the 0.5 s before braking).
+    let circle = match (gamma, speed, value_at(log, tb, |s| s.x), value_at(log, tb, |s| s.y)) {
+        (Some(g), Some(v), Some(x), Some(y)) if g.abs() > 1e-6 => {
+            let course = value_at(log, tb, |s| s.psi + s.beta).unwrap_or(0.0);
+            Some(metrics::Circle::tangent(x, y, course, v / g))
+        }
+        _ => None,
+    };
+    let stop = sc.stop_kmh / 3.6;
+    let end = log.iter().rev().find(|s| s.vx >= stop && s.t >= tb).copied();
+    let at1 = |f: fn(&Sample) -> f64| {
+        value_at(log, tb + 1.0, f).filter(|_| log.last().is_some_and(|l| l.t >= tb + 1.0 - 1e-9))
+    };
+    let dev = |x: Option<f64>, y: Option<f64>| Some(circle?.deviation(x?, y?));
+    let diff = |a: Option<f64>, b: Option<f64>| Some(a? - b?);
+    let mut m = Map::new();
+    m.insert("kind".into(), json!("braking-in-turn"));
+    m.insert("radius_m".into(), opt(radius_m));
+    m.insert(
+        "handwheel_deg".into(),
+        opt(out.handwheel_deg.or(match sc.steering {
+            Steering::Hold { angle_deg, .. } => angle_deg,
+            _ => None,
+        })),
+    );
+    m.insert("brake_ax_mps2".into(), json!(sc.speed.ax));
+    m.insert("steady_radius_m".into(), opt(circle.map(|c| c.radius)));
+    m.insert("steady_yaw_rate_radps".into(), opt(gamma));
+    m.insert("steady_beta_deg".into(), opt(beta.map(f64::to_degrees)));
+    m.insert("yaw_rate_dev_1s_radps".into(), opt(diff(at1(|s| s.yaw_rate), gamma)));
+    m.insert("beta_dev_1s_deg".into(), opt(diff(at1(|s| s.beta), beta).map(f64::to_degrees)));
+    m.insert("yaw_rate_dev_end_radps".into(), opt(diff(end.map(|s| s.yaw_rate), gamma)));
+    m.insert("beta_dev_end_deg".into(), opt(diff(end.map(|s| s.beta), beta).map(f64::to_degrees)));
+    m.insert("path_deviation_1s_m".into(), opt(dev(at1(|s| s.x), at1(|s| s.y))));
+    m.insert("path_deviation_end_m".into(), opt(dev(end.map(|s| s.x), end.map(|s| s.y))));
+    m.insert("end_time_s".into(), opt(end.map(|s| s.t)));
+    m.insert("spun".into(), json!(out.spun_at.is_some()));
+    m
+}
+
+/// Chatter of the additional torques (docs/indices.md).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct TorqueOscillation {
+    /// Share of the ΔT power above 10 Hz, power-weighted over the wheels [-].
+    pub hf_share: f64,
+    /// Direction reversals of ΔT per second (5 N·m hysteresis), the largest over the wheels [1/s].
+    pub reversals_per_s: f64,
+}
+
+/// The chatter index over a log (its first sample, before any control, left out).
+pub fn torque_oscillation(log: &[Sample]) -> TorqueOscillation {
+    if log.len() < 3 {
+        return TorqueOscillation::default();
+    }
+    let dt = log[1].t - log[0].t;
+    let wheels: Vec<Vec<f64>> = (0..4).map(|i| log[1..].iter().map(|s| s.torque_add[i]).collect()).collect();
+    let refs: Vec<&[f64]> = wheels.iter().map(|w| w.as_slice()).collect();
+    TorqueOscillation {
+        hf_share: metrics::hf_share(&refs, dt, metrics::CHATTER_HZ, metrics::CHATTER_MIN_RMS),
+        reversals_per_s: wheels
+            .iter()
+            .map(|w| metrics::reversals_per_s(w, dt, metrics::CHATTER_HYSTERESIS))
+            .fold(0.0, f64::max),
+    }
+}
+
+/// Why the run is not complete, in words: a fault, a spin, or the maneuver left unfinished.
+pub fn failure_reason(out: &RunOutput) -> Option<String> {
+    out.failure
+        .clone()
+        .or_else(|| out.spun_at.map(|t| format!("spun at {t:.2} s")))
+        .or_else(|| out.incomplete.clone())
+}
+
 /// Summary of a run.
 pub fn summarize(out: &RunOutput) -> Summary {
     let log = scored(out);
     let spun = out.spun_at.is_some();
-    let reached_exit = match out.course.exit_x() {
-        Some(x) => out.log.iter().any(|s| s.x >= x),
-        None => true,
-    };
-    let maneuver = match out.scenario.steering {
-        Steering::SineDwell { frequency, dwell, t_start, .. } => sine_dwell(out, frequency, dwell, t_start),
-        Steering::Step { angle_deg, rate_degps, t_start } => step_steer(log, angle_deg, rate_degps, t_start),
+    let sc = &out.scenario;
+    let mut maneuver = match sc.steering {
+        Steering::SineDwell { frequency, dwell, t_start, first, .. } => {
+            sine_dwell(out, frequency, dwell, t_start, first)
+        }
+        Steering::Step { angle_deg, ay_g, rate_degps, t_start } => {
+            step_steer(out, log, angle_deg, ay_g, rate_degps, t_start)
+        }
+        Steering::Hold { radius_m, .. } => braking_in_turn(out, log, radius_m),
         Steering::Driver if out.course.exit_x().is_some() => lane_change(log, &out.course),
-        Steering::Driver => straight(log, out.scenario.speed.t_start),
+        Steering::Driver => {
+            let split = matches!(sc.road, Road::Split { .. });
+            let braking = sc.speed.mode == SpeedMode::Track && sc.speed.ax < 0.0;
+            let accel =
+                sc.speed.mode == SpeedMode::Full || (sc.speed.mode == SpeedMode::Track && sc.speed.ax > 0.0);
+            if split && (braking || accel) {
+                mu_split(log, sc, braking)
+            } else {
+                straight(log, sc.speed.t_start)
+            }
+        }
     };
+    let failure = failure_reason(out);
+    let completed = failure.is_none();
+    if maneuver.get("kind") == Some(&json!("lane-change")) {
+        maneuver.insert("pass".into(), json!(completed && out.cones_hit.is_empty() && !spun));
+    }
     let min_xi = log
         .iter()
         .map(|s| s.stability_index)
@@ -210,7 +426,7 @@ pub fn summarize(out: &RunOutput) -> Summary {
         controller: out.controller.clone(),
         mu: out.mu,
         duration_s: out.sim_time,
-        completed: reached_exit && !spun && out.failure.is_none(),
+        completed,
         spun,
         indices: indices(log),
         max_abs_beta_deg: max_abs(log, |s| s.beta).to_degrees(),
@@ -223,7 +439,8 @@ pub fn summarize(out: &RunOutput) -> Summary {
         realtime_factor: if out.wall_time > 0.0 { out.sim_time / out.wall_time } else { f64::INFINITY },
         step_us: step_times(&out.log),
         fallbacks: out.log.iter().filter(|s| s.status == 1.0).count(),
-        failure: out.failure.clone(),
+        failure,
+        torque_oscillation: torque_oscillation(log),
         maneuver,
     }
 }

@@ -21,6 +21,7 @@ pub mod driver;
 pub mod indices;
 pub mod log;
 pub mod magic_formula;
+pub mod metrics;
 pub mod params;
 pub mod plant;
 pub mod record;

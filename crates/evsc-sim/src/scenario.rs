@@ -8,6 +8,34 @@ use evsc_core::params::{Field, ParamError};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// Which way a sine with dwell steers first (`steering.first`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Direction {
+    /// Counter-clockwise (to the left, positive handwheel) first.
+    #[default]
+    Left,
+    /// Clockwise (to the right) first.
+    Right,
+}
+
+impl Direction {
+    /// +1 for left, −1 for right: the sign of the first steer.
+    pub fn sign(self) -> f64 {
+        match self {
+            Direction::Left => 1.0,
+            Direction::Right => -1.0,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Direction::Left => "left",
+            Direction::Right => "right",
+        }
+    }
+}
+
 /// Open-loop or driver steering (`[steering]`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
@@ -15,9 +43,10 @@ pub enum Steering {
     /// The path-following driver on the course's reference line.
     Driver,
     /// FMVSS 126 sine with dwell: `frequency` [Hz], `dwell` [s] at the second peak, starting at
-    /// `t_start` [s], first to the left. The amplitude is `amplitude_a` times A, the handwheel angle
-    /// giving 0.3 g in a slowly increasing steer at the scenario's speed (capped at 270°), unless
-    /// `amplitude_deg` is given.
+    /// `t_start` [s], to the `first` side first (left by default). The amplitude is `amplitude_a`
+    /// (6.5 by default) times A, capped at 270°, unless `amplitude_deg` is given. A is `a_deg`
+    /// when given, else the handwheel angle giving 0.3 g in the standard's slowly increasing steer
+    /// ([`crate::runner::slowly_increasing_steer`]).
     SineDwell {
         #[serde(default = "sine_frequency")]
         frequency: f64,
@@ -25,12 +54,42 @@ pub enum Steering {
         dwell: f64,
         t_start: f64,
         #[serde(default)]
+        first: Direction,
+        #[serde(default)]
         amplitude_a: Option<f64>,
         #[serde(default)]
         amplitude_deg: Option<f64>,
+        #[serde(default)]
+        a_deg: Option<f64>,
     },
-    /// Step of the handwheel to `angle_deg` at `rate_degps` from `t_start` (ISO 7401).
-    Step { angle_deg: f64, rate_degps: f64, t_start: f64 },
+    /// Step of the handwheel at `rate_degps` from `t_start` (ISO 7401) to `angle_deg`, or to the
+    /// angle that gives a steady lateral acceleration of `ay_g` [g] (positive: left) for the
+    /// uncontrolled car at the scenario's speed and road. Exactly one of the two.
+    Step {
+        #[serde(default)]
+        angle_deg: Option<f64>,
+        #[serde(default)]
+        ay_g: Option<f64>,
+        rate_degps: f64,
+        t_start: f64,
+    },
+    /// Steering turned in at `rate_degps` from `t_steer` and then held (ISO 7975 braking in a
+    /// turn): at `angle_deg`, or at the angle giving a steady circle of `radius_m` (positive:
+    /// left) at the initial speed for the uncontrolled car. Exactly one of the two.
+    Hold {
+        #[serde(default)]
+        radius_m: Option<f64>,
+        #[serde(default)]
+        angle_deg: Option<f64>,
+        #[serde(default = "hold_rate")]
+        rate_degps: f64,
+        #[serde(default)]
+        t_steer: f64,
+    },
+}
+
+fn hold_rate() -> f64 {
+    50.0
 }
 
 fn sine_frequency() -> f64 {
@@ -47,8 +106,13 @@ fn sine_dwell() -> f64 {
 pub struct Scenario {
     pub name: String,
     pub description: String,
-    /// Simulated time [s].
+    /// Nominal simulated time [s]. A maneuver not done by then goes on (lane change: until the
+    /// car has passed the course; braking without a floor: until standstill; acceleration to a
+    /// speed: until it is reached), up to `max_duration`.
     pub duration: f64,
+    /// Longest simulated time [s] (default 60 s, at least `duration`).
+    #[serde(default = "max_duration")]
+    pub max_duration: f64,
     /// Control period of the controller and the driver [s].
     #[serde(default = "control_period")]
     pub control_period: f64,
@@ -64,6 +128,10 @@ pub struct Scenario {
     pub driver: DriverParams,
 }
 
+fn max_duration() -> f64 {
+    60.0
+}
+
 fn control_period() -> f64 {
     0.01
 }
@@ -77,12 +145,16 @@ fn straight() -> CourseSpec {
 }
 
 /// The built-in scenarios: (name, TOML text).
-pub const BUILTIN: [(&str, &str); 5] = [
+pub const BUILTIN: [(&str, &str); 9] = [
     ("dlc-decel", include_str!("../scenarios/dlc-decel.toml")),
     ("dlc-accel", include_str!("../scenarios/dlc-accel.toml")),
     ("sine-dwell", include_str!("../scenarios/sine-dwell.toml")),
     ("step-steer", include_str!("../scenarios/step-steer.toml")),
     ("mu-split-braking", include_str!("../scenarios/mu-split-braking.toml")),
+    ("iso3888-1", include_str!("../scenarios/iso3888-1.toml")),
+    ("iso3888-2", include_str!("../scenarios/iso3888-2.toml")),
+    ("braking-in-turn", include_str!("../scenarios/braking-in-turn.toml")),
+    ("mu-split-accel", include_str!("../scenarios/mu-split-accel.toml")),
 ];
 
 impl Scenario {
@@ -90,6 +162,7 @@ impl Scenario {
     pub fn validate(&self) -> Result<(), ParamError> {
         let mut fields = vec![
             Field::new("duration", self.duration, 0.1, 600.0, "s"),
+            Field::new("max_duration", self.max_duration, self.duration, 3600.0, "s"),
             Field::new("control_period", self.control_period, 1e-4, 0.1, "s"),
             Field::new("stop_kmh", self.stop_kmh, 0.0, 100.0, "km/h"),
             Field::new("speed.initial_kmh", self.speed.initial_kmh, 1.0, 250.0, "km/h"),
@@ -98,6 +171,9 @@ impl Scenario {
         ];
         if let Some(l) = self.speed.limit_kmh {
             fields.push(Field::new("speed.limit_kmh", l, 0.0, 250.0, "km/h"));
+        }
+        if let Some(x) = self.speed.release_x {
+            fields.push(Field::new("speed.release_x", x, -1e5, 1e5, "m"));
         }
         let (lo, hi) = evsc_core::params::MU_RANGE;
         match &self.road {
@@ -116,9 +192,13 @@ impl Scenario {
                 }
             }
         }
+        let one_of = |key: &'static str, a: Option<f64>, b: Option<f64>, rule: &'static str| match (a, b) {
+            (Some(_), None) | (None, Some(_)) => Ok(()),
+            _ => Err(ParamError::Relation { key, value: a.or(b).unwrap_or(f64::NAN), rule }),
+        };
         match self.steering {
             Steering::Driver => {}
-            Steering::SineDwell { frequency, dwell, t_start, amplitude_a, amplitude_deg } => {
+            Steering::SineDwell { frequency, dwell, t_start, amplitude_a, amplitude_deg, a_deg, .. } => {
                 fields.push(Field::new("steering.frequency", frequency, 0.05, 5.0, "Hz"));
                 fields.push(Field::new("steering.dwell", dwell, 0.0, 5.0, "s"));
                 fields.push(Field::new("steering.t_start", t_start, 0.0, 600.0, "s"));
@@ -128,28 +208,101 @@ impl Scenario {
                 if let Some(a) = amplitude_deg {
                     fields.push(Field::new("steering.amplitude_deg", a, 1.0, 1080.0, "deg"));
                 }
+                if let Some(a) = a_deg {
+                    fields.push(Field::new("steering.a_deg", a, 0.5, 360.0, "deg"));
+                }
             }
-            Steering::Step { angle_deg, rate_degps, t_start } => {
-                fields.push(Field::new("steering.angle_deg", angle_deg, -1080.0, 1080.0, "deg"));
+            Steering::Step { angle_deg, ay_g, rate_degps, t_start } => {
+                one_of(
+                    "steering.angle_deg",
+                    angle_deg,
+                    ay_g,
+                    "give exactly one of steering.angle_deg and steering.ay_g",
+                )?;
+                if let Some(a) = angle_deg {
+                    fields.push(Field::new("steering.angle_deg", a, -1080.0, 1080.0, "deg"));
+                }
+                if let Some(a) = ay_g {
+                    fields.push(Field::new("steering.ay_g", a, -1.5, 1.5, "g"));
+                    if a.abs() < 0.01 {
+                        return Err(ParamError::Relation {
+                            key: "steering.ay_g",
+                            value: a,
+                            rule: "must be at least 0.01 g in magnitude",
+                        });
+                    }
+                }
                 fields.push(Field::new("steering.rate_degps", rate_degps, 1.0, 5000.0, "deg/s"));
                 fields.push(Field::new("steering.t_start", t_start, 0.0, 600.0, "s"));
             }
+            Steering::Hold { radius_m, angle_deg, rate_degps, t_steer } => {
+                one_of(
+                    "steering.radius_m",
+                    radius_m,
+                    angle_deg,
+                    "give exactly one of steering.radius_m and steering.angle_deg",
+                )?;
+                if let Some(r) = radius_m {
+                    fields.push(Field::new("steering.radius_m", r.abs(), 10.0, 10_000.0, "m"));
+                }
+                if let Some(a) = angle_deg {
+                    fields.push(Field::new("steering.angle_deg", a, -1080.0, 1080.0, "deg"));
+                }
+                fields.push(Field::new("steering.rate_degps", rate_degps, 1.0, 5000.0, "deg/s"));
+                fields.push(Field::new("steering.t_steer", t_steer, 0.0, 600.0, "s"));
+            }
         }
-        if let CourseSpec::Iso3888_1 { start_x, offset, lead } = self.course {
-            fields.push(Field::new("course.start_x", start_x, 0.0, 1e5, "m"));
-            fields.push(Field::new("course.offset", offset, -20.0, 20.0, "m"));
-            fields.push(Field::new("course.lead", lead, 0.0, 12.0, "m"));
+        match self.course {
+            CourseSpec::Straight => {}
+            CourseSpec::Iso3888_1 { start_x, offset, lead } => {
+                fields.push(Field::new("course.start_x", start_x, 0.0, 1e5, "m"));
+                fields.push(Field::new("course.offset", offset, -20.0, 20.0, "m"));
+                fields.push(Field::new("course.lead", lead, 0.0, 12.0, "m"));
+            }
+            CourseSpec::Iso3888_2 { start_x, turn_in, arrive } => {
+                fields.push(Field::new("course.start_x", start_x, 0.0, 1e5, "m"));
+                fields.push(Field::new("course.turn_in", turn_in, -5.0, 10.0, "m"));
+                fields.push(Field::new("course.arrive", arrive, -10.0, 5.0, "m"));
+            }
         }
         fields.extend(self.driver.fields());
         for f in &fields {
             f.check()?;
         }
-        if self.speed.mode == SpeedMode::Coast && self.speed.ax != 0.0 {
+        if self.speed.mode != SpeedMode::Track && self.speed.ax != 0.0 {
             return Err(ParamError::Relation {
                 key: "speed.ax",
                 value: self.speed.ax,
-                rule: "must be 0 when speed.mode is \"coast\"",
+                rule: "must be 0 unless speed.mode is \"track\"",
             });
+        }
+        if let Some(x) = self.speed.release_x {
+            if self.speed.mode != SpeedMode::Coast {
+                return Err(ParamError::Relation {
+                    key: "speed.release_x",
+                    value: x,
+                    rule: "is only for speed.mode = \"coast\"",
+                });
+            }
+            if self.speed.t_start != 0.0 {
+                return Err(ParamError::Relation {
+                    key: "speed.t_start",
+                    value: self.speed.t_start,
+                    rule: "must be 0 when speed.release_x is given (the release is at X, not at a time)",
+                });
+            }
+        }
+        if self.speed.mode == SpeedMode::Full {
+            match self.speed.limit_kmh {
+                Some(l) if l > self.speed.initial_kmh => {}
+                l => {
+                    return Err(ParamError::Relation {
+                        key: "speed.limit_kmh",
+                        value: l.unwrap_or(f64::NAN),
+                        rule: "must be given and above speed.initial_kmh when speed.mode is \"full\"",
+                    })
+                }
+            }
         }
         Ok(())
     }

@@ -3,7 +3,7 @@
 use evsc_core::control::{Controller, Measurement, Off, Output};
 use evsc_sim::indices::summarize;
 use evsc_sim::params::SimParams;
-use evsc_sim::runner::{run, slowly_increasing_steer_a, RunOutput};
+use evsc_sim::runner::{run, slowly_increasing_steer, RunOutput};
 use evsc_sim::scenario::Scenario;
 
 fn simulate(s: &Scenario, p: &SimParams) -> RunOutput {
@@ -90,7 +90,7 @@ fn sine_dwell_amplitude_a_matches_the_linear_model() {
     // A: handwheel angle for 0.3 g at 80 km/h, from a slowly increasing steer.
     let s = Scenario::builtin("sine-dwell").unwrap();
     let p = SimParams::default();
-    let a = slowly_increasing_steer_a(&s, &p);
+    let a_deg = slowly_increasing_steer(&s, &p).expect("0.375 g is reached on a dry road").a_deg;
     // Linear bicycle estimate with the plant tires' axle stiffnesses: δ = (L / V² + K) ay.
     let v = &p.vehicle;
     let fz = evsc_core::vehicle::loads::wheel_loads(v, 0.0, 0.0);
@@ -101,8 +101,37 @@ fn sine_dwell_amplitude_a_matches_the_linear_model() {
     let vx = 80.0 / 3.6;
     let ay = 0.3 * evsc_core::G;
     let linear = ((l / (vx * vx) + k) * ay * v.steering_ratio).to_degrees();
-    // Tire saturation, lateral load transfer and the ramp's lag all add steering, never remove it.
-    assert!(a >= linear && a < 1.3 * linear, "A = {a} deg, linear estimate {linear} deg");
+    // The ramp's lag: in the linear 2-DoF model (states Vy, γ; output ay = Vy' + V γ) a ramp
+    // input is followed at a constant delay T = −G'(0)/G(0) = C A⁻² B / G(0), so at 0.3 g the
+    // handwheel is already 13.5 °/s · T past its steady-state angle.
+    let (m, iz, lf, lr) = (v.mass, v.yaw_inertia, v.lf, v.lr);
+    let a = [
+        [-(cf + cr) / (m * vx), -(cf * lf - cr * lr) / (m * vx) - vx],
+        [-(cf * lf - cr * lr) / (iz * vx), -(cf * lf * lf + cr * lr * lr) / (iz * vx)],
+    ];
+    let b = [cf / m, cf * lf / iz];
+    let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+    let inv = [[a[1][1] / det, -a[0][1] / det], [-a[1][0] / det, a[0][0] / det]];
+    let mul =
+        |m: [[f64; 2]; 2], x: [f64; 2]| [m[0][0] * x[0] + m[0][1] * x[1], m[1][0] * x[0] + m[1][1] * x[1]];
+    let c = [a[0][0], a[0][1] + vx];
+    let dot = |x: [f64; 2]| c[0] * x[0] + c[1] * x[1];
+    let ainv_b = mul(inv, b);
+    let g0 = -dot(ainv_b) + b[0];
+    let lag = dot(mul(inv, ainv_b)) / g0;
+    // Cross-check the steady gain against δ = (L/V² + K) ay.
+    assert!((1.0 / g0 - (l / (vx * vx) + k)).abs() < 1e-6 / g0, "{g0}");
+    let hand = linear + evsc_sim::runner::SIS_RATE_DEGPS * lag;
+    // What is left is the tires' saturation and the lateral load transfer within the fit's
+    // 0.1–0.375 g, both adding steering: within 10 % of the hand figure.
+    assert!(lag > 0.0 && (a_deg / hand - 1.0).abs() < 0.10, "A = {a_deg} deg, hand {hand} deg (lag {lag} s)");
+    assert!(a_deg >= linear, "A = {a_deg} deg, steady-state linear {linear} deg");
+    // The controller's own bicycle (LuGre stiffness proportional to load) is neutral-steer, so
+    // it knows only the kinematic part L/R: the plant understeers beyond it.
+    let bike = evsc_core::reference::Bicycle::from_params(&p.core().vehicle, &p.core().tire, vx);
+    let kinematic = (l / (vx * vx) * ay * v.steering_ratio).to_degrees();
+    assert!(bike.stability_factor().abs() < 1e-9 && a_deg > kinematic, "A = {a_deg}, kinematic {kinematic}");
+    eprintln!("A = {a_deg:.2} deg; linear steady {linear:.2} deg + ramp lag {lag:.3} s -> {hand:.2} deg");
 }
 
 #[test]
