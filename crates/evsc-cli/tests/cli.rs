@@ -294,10 +294,10 @@ fn scenarios_lists_the_built_in_ones() {
     let o = evsc(&["scenarios"]);
     assert!(o.status.success());
     let out = stdout(&o);
-    for n in ["dlc-decel", "dlc-accel", "sine-dwell", "step-steer", "mu-split-braking"] {
+    for n in evsc_sim::scenario::Scenario::names() {
         assert!(out.contains(n), "{n}");
     }
-    assert_eq!(out.lines().count(), 5);
+    assert_eq!(out.lines().count(), evsc_sim::scenario::BUILTIN.len());
 }
 
 #[test]

@@ -411,6 +411,10 @@ pub fn summarize(out: &RunOutput) -> Summary {
             }
         }
     };
+    if out.log.len() < 2 {
+        // Nothing ran (a target out of reach, A undefined): no figures to measure.
+        maneuver.retain(|k, _| k == "kind");
+    }
     let failure = failure_reason(out);
     let completed = failure.is_none();
     if maneuver.get("kind") == Some(&json!("lane-change")) {

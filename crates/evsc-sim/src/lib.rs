@@ -9,11 +9,14 @@
 //!   transfer, motors, resistances), a deliberately different and richer model than the
 //!   controller's;
 //! * [`road`] — friction per wheel: uniform, μ-split, patches along the path;
-//! * [`course`] — ISO 3888-1 lane-change geometry, cones and cone hits;
+//! * [`course`] — ISO 3888-1 lane-change and ISO 3888-2 obstacle-avoidance geometry, cones and
+//!   cone hits;
 //! * [`driver`] — the path-following driver and the speed controller;
 //! * [`scenario`] — maneuvers as TOML files, the built-in ones embedded;
-//! * [`runner`] — the closed loop: plant, driver and a [`evsc_core::control::Controller`];
+//! * [`runner`] — the closed loop: plant, driver and a [`evsc_core::control::Controller`], run
+//!   until its maneuver is done; FMVSS 126's slowly increasing steer and steady-state searches;
 //! * [`log`] and [`indices`] — what is recorded and how a run is scored;
+//! * [`metrics`] — the standard maneuvers' figures as pure functions over sampled signals;
 //! * [`record`] — upper-layer OCP instances from a run, for the solver benchmark.
 
 pub mod course;

@@ -580,7 +580,7 @@ pub fn run(
     let start = Instant::now();
     let steps = (scenario.duration / period).round() as usize;
     let max_steps = ((scenario.max_duration / period).round() as usize).max(steps);
-    let mut reached = goal.reached(plant.state.x, plant.state.vx) && goal == Goal::Time;
+    let mut reached = goal == Goal::Time;
     let mut stopped = false;
     // The bench's stability index at the plant's state, for every controller alike.
     let index = |plant: &Plant, o: &Outputs| {

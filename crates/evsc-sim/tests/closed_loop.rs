@@ -65,6 +65,8 @@ fn the_uncontrolled_car_understeers_into_the_cones_in_dlc_accel() {
     let out = simulate(&s, &SimParams::default());
     let sum = summarize(&out);
     assert!(sum.cone_hits > 0, "{sum:?}");
+    // Past the course within its nominal 13 s: the run ends there, as it always did.
+    assert!((out.sim_time - s.duration).abs() < 1e-9 && sum.completed, "{}", out.sim_time);
     // Understeer: during the lane change the car yaws less than the reference asks.
     let window: Vec<_> = out.log.iter().filter(|l| l.t >= 7.0 && l.t <= 11.0).collect();
     let deficit: f64 =
