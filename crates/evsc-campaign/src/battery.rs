@@ -5,6 +5,7 @@ use crate::spec::TestSpec;
 use anyhow::{anyhow, Context, Result};
 use evsc_report::scorecard::{Criterion, Relation};
 use evsc_sim::indices::Summary;
+use evsc_sim::params::SimParams;
 use evsc_sim::scenario::Scenario;
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -111,7 +112,7 @@ fn v(x: f64) -> Option<toml::Value> {
 }
 
 /// The rows of one campaign entry.
-pub fn rows(spec: &TestSpec) -> Result<Vec<Row>> {
+pub fn rows(spec: &TestSpec, params: &SimParams) -> Result<Vec<Row>> {
     let mut out = Vec::new();
     match spec {
         TestSpec::Fmvss126 { mu, amplitudes_a } => {
@@ -122,9 +123,14 @@ pub fn rows(spec: &TestSpec) -> Result<Vec<Row>> {
                     title: "FMVSS 126 sine with dwell".into(),
                     conditions: format!("μ {}, 80 km/h coasting, both directions", fmt_mu(m)),
                     mu: m,
-                    key_figure: "largest yaw-rate ratio at 1.00 s / 1.75 s; smallest lateral displacement (≥ 5 A)"
-                        .into(),
-                    plan: Plan::Fmvss { mu: m, amplitudes_a: amplitudes_a.clone(), lateral_applies: m >= 0.85 },
+                    key_figure:
+                        "largest yaw-rate ratio at 1.00 s / 1.75 s; smallest lateral displacement (≥ 5 A)"
+                            .into(),
+                    plan: Plan::Fmvss {
+                        mu: m,
+                        amplitudes_a: amplitudes_a.clone(),
+                        lateral_applies: m >= 0.85,
+                    },
                 });
             }
         }
@@ -146,7 +152,8 @@ pub fn rows(spec: &TestSpec) -> Result<Vec<Row>> {
         }
         TestSpec::Iso3888_1 { mu, speed_kmh } => {
             for &m in mu {
-                let s = builtin_with("iso3888-1", &[("road", uniform(m)), ("speed.initial_kmh", v(*speed_kmh))])?;
+                let s =
+                    builtin_with("iso3888-1", &[("road", uniform(m)), ("speed.initial_kmh", v(*speed_kmh))])?;
                 out.push(Row {
                     id: format!("iso3888-1-mu{}-{speed_kmh}kmh", fmt_mu(m)),
                     test: "iso3888-1",
@@ -160,10 +167,19 @@ pub fn rows(spec: &TestSpec) -> Result<Vec<Row>> {
         }
         TestSpec::StepSteer { mu, ay_g, near_limit, speed_kmh } => {
             for &m in mu {
-                let mut levels: Vec<f64> =
-                    ay_g.iter().copied().filter(|&a| *near_limit == 0.0 || a < near_limit * m - 1e-9).collect();
+                // Near the limit: a share of the uncontrolled car's lateral limit on this road;
+                // the levels at or above it are left out (they are beyond the car or at the limit).
+                let limit_g = evsc_sim::runner::lateral_limit(
+                    &evsc_sim::road::Road::Uniform { mu: m },
+                    params,
+                    0.01,
+                    *speed_kmh,
+                ) / evsc_core::G;
+                let near = (near_limit * limit_g * 100.0).floor() / 100.0;
+                let top = if *near_limit > 0.0 { near } else { limit_g };
+                let mut levels: Vec<f64> = ay_g.iter().copied().filter(|&a| a < top - 1e-9).collect();
                 if *near_limit > 0.0 {
-                    levels.push((near_limit * m * 100.0).round() / 100.0);
+                    levels.push(near);
                 }
                 for a in levels {
                     let s = builtin_with(
@@ -229,7 +245,13 @@ pub fn rows(spec: &TestSpec) -> Result<Vec<Row>> {
                     Single::MuSplitBraking,
                 )
             } else {
-                ("mu-split-accel", "μ-split acceleration", "full demand from 20 to 60 km/h", "time to 60 km/h", Single::MuSplitAccel)
+                (
+                    "mu-split-accel",
+                    "μ-split acceleration",
+                    "full demand from 20 to 60 km/h",
+                    "time to 60 km/h",
+                    Single::MuSplitAccel,
+                )
             };
             let s = builtin_with(test, &[("road", split(*mu_high, *mu_low))])?;
             let (hi, lo) = (fmt_mu(*mu_high), fmt_mu(*mu_low));
@@ -364,34 +386,32 @@ pub fn judge_single(kind: Single, s: &Summary) -> (Vec<Criterion>, String) {
             }
         }
         Single::StepSteer { .. } => format!(
-            "{} 1/s · β {}° · t90 {} s",
+            "{}/s β{}° {}s",
             f2(fig(s, "yaw_rate_gain_1ps"), 3),
             f2(fig(s, "steady_beta_deg"), 1),
             f2(fig(s, "response_time_s"), 2)
         ),
-        Single::BrakingInTurn => format!(
-            "Δγ {} rad/s · Δβ {}°",
-            f2(fig(s, "yaw_rate_dev_1s_radps"), 3),
-            f2(fig(s, "beta_dev_1s_deg"), 1)
-        ),
+        Single::BrakingInTurn => {
+            format!("Δγ {} Δβ {}°", f2(fig(s, "yaw_rate_dev_1s_radps"), 3), f2(fig(s, "beta_dev_1s_deg"), 1))
+        }
         Single::MuSplitBraking => format!(
-            "{} m · β {}° · κ>0.2 {} s",
+            "{}m β{}° κ {}s",
             f2(fig(s, "stopping_distance_m"), 1),
             f2(fig(s, "max_abs_beta_deg"), 1),
             f2(fig(s, "time_slip_over_0_2_s"), 2)
         ),
         Single::MuSplitAccel => format!(
-            "{} s · β {}° · κ>0.2 {} s",
+            "{}s β{}° κ {}s",
             f2(fig(s, "time_to_target_s"), 2),
             f2(fig(s, "max_abs_beta_deg"), 1),
             f2(fig(s, "time_slip_over_0_2_s"), 2)
         ),
         Single::Scenario => {
-            format!("Pγ {:.4} · {} cones{}", s.indices.p_gamma, s.cone_hits, if s.spun { " · spun" } else { "" })
+            format!("Pγ {:.4} {} cones{}", s.indices.p_gamma, s.cone_hits, if s.spun { " spun" } else { "" })
         }
     };
     if s.spun && !matches!(kind, Single::Iso3888_1 | Single::Scenario) {
-        return (c, format!("spun · {key}"));
+        return (c, format!("spun {key}"));
     }
     (c, key)
 }
@@ -412,7 +432,14 @@ pub fn do_no_harm(s: &Summary, off: &Summary) -> Vec<Criterion> {
             dev,
             "%",
         ),
-        Criterion::new("steady sideslip beyond the uncontrolled car's", DO_NO_HARM, Relation::AtMost, 0.5, beta, "°"),
+        Criterion::new(
+            "steady sideslip beyond the uncontrolled car's",
+            DO_NO_HARM,
+            Relation::AtMost,
+            0.5,
+            beta,
+            "°",
+        ),
         Criterion::new(
             "yaw-rate response time over the uncontrolled car's",
             DO_NO_HARM,
@@ -425,17 +452,25 @@ pub fn do_no_harm(s: &Summary, off: &Summary) -> Vec<Criterion> {
 }
 
 /// Criteria, figures and key figure of an FMVSS 126 cell from its runs' summaries.
-pub fn judge_fmvss(runs: &[&Summary], lateral_applies: bool) -> (Vec<Criterion>, BTreeMap<String, f64>, String) {
-    let max_of = |k: &str| runs.iter().filter_map(|s| fig(s, k)).fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
+pub fn judge_fmvss(
+    runs: &[&Summary],
+    lateral_applies: bool,
+) -> (Vec<Criterion>, BTreeMap<String, f64>, String) {
+    let max_of = |k: &str| {
+        runs.iter().filter_map(|s| fig(s, k)).fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))))
+    };
     // A run whose ratio could not be measured counts as the worst.
     let missing = |k: &str| runs.iter().any(|s| fig(s, k).is_none());
     let r1 = if missing("yaw_ratio_1s") { None } else { max_of("yaw_ratio_1s") };
     let r175 = if missing("yaw_ratio_1_75s") { None } else { max_of("yaw_ratio_1_75s") };
-    let five: Vec<&&Summary> = runs.iter().filter(|s| fig(s, "amplitude_over_a").is_some_and(|k| k >= 5.0 - 1e-9)).collect();
+    let five: Vec<&&Summary> =
+        runs.iter().filter(|s| fig(s, "amplitude_over_a").is_some_and(|k| k >= 5.0 - 1e-9)).collect();
     let lat = if five.iter().any(|s| fig(s, "lateral_displacement_m").is_none()) {
         None
     } else {
-        five.iter().filter_map(|s| fig(s, "lateral_displacement_m")).fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.min(v))))
+        five.iter()
+            .filter_map(|s| fig(s, "lateral_displacement_m"))
+            .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.min(v))))
     };
     let mut c = vec![
         Criterion::new(
@@ -467,7 +502,8 @@ pub fn judge_fmvss(runs: &[&Summary], lateral_applies: bool) -> (Vec<Criterion>,
     }
     c.push(no_spin(runs));
     let mut f = BTreeMap::new();
-    let passed = runs.iter().filter(|s| s.maneuver.get("pass").and_then(Value::as_bool) == Some(true)).count();
+    let passed =
+        runs.iter().filter(|s| s.maneuver.get("pass").and_then(Value::as_bool) == Some(true)).count();
     f.insert("runs".into(), runs.len() as f64);
     f.insert("runs_passed".into(), passed as f64);
     if let Some(x) = r1 {
@@ -482,11 +518,12 @@ pub fn judge_fmvss(runs: &[&Summary], lateral_applies: bool) -> (Vec<Criterion>,
     if let Some(a) = runs.first().and_then(|s| fig(s, "a_deg")) {
         f.insert("a_deg".into(), a);
     }
+    let spun = if runs.iter().any(|s| s.spun) { "spun " } else { "" };
     let key = format!(
-        "{} / {}{}",
+        "{spun}{} / {}{}",
         f2(r1, 2),
         f2(r175, 2),
-        if lateral_applies { format!(" · {} m", f2(lat, 2)) } else { String::new() }
+        if lateral_applies { format!(" {} m", f2(lat, 2)) } else { String::new() }
     );
     (c, f, key)
 }
@@ -532,7 +569,7 @@ mod tests {
         let c = crate::spec::Campaign::resolve("default").unwrap();
         let mut ids = std::collections::BTreeSet::new();
         for t in &c.tests {
-            for r in rows(t).unwrap() {
+            for r in rows(t, &SimParams::default()).unwrap() {
                 assert!(ids.insert(r.id.clone()), "duplicate row id {}", r.id);
             }
         }

@@ -106,7 +106,12 @@ fn fmvss_figure(row: &Row, cells: &[(Cell, Kept)], base: &Path) -> Result<Vec<Pa
         columns: 3,
         panels: vec![
             panel("Yaw-rate ratio 1.00 s after COS", "ratio [-]", "yaw_ratio_1s", Some((0.35, "limit 0.35"))),
-            panel("Yaw-rate ratio 1.75 s after COS", "ratio [-]", "yaw_ratio_1_75s", Some((0.20, "limit 0.20"))),
+            panel(
+                "Yaw-rate ratio 1.75 s after COS",
+                "ratio [-]",
+                "yaw_ratio_1_75s",
+                Some((0.20, "limit 0.20")),
+            ),
             panel(
                 "Lateral displacement 1.07 s after BOS",
                 "[m]",
@@ -189,7 +194,12 @@ pub(crate) fn sections(
             };
             figures.push(HtmlFigure { caption: caption.into(), svg: svg_of(&f)? });
         }
-        out.push(Section { id: row.id.clone(), title: format!("{} — {}", row.title, row.conditions), intro: intro(row, a_deg), figures });
+        out.push(Section {
+            id: row.id.clone(),
+            title: format!("{} — {}", row.title, row.conditions),
+            intro: intro(row, a_deg),
+            figures,
+        });
     }
     Ok(out)
 }

@@ -24,14 +24,15 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-/// Which runs get their `run.png`/`run.svg` (every run always gets its time series, summary and
-/// scenario).
+/// What each run's folder holds. Every run gets `summary.json` and `scenario.toml` (enough to
+/// run it again: `evsc simulate <folder>/scenario.toml --controller …`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Plots {
-    /// Only the runs the report shows (about one per cell): a full battery stays quick and small.
+pub enum Runs {
+    /// The runs the report shows (one per cell) also get `timeseries.csv` and `run.png`/`.svg`:
+    /// the default battery's folder stays near 50 MB instead of about 750 MB.
     #[default]
     Key,
-    /// Every run, as `evsc simulate` draws it.
+    /// Every run's folder as `evsc simulate` writes it.
     All,
 }
 
@@ -40,7 +41,7 @@ pub enum Plots {
 pub struct Options {
     /// Parent folder; the campaign writes a new `campaign-NNN` in it.
     pub out: PathBuf,
-    pub plots: Plots,
+    pub runs: Runs,
 }
 
 /// What a finished (or interrupted) campaign left.
@@ -83,7 +84,7 @@ struct Done {
 struct Ctx<'a> {
     params: &'a SimParams,
     dir: &'a Path,
-    plots: Plots,
+    runs: Runs,
     cancel: &'a AtomicBool,
     done: AtomicUsize,
     total: AtomicUsize,
@@ -93,7 +94,13 @@ struct Ctx<'a> {
 impl Ctx<'_> {
     /// Runs `scenario` with `controller` into `<dir>/<folder>`; a panic, a fault or a file that
     /// cannot be written is the run's failure.
-    fn execute(&self, scenario: &Scenario, controller: &str, folder: &str, key: bool) -> Result<Done, RunError> {
+    fn execute(
+        &self,
+        scenario: &Scenario,
+        controller: &str,
+        folder: &str,
+        key: bool,
+    ) -> Result<Done, RunError> {
         if self.cancel.load(Ordering::Relaxed) {
             return Err(RunError::Cancelled);
         }
@@ -102,7 +109,7 @@ impl Ctx<'_> {
             let out = runner::run(scenario, self.params, c.as_mut(), &mut |_| {});
             let summary = summarize(&out);
             let path = self.dir.join(folder);
-            write_run(&out, &summary, &path, key || self.plots == Plots::All)
+            write_run(&out, &summary, &path, key || self.runs == Runs::All)
                 .map_err(|e| format!("cannot write {}: {e:#}", path.display()))?;
             Ok(Done { out, summary, folder: folder.to_string() })
         }));
@@ -126,15 +133,16 @@ impl Ctx<'_> {
     }
 }
 
-/// A run's folder as `evsc simulate` writes it (the pictures only when `plots`).
-fn write_run(out: &RunOutput, summary: &Summary, dir: &Path, plots: bool) -> Result<()> {
+/// A run's folder: its summary and scenario, and when `full` its time series and pictures, as
+/// `evsc simulate` writes them.
+fn write_run(out: &RunOutput, summary: &Summary, dir: &Path, full: bool) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    evsc_report::run::write_timeseries(out, &dir.join("timeseries.csv"))?;
-    evsc_report::run::write_json(summary, &dir.join("summary.json"))?;
     evsc_report::atomic::write(&dir.join("scenario.toml"), out.scenario.to_toml().as_bytes())?;
-    if plots {
+    if full {
+        evsc_report::run::write_timeseries(out, &dir.join("timeseries.csv"))?;
         evsc_report::run::plot_run(out, &dir.join("run"))?;
     }
+    evsc_report::run::write_json(summary, &dir.join("summary.json"))?;
     Ok(())
 }
 
@@ -196,7 +204,11 @@ fn gather(controller: &str, results: Vec<Result<Done, RunError>>) -> Result<Vec<
     }
     let runs: Vec<String> = done.iter().map(|d| d.folder.clone()).collect();
     if !failed.is_empty() {
-        let more = if failed.len() > 1 { format!(" (and {} more failed runs)", failed.len() - 1) } else { String::new() };
+        let more = if failed.len() > 1 {
+            format!(" (and {} more failed runs)", failed.len() - 1)
+        } else {
+            String::new()
+        };
         return Err(error_cell(controller, Verdict::Error, format!("{}{more}", failed[0]), runs));
     }
     if cancelled {
@@ -211,7 +223,9 @@ fn gather(controller: &str, results: Vec<Result<Done, RunError>>) -> Result<Vec<
 pub fn fmvss_a(params: &SimParams) -> Result<f64> {
     let s = Scenario::builtin("sine-dwell").context("the built-in scenario sine-dwell is missing")?;
     let sis = runner::slowly_increasing_steer(&s, params).ok_or_else(|| {
-        anyhow::anyhow!("FMVSS 126: the slowly increasing steer at 80 km/h never reached 0.375 g, so A is undefined")
+        anyhow::anyhow!(
+            "FMVSS 126: the slowly increasing steer at 80 km/h never reached 0.375 g, so A is undefined"
+        )
     })?;
     Ok(sis.a_deg)
 }
@@ -222,7 +236,9 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
         Plan::Fmvss { mu, amplitudes_a, lateral_applies } => {
             let a = match a_deg {
                 Ok(a) => *a,
-                Err(e) => return (error_cell(controller, Verdict::Error, e.clone(), vec![]), Kept::default()),
+                Err(e) => {
+                    return (error_cell(controller, Verdict::Error, e.clone(), vec![]), Kept::default())
+                }
             };
             let amps: Vec<f64> = match amplitudes_a {
                 Some(k) => k.iter().map(|k| k * a).collect(),
@@ -256,8 +272,12 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
             let sums: Vec<&Summary> = done.iter().map(|d| &d.summary).collect();
             let (criteria, mut figures, key) = battery::judge_fmvss(&sums, *lateral_applies);
             figures.insert("final_amplitude_deg".into(), last);
-            let mut kept = Kept { summaries: done.iter().map(|d| d.summary.clone()).collect(), ..Kept::default() };
-            if let Some(d) = done.iter().find(|d| d.folder.contains("/left-") && d.out.sine_dwell_amplitude.is_some_and(|x| (x.0 - last).abs() < 1e-3)) {
+            let mut kept =
+                Kept { summaries: done.iter().map(|d| d.summary.clone()).collect(), ..Kept::default() };
+            if let Some(d) = done.iter().find(|d| {
+                d.folder.contains("/left-")
+                    && d.out.sine_dwell_amplitude.is_some_and(|x| (x.0 - last).abs() < 1e-3)
+            }) {
                 battery::index_figures(&d.summary, &mut figures);
                 kept.shown = Some(d.out.clone());
             }
@@ -316,11 +336,21 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
             figures.insert("speeds_tried".into(), t.len() as f64);
             if let Some(d) = shown {
                 battery::index_figures(&d.summary, &mut figures);
-                // Its pictures too: the runs were written before the search knew which it would show.
-                let _ = evsc_report::run::plot_run(&d.out, &ctx.dir.join(&d.folder).join("run"));
+                // Its full folder: the runs were written before the search knew which it would show.
+                let path = ctx.dir.join(&d.folder);
+                if let Err(e) = write_run(&d.out, &d.summary, &path, true) {
+                    let why = format!("cannot write {}: {e:#}", path.display());
+                    return (error_cell(controller, Verdict::Error, why, vec![]), Kept::default());
+                }
             }
             let key = best.map_or(format!("< {from_kmh:.0} km/h"), |b| format!("{b:.0} km/h"));
-            let cell = judged_cell(controller, vec![], key, figures, done.iter().map(|d| d.folder.clone()).collect());
+            let cell = judged_cell(
+                controller,
+                vec![],
+                key,
+                figures,
+                done.iter().map(|d| d.folder.clone()).collect(),
+            );
             let kept = Kept {
                 shown: shown.map(|d| d.out.clone()),
                 summaries: done.iter().map(|d| d.summary.clone()).collect(),
@@ -354,16 +384,18 @@ fn planned_runs(row: &Row, a_deg: Option<f64>) -> usize {
                 (None, None) => 0,
             }
         }
-        Plan::Iso3888_2 { from_kmh, to_kmh, .. } => ((to_kmh - from_kmh) / 5.0 - 1e-9).ceil() as usize + 1 + 4,
+        Plan::Iso3888_2 { from_kmh, to_kmh, .. } => {
+            ((to_kmh - from_kmh) / 5.0 - 1e-9).ceil() as usize + 1 + 4
+        }
         Plan::Single { .. } => 1,
     }
 }
 
 /// The rows of a campaign, with unique ids.
-pub fn plan(campaign: &Campaign) -> Result<Vec<Row>> {
+pub fn plan(campaign: &Campaign, params: &SimParams) -> Result<Vec<Row>> {
     let mut rows: Vec<Row> = Vec::new();
     for t in &campaign.tests {
-        for mut r in battery::rows(t)? {
+        for mut r in battery::rows(t, params)? {
             let base = r.id.clone();
             let mut n = 2;
             while rows.iter().any(|x| x.id == r.id) {
@@ -387,17 +419,17 @@ pub fn run(
     cancel: &AtomicBool,
 ) -> Result<Outcome> {
     let started = std::time::Instant::now();
-    let rows = plan(campaign)?;
+    let rows = plan(campaign, params)?;
     let dir = new_run_dir(&opts.out, "campaign")?;
     let needs_a = rows.iter().any(|r| matches!(r.plan, Plan::Fmvss { .. }));
     let a_deg: Result<f64, String> =
         if needs_a { fmvss_a(params).map_err(|e| format!("{e:#}")) } else { Err("not needed".into()) };
-    let total: usize =
-        rows.iter().map(|r| planned_runs(r, a_deg.as_ref().ok().copied())).sum::<usize>() * campaign.controllers.len();
+    let total: usize = rows.iter().map(|r| planned_runs(r, a_deg.as_ref().ok().copied())).sum::<usize>()
+        * campaign.controllers.len();
     let ctx = Ctx {
         params,
         dir: &dir,
-        plots: opts.plots,
+        runs: opts.runs,
         cancel,
         done: AtomicUsize::new(0),
         total: AtomicUsize::new(total),
@@ -415,7 +447,8 @@ pub fn run(
     // The linear-range step steers are judged against the uncontrolled car, when it ran.
     let off = campaign.controllers.iter().position(|c| c == "off");
     for (row, cells) in rows.iter().zip(grid.iter_mut()) {
-        let (Plan::Single { kind: Single::StepSteer { do_no_harm: true }, .. }, Some(o)) = (&row.plan, off) else {
+        let (Plan::Single { kind: Single::StepSteer { do_no_harm: true }, .. }, Some(o)) = (&row.plan, off)
+        else {
             continue;
         };
         let Some(off_summary) = cells[o].1.summaries.first().cloned() else { continue };

@@ -9,8 +9,10 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// The built-in campaigns: (name, TOML text).
-pub const BUILTIN: [(&str, &str); 2] =
-    [("default", include_str!("../campaigns/default.toml")), ("smoke", include_str!("../campaigns/smoke.toml"))];
+pub const BUILTIN: [(&str, &str); 2] = [
+    ("default", include_str!("../campaigns/default.toml")),
+    ("smoke", include_str!("../campaigns/smoke.toml")),
+];
 
 /// One entry of `[[test]]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -49,7 +51,8 @@ pub enum TestSpec {
         mu: Vec<f64>,
         #[serde(default = "ay_levels")]
         ay_g: Vec<f64>,
-        /// Also a step near the limit, at this share of μg (0: none); levels above it are left out.
+        /// Also a step near the limit, at this share of the uncontrolled car's lateral limit on the
+        /// road (0: none); levels at or above it are left out.
         #[serde(default = "near_limit")]
         near_limit: f64,
         #[serde(default = "speed_80")]
@@ -95,7 +98,7 @@ fn mu_standard() -> Vec<f64> {
     vec![0.9]
 }
 fn speed_from() -> f64 {
-    50.0
+    20.0
 }
 fn speed_to() -> f64 {
     100.0
@@ -107,7 +110,7 @@ fn ay_levels() -> Vec<f64> {
     vec![0.2, 0.4, 0.6]
 }
 fn near_limit() -> f64 {
-    0.85
+    0.9
 }
 fn radius() -> f64 {
     100.0
@@ -199,7 +202,8 @@ impl Campaign {
 
     /// Checks every value; `origin` names the file in the error.
     pub fn check(&self, origin: &str) -> Result<(), SpecError> {
-        let bad = |key: String, message: String| SpecError::Invalid { origin: origin.to_string(), key, message };
+        let bad =
+            |key: String, message: String| SpecError::Invalid { origin: origin.to_string(), key, message };
         if self.controllers.is_empty() {
             return Err(bad("controllers".into(), "the list is empty; name at least one controller".into()));
         }
@@ -207,7 +211,10 @@ impl Campaign {
         for (i, c) in self.controllers.iter().enumerate() {
             if !known.contains(&c.as_str()) {
                 let why = crate::controllers::make(c, &Default::default()).err().map(|e| e.to_string());
-                return Err(bad(format!("controllers[{i}]"), why.unwrap_or_else(|| format!("`{c}` is not known"))));
+                return Err(bad(
+                    format!("controllers[{i}]"),
+                    why.unwrap_or_else(|| format!("`{c}` is not known")),
+                ));
             }
             if self.controllers[..i].contains(c) {
                 return Err(bad(format!("controllers[{i}]"), format!("`{c}` is named twice")));
@@ -256,7 +263,10 @@ impl Campaign {
                     ay_g.iter().try_for_each(|&a| num("ay_g", a, 0.01, 1.5, "g"))?;
                     num("near_limit", *near_limit, 0.0, 1.0, "× μ")?;
                     if ay_g.is_empty() && *near_limit == 0.0 {
-                        return Err(bad(key("ay_g"), "the list is empty and near_limit is 0: no step to run".into()));
+                        return Err(bad(
+                            key("ay_g"),
+                            "the list is empty and near_limit is 0: no step to run".into(),
+                        ));
                     }
                     num("speed_kmh", *speed_kmh, 10.0, 200.0, "km/h")?;
                 }
@@ -320,15 +330,21 @@ mod tests {
         assert!(e.contains("controllers") && e.contains("empty"), "{e}");
         let e = err("name = \"x\"\ncontrollers = [\"off\"]\ntest = []\n");
         assert!(e.contains("test") && e.contains("nothing"), "{e}");
-        let e = err("name = \"x\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"iso3888-2\"\nmu = [0.9, 7.0]\n");
+        let e =
+            err("name = \"x\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"iso3888-2\"\nmu = [0.9, 7.0]\n");
         assert!(e.contains("test[0] (iso3888-2).mu") && e.contains("7"), "{e}");
-        let e = err("name = \"x\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"scenario\"\nscenario = \"nope\"\n");
+        let e = err(
+            "name = \"x\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"scenario\"\nscenario = \"nope\"\n",
+        );
         assert!(e.contains("test[0] (scenario).scenario") && e.contains("dlc-decel"), "{e}");
         let e = err(
             "name = \"x\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"iso3888-2\"\nspeed_from_kmh = 90.0\nspeed_to_kmh = 60.0\n",
         );
         assert!(e.contains("speed_to_kmh"), "{e}");
         assert!(Campaign::resolve("nonesuch").unwrap_err().to_string().contains("default"));
-        assert!(Campaign::resolve("/nonexistent/c.toml").unwrap_err().to_string().contains("/nonexistent/c.toml"));
+        assert!(Campaign::resolve("/nonexistent/c.toml")
+            .unwrap_err()
+            .to_string()
+            .contains("/nonexistent/c.toml"));
     }
 }

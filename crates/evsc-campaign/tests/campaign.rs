@@ -2,7 +2,7 @@
 //! browser, a run that fails, and an interrupted campaign.
 
 use evsc_campaign::spec::Campaign;
-use evsc_campaign::{Options, Plots};
+use evsc_campaign::{Options, Runs};
 use evsc_report::scorecard::{Scorecard, Verdict};
 use evsc_sim::params::SimParams;
 use std::path::{Path, PathBuf};
@@ -22,7 +22,7 @@ fn params() -> SimParams {
 }
 
 fn run(c: &Campaign, p: &SimParams, out: &Path, cancel: bool) -> evsc_campaign::Outcome {
-    let opts = Options { out: out.to_path_buf(), plots: Plots::Key };
+    let opts = Options { out: out.to_path_buf(), runs: Runs::Key };
     evsc_campaign::run(c, p, &opts, &|_, _| {}, &AtomicBool::new(cancel)).unwrap()
 }
 
@@ -46,14 +46,30 @@ fn smoke_campaign_writes_scorecard_report_and_runs() {
     for row in &sc.tests {
         assert_eq!(row.cells.len(), c.controllers.len());
         for cell in &row.cells {
-            assert!(cell.verdict != Verdict::Error && cell.verdict != Verdict::NotRun, "{}: {cell:?}", row.id);
+            assert!(
+                cell.verdict != Verdict::Error && cell.verdict != Verdict::NotRun,
+                "{}: {cell:?}",
+                row.id
+            );
             assert!(!cell.runs.is_empty());
-            // Every run folder is there, as `evsc simulate` writes it.
+            // Every run has its folder with its summary and scenario; the run each cell shows
+            // also its time series and pictures.
             for r in &cell.runs {
-                for f in ["timeseries.csv", "summary.json", "scenario.toml"] {
+                for f in ["summary.json", "scenario.toml"] {
                     assert!(o.dir.join(r).join(f).exists(), "{r}/{f}");
                 }
             }
+            let full = cell.runs.iter().filter(|r| o.dir.join(r).join("timeseries.csv").exists()).count();
+            assert!(full >= 1, "{}: no run with its time series", row.id);
+            // The scenario written is exactly what ran: it reads back and runs again.
+            let s = evsc_sim::scenario::Scenario::resolve(
+                o.dir.join(&cell.runs[0]).join("scenario.toml").to_str().unwrap(),
+            )
+            .unwrap();
+            assert_eq!(
+                s.to_toml(),
+                std::fs::read_to_string(o.dir.join(&cell.runs[0]).join("scenario.toml")).unwrap()
+            );
             // Judged cells carry criteria with thresholds and measured values.
             if matches!(cell.verdict, Verdict::Pass | Verdict::Fail) {
                 assert!(cell.criteria.iter().all(|k| k.threshold.is_finite()));

@@ -436,3 +436,73 @@ fn bench_controller_times_controllers_side_by_side() {
     let bad = evsc(&["bench", "controller", "--controllers", "off"]);
     assert!(!bad.status.success() && stderr(&bad).contains("off"));
 }
+
+#[test]
+fn campaign_show_prints_a_file_that_runs_as_it_is() {
+    let o = evsc(&["campaign", "--show", "default"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c = evsc_campaign::spec::Campaign::parse(&stdout(&o), "shown").unwrap();
+    assert_eq!(c.controllers, ["off", "fixed", "adaptive", "esc"]);
+    let o = evsc(&["campaign", "--show", "nope"]);
+    assert!(!o.status.success() && stderr(&o).contains("default"), "{}", stderr(&o));
+}
+
+#[test]
+fn campaign_refuses_a_bad_file_before_anything_runs() {
+    let d = tmp_dir("campaign-bad");
+    let f = d.join("c.toml");
+    let out = d.join("out");
+    let cases = [
+        ("name = \"x\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"iso3888-3\"\n", "iso3888-3"),
+        ("name = \"x\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"iso3888-2\"\nspeed = 50.0\n", "speed"),
+        (
+            "name = \"x\"\ncontrollers = [\"off\", \"pid\"]\n[[test]]\nkind = \"iso3888-2\"\n",
+            "controllers[1]",
+        ),
+        ("name = \"x\"\ncontrollers = [\"off\"]\ntest = []\n", "test"),
+        (
+            "name = \"x\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"step-steer\"\nay_g = [0.2, nan]\n",
+            "ay_g",
+        ),
+    ];
+    for (text, key) in cases {
+        std::fs::write(&f, text).unwrap();
+        let o = evsc(&["campaign", f.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert!(!o.status.success());
+        let e = stderr(&o);
+        assert!(e.starts_with("error: ") && e.contains("c.toml") && e.contains(key), "{e}");
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
+    let o = evsc(&["campaign", "smoke", "--controllers", "off,nope", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("nope"), "{}", stderr(&o));
+    // Nothing ran, nothing was written.
+    assert!(!out.exists());
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn campaign_prints_its_scorecard_and_writes_its_folder() {
+    let d = tmp_dir("campaign");
+    let f = d.join("tiny.toml");
+    std::fs::write(
+        &f,
+        "name = \"tiny\"\ncontrollers = [\"off\", \"esc\"]\n[[test]]\nkind = \"mu-split-braking\"\n",
+    )
+    .unwrap();
+    let o = evsc(&["campaign", f.to_str().unwrap(), "--out", d.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("mu-split-braking-0.9-0.2") && out.contains("esc"), "{out}");
+    assert!(out.contains("Wrote"), "{out}");
+    let dir = d.join("campaign-001");
+    for name in ["scorecard.json", "scorecard.png", "scorecard.svg", "report.html"] {
+        assert!(dir.join(name).exists(), "{name}");
+    }
+    let o = evsc(&["campaign", f.to_str().unwrap(), "--json", "--out", d.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["campaign"], "tiny");
+    assert_eq!(v["tests"][0]["cells"].as_array().unwrap().len(), 2);
+    assert!(d.join("campaign-002").join("scorecard.json").exists());
+    std::fs::remove_dir_all(&d).unwrap();
+}

@@ -65,17 +65,18 @@ impl PlantFmu {
         }
     }
 
-    /// The plant input for the held FMU inputs: additional torques clipped to their limit.
+    /// The plant input for the held FMU inputs: additional torques clipped to their range.
     fn input(&self) -> Input {
         self.input_with(&self.params)
     }
 
     fn input_with(&self, p: &SimParams) -> Input {
-        let max = p.vehicle.torque_add_max;
         let td = self.inputs[vars::P_TORQUE_DRIVER as usize];
+        // The same range as the native runner's.
+        let (lo, hi) = evsc_core::control::additional_torque_range(td, p.vehicle.torque_add_max);
         Input {
             handwheel: self.inputs[vars::P_HANDWHEEL as usize],
-            torque_cmd: core::array::from_fn(|i| td + self.inputs[i].clamp(-max, max)),
+            torque_cmd: core::array::from_fn(|i| td + self.inputs[i].clamp(lo, hi)),
         }
     }
 

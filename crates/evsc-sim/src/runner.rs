@@ -333,6 +333,27 @@ pub fn steady_turn(
     Some(SteadyTurn { handwheel_deg, ay_mps2: ay, yaw_rate_radps: r, radius_m: v / r, speed_mps: v })
 }
 
+/// The lateral limit of the uncontrolled car at `speed_kmh` on `road`: the largest |ay| [m/s²] of a
+/// handwheel ramp slow enough to stay near steady state (5 °/s, speed held) until the lateral
+/// acceleration falls back or the car spins. A step steer "near the limit" is placed at a share
+/// of it.
+pub fn lateral_limit(road: &Road, params: &SimParams, period: f64, speed_kmh: f64) -> f64 {
+    let mut best: f64 = 0.0;
+    hold_speed_and_steer(
+        road,
+        params,
+        period,
+        speed_kmh,
+        120.0,
+        |t| 5.0 * t,
+        |_, s| {
+            best = best.max(s.ay.abs());
+            s.ay.abs() < 0.9 * best
+        },
+    );
+    best
+}
+
 /// The handwheel angle giving `target` in a steady turn at `speed_kmh` for the uncontrolled car:
 /// a slow ramp (20 °/s) brackets it, then secant steps on steady turns refine it to 0.5 %.
 /// `Err` says why there is none.
@@ -376,26 +397,45 @@ pub fn steady_handwheel(
     // Initial slope of the measure over the handwheel angle, from the ramp.
     let mut slope = (m[i] / h1).abs().max(1e-9);
     let mut prev: Option<(f64, f64)> = None;
-    for _ in 0..8 {
-        let Some(ss) = steady_turn(road, params, period, speed_kmh, hw) else {
-            // No steady state there: the turn is at or past the limit.
-            return Err(unreachable());
-        };
-        let v = target.measure(ss.ay_mps2, ss.yaw_rate_radps, ss.speed_mps);
-        if (v - goal).abs() <= 0.005 * goal {
-            return Ok(ss);
-        }
-        if let Some((hp, vp)) = prev {
-            let secant = (v - vp) / (hw.abs() - hp.abs());
-            if secant.is_finite() && secant > 1e-9 {
-                slope = secant;
+    // |hw| known to fall short of the goal, and known to overshoot it or not to settle: a secant
+    // step that leaves the bracket is replaced by bisection (near the limit a too-large guess
+    // finds no steady turn at all).
+    let (mut lo, mut hi) = (0.0_f64, f64::INFINITY);
+    for _ in 0..16 {
+        let next = match steady_turn(road, params, period, speed_kmh, hw) {
+            None => {
+                hi = hi.min(hw.abs());
+                None
             }
-        }
-        prev = Some((hw, v));
-        hw += sign * (goal - v) / slope;
-        if !hw.is_finite() || hw.abs() > 540.0 {
+            Some(ss) => {
+                let v = target.measure(ss.ay_mps2, ss.yaw_rate_radps, ss.speed_mps);
+                if (v - goal).abs() <= 0.005 * goal {
+                    return Ok(ss);
+                }
+                if v < goal {
+                    lo = lo.max(hw.abs());
+                } else {
+                    hi = hi.min(hw.abs());
+                }
+                if let Some((hp, vp)) = prev {
+                    let secant = (v - vp) / (hw.abs() - hp.abs());
+                    if secant.is_finite() && secant > 1e-9 {
+                        slope = secant;
+                    }
+                }
+                prev = Some((hw, v));
+                Some(hw.abs() + (goal - v) / slope)
+            }
+        };
+        let guess = match next {
+            Some(g) if g.is_finite() && g > lo && g < hi => g,
+            _ if hi.is_finite() => 0.5 * (lo + hi),
+            _ => return Err(unreachable()),
+        };
+        if guess > 540.0 || hi - lo < 1e-3 {
             return Err(unreachable());
         }
+        hw = sign * guess;
     }
     Err(format!("no steady turn found for {}", target.describe(speed_kmh)))
 }
@@ -680,13 +720,9 @@ pub fn run(
         let t_step = Instant::now();
         let out = controller.step(&meas);
         let step_time = t_step.elapsed().as_secs_f64();
-        let add = out.torque_add.map(|t| {
-            if t.is_finite() {
-                t.clamp(-v.torque_add_max, v.torque_add_max)
-            } else {
-                0.0
-            }
-        });
+        // ±torque_add_max, or as much as cancels the driver's torque (an ABS releases a brake fully).
+        let (lo, hi) = evsc_core::control::additional_torque_range(td, v.torque_add_max);
+        let add = out.torque_add.map(|t| if t.is_finite() { t.clamp(lo, hi) } else { 0.0 });
         last_diag = out.diag;
         input = Input { handwheel, torque_cmd: add.map(|a| td + a) };
 
@@ -751,5 +787,28 @@ pub fn run(
         failure,
         incomplete,
         spun_at,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_lateral_limit_follows_friction_and_its_share_is_reachable() {
+        let p = SimParams::default();
+        let limit = |mu: f64| lateral_limit(&Road::Uniform { mu }, &p, 0.01, 80.0);
+        let (dry, wet) = (limit(0.9), limit(0.35));
+        // Friction bounds it; a healthy car gets most of the way there.
+        for (mu, l) in [(0.9, dry), (0.35, wet)] {
+            assert!(l <= 1.05 * mu * G && l >= 0.7 * mu * G, "μ {mu}: {l} m/s²");
+        }
+        // 90 % of it is a steady turn (where the campaign puts its step steer near the limit).
+        for (mu, l) in [(0.9, dry), (0.35, wet)] {
+            let road = Road::Uniform { mu };
+            let ss =
+                steady_handwheel(&road, &p, 0.01, 80.0, TurnTarget::LateralAcceleration(0.9 * l)).unwrap();
+            assert!((ss.ay_mps2.abs() - 0.9 * l).abs() < 0.01 * l);
+        }
     }
 }

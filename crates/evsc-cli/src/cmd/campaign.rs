@@ -23,9 +23,10 @@ pub struct Args {
     /// Print the scorecard JSON to stdout instead of the table.
     #[arg(long)]
     json: bool,
-    /// Which runs get their run.png/run.svg: `key` (the ones the report shows) or `all`.
+    /// Which runs get their time series and pictures besides summary and scenario: `key` (the
+    /// ones the report shows) or `all` (every run's folder as `evsc simulate` writes it).
     #[arg(long, default_value = "key", value_parser = ["key", "all"])]
-    plots: String,
+    runs: String,
     /// Print a built-in campaign's TOML (a starting point for your own file) and stop.
     #[arg(long, value_name = "NAME")]
     show: Option<String>,
@@ -65,7 +66,7 @@ pub fn run(a: Args) -> Result<()> {
     };
     let opts = evsc_campaign::Options {
         out: a.out,
-        plots: if a.plots == "all" { evsc_campaign::Plots::All } else { evsc_campaign::Plots::Key },
+        runs: if a.runs == "all" { evsc_campaign::Runs::All } else { evsc_campaign::Runs::Key },
     };
     let outcome = evsc_campaign::run(&campaign, &params, &opts, &progress, &CANCEL)?;
     bar.finish_and_clear();

@@ -35,7 +35,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let doc = json!({ "scenario": scenario.name, "runs": summaries });
     evsc_report::run::write_json(&doc, &dir.join("summary.json"))?;
-    std::fs::write(dir.join("scenario.toml"), scenario.to_toml())?;
+    evsc_report::atomic::write(&dir.join("scenario.toml"), scenario.to_toml().as_bytes())?;
     let refs: Vec<_> = outs.iter().collect();
     evsc_report::run::plot_compare(&refs, &dir.join("compare"))?;
     evsc_report::run::plot_controllers(&refs, &dir.join("controllers"))?;

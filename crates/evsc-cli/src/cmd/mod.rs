@@ -11,7 +11,7 @@ pub mod stability_space;
 pub mod sweep;
 pub mod tire_curves;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use evsc_core::control::Controller;
 use evsc_sim::params::SimParams;
 use evsc_sim::scenario::Scenario;

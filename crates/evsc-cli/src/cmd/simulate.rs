@@ -63,6 +63,12 @@ pub fn print_table(rows: &[Summary]) {
             s.realtime_factor
         );
     }
+    // Why a run did not complete, in words.
+    for s in rows.iter().filter(|s| !s.completed) {
+        if let Some(f) = &s.failure {
+            println!("  {}: {f}", s.controller);
+        }
+    }
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -76,7 +82,7 @@ pub fn run(a: Args) -> Result<()> {
         evsc_report::run::write_timeseries(&out, &dir.join("timeseries.csv"))?,
         evsc_report::run::write_json(&summary, &dir.join("summary.json"))?,
     ];
-    std::fs::write(dir.join("scenario.toml"), scenario.to_toml())?;
+    evsc_report::atomic::write(&dir.join("scenario.toml"), scenario.to_toml().as_bytes())?;
     files.extend(evsc_report::run::plot_run(&out, &dir.join("run"))?);
     if a.run.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
