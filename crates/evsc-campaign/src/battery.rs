@@ -324,7 +324,7 @@ pub fn index_figures(s: &Summary, out: &mut BTreeMap<String, f64>) {
     out.insert("index_p_vy_m".into(), s.indices.p_vy);
     out.insert("index_p_t_j".into(), s.indices.p_t);
     out.insert("index_p_kappa_s".into(), s.indices.p_kappa);
-    if let Ok(Value::Object(o)) = serde_json::to_value(&s.torque_oscillation) {
+    if let Ok(Value::Object(o)) = serde_json::to_value(s.torque_oscillation) {
         for (k, v) in o {
             if let Some(x) = v.as_f64() {
                 out.insert(format!("index_torque_{k}"), x);

@@ -191,7 +191,7 @@ fn error_cell(controller: &str, verdict: Verdict, why: String, runs: Vec<String>
 }
 
 /// Collects a cell's runs: the first failure makes it an error, a cancelled run makes it not-run.
-fn gather(controller: &str, results: Vec<Result<Done, RunError>>) -> Result<Vec<Done>, Cell> {
+fn gather(controller: &str, results: Vec<Result<Done, RunError>>) -> Result<Vec<Done>, Box<Cell>> {
     let mut done = Vec::new();
     let mut failed = Vec::new();
     let mut cancelled = false;
@@ -209,10 +209,10 @@ fn gather(controller: &str, results: Vec<Result<Done, RunError>>) -> Result<Vec<
         } else {
             String::new()
         };
-        return Err(error_cell(controller, Verdict::Error, format!("{}{more}", failed[0]), runs));
+        return Err(Box::new(error_cell(controller, Verdict::Error, format!("{}{more}", failed[0]), runs)));
     }
     if cancelled {
-        return Err(error_cell(controller, Verdict::NotRun, "the campaign was interrupted".into(), runs));
+        return Err(Box::new(error_cell(controller, Verdict::NotRun, "the campaign was interrupted".into(), runs)));
     }
     Ok(done)
 }
@@ -267,7 +267,7 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
                 .collect();
             let done = match gather(controller, results) {
                 Ok(d) => d,
-                Err(c) => return (c, Kept::default()),
+                Err(c) => return (*c, Kept::default()),
             };
             let sums: Vec<&Summary> = done.iter().map(|d| &d.summary).collect();
             let (criteria, mut figures, key) = battery::judge_fmvss(&sums, *lateral_applies);
@@ -303,7 +303,7 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
             let coarse: Vec<_> = grid.par_iter().map(|&v| run_at(v, false)).collect();
             let mut done = match gather(controller, coarse) {
                 Ok(d) => d,
-                Err(c) => return (c, Kept::default()),
+                Err(c) => return (*c, Kept::default()),
             };
             let speed = |d: &Done| d.out.scenario.speed.initial_kmh;
             let tries = |done: &[Done]| -> Vec<(f64, bool)> {
@@ -315,7 +315,7 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
                 let more: Vec<_> = fine.par_iter().map(|&v| run_at(v, false)).collect();
                 match gather(controller, more) {
                     Ok(d) => done.extend(d),
-                    Err(c) => return (c, Kept::default()),
+                    Err(c) => return (*c, Kept::default()),
                 }
             } else {
                 ctx.total.fetch_sub(4, Ordering::Relaxed);
@@ -362,7 +362,7 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
             let r = ctx.execute(scenario, controller, &base, true);
             let done = match gather(controller, vec![r]) {
                 Ok(mut d) => d.remove(0),
-                Err(c) => return (c, Kept::default()),
+                Err(c) => return (*c, Kept::default()),
             };
             let (criteria, key) = battery::judge_single(*kind, &done.summary);
             let mut figures = BTreeMap::new();
