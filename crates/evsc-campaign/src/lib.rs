@@ -212,7 +212,12 @@ fn gather(controller: &str, results: Vec<Result<Done, RunError>>) -> Result<Vec<
         return Err(Box::new(error_cell(controller, Verdict::Error, format!("{}{more}", failed[0]), runs)));
     }
     if cancelled {
-        return Err(Box::new(error_cell(controller, Verdict::NotRun, "the campaign was interrupted".into(), runs)));
+        return Err(Box::new(error_cell(
+            controller,
+            Verdict::NotRun,
+            "the campaign was interrupted".into(),
+            runs,
+        )));
     }
     Ok(done)
 }

@@ -8,9 +8,12 @@
 //!
 //! ISO 3888-2 (obstacle avoidance): section 1 is 12 m long and 1.1 w + 0.25 m wide; a 13.5 m gap;
 //! section 2 (the offset lane) 11 m long and w + 1 m wide; a 12.5 m gap; section 3 12 m long and
-//! 3 m wide. Our reading of the lateral layout: lane 2's right edge lies 1 m left of lane 1's left
-//! edge (so the centre lines are w₁/2 + 1 m + w₂/2 apart), and lane 3's right edge is on the line
-//! of lane 1's right edge. Cones every ≤ 2.5 m along each lane edge, as for part 1.
+//! 1.3 w + 0.25 m but at least 3 m wide. Our reading of the lateral layout: lane 2's right edge lies
+//! 1 m left of lane 1's left edge (so the centre lines are w₁/2 + 1 m + w₂/2 apart), and lane 3's
+//! right edge is on the line of lane 1's right edge. Cones every ≤ 2.5 m along each lane edge; as
+//! the standard says (4.2), the lane's edges are tangent to the cones' bases, so each cone's centre
+//! stands a base radius outside the lane. (Part 1 keeps its cones' centres on the lane edges, which
+//! narrows each of its lanes by a cone diameter: the paper's scenarios are built on it.)
 
 use serde::{Deserialize, Serialize};
 
@@ -34,12 +37,16 @@ pub enum CourseSpec {
         offset: f64,
         #[serde(default = "default_lead")]
         lead: f64,
+        /// Cones tangent to the lane edges (their centres a base radius outside, as ISO 3888-2
+        /// §4.2 says of its own track) instead of centred on them (the paper's scenarios).
+        #[serde(default)]
+        tangent_cones: bool,
     },
     /// ISO 3888-2 obstacle avoidance starting at `start_x` [m]. Each of the reference line's two
-    /// transitions (lane 1 → offset lane, offset lane → lane 3, between the lane centres) starts
-    /// `turn_in` [m] past the end of the lane it leaves and ends `arrive` [m] past the start of
-    /// the lane it reaches (negative: before). A previewing driver turns before the line does,
-    /// so the line starts late.
+    /// transitions (lane 1 → offset lane, offset lane → lane 3, to the lane centres; in lane 1 the
+    /// line runs [`SET_UP_2`] right of the centre) starts `turn_in` [m] past the end of the lane it
+    /// leaves and ends `arrive` [m] past the start of the lane it reaches (negative: before). A
+    /// previewing driver turns before the line does, so the line starts late.
     Iso3888_2 {
         start_x: f64,
         #[serde(default = "default_turn_in")]
@@ -58,9 +65,12 @@ fn default_arrive() -> f64 {
 }
 
 /// Default `turn_in` of the ISO 3888-2 reference line [m] (tuned, docs/scenarios.md).
-pub const TURN_IN_2: f64 = 3.0;
+pub const TURN_IN_2: f64 = 1.0;
 /// Default `arrive` of the ISO 3888-2 reference line [m].
 pub const ARRIVE_2: f64 = -3.0;
+/// In lane 1 the ISO 3888-2 reference line runs this far right of the lane's centre [m]: the
+/// driver sets up on the outside of the coming left turn (the lane leaves 0.21 m a side).
+pub const SET_UP_2: f64 = 0.08;
 
 fn default_offset() -> f64 {
     3.5
@@ -90,15 +100,16 @@ pub struct Course {
     transitions: Vec<(f64, f64, f64, f64)>,
 }
 
-/// Cones on both edges of every lane, at most [`CONE_SPACING`] apart.
-fn cones(lanes: &[Lane]) -> Vec<(f64, f64)> {
+/// Cones on both edges of every lane, at most [`CONE_SPACING`] apart, their centres `outset` [m]
+/// outside the lane's edges.
+fn cones(lanes: &[Lane], outset: f64) -> Vec<(f64, f64)> {
     let mut cones = Vec::new();
     for l in lanes {
         let n = ((l.x_to - l.x_from) / CONE_SPACING).ceil().max(1.0) as usize;
         for k in 0..=n {
             let x = l.x_from + (l.x_to - l.x_from) * k as f64 / n as f64;
-            cones.push((x, l.y_center - 0.5 * l.width));
-            cones.push((x, l.y_center + 0.5 * l.width));
+            cones.push((x, l.y_center - 0.5 * l.width - outset));
+            cones.push((x, l.y_center + 0.5 * l.width + outset));
         }
     }
     cones
@@ -119,14 +130,14 @@ impl Course {
             CourseSpec::Straight => {
                 Course { name: "straight", lanes: vec![], cones: vec![], transitions: vec![] }
             }
-            CourseSpec::Iso3888_1 { start_x: x0, offset, lead } => {
+            CourseSpec::Iso3888_1 { start_x: x0, offset, lead, tangent_cones } => {
                 let w = vehicle_width;
                 let lanes = vec![
                     Lane { x_from: x0, x_to: x0 + 15.0, y_center: 0.0, width: 1.1 * w + 0.25 },
                     Lane { x_from: x0 + 45.0, x_to: x0 + 70.0, y_center: offset, width: 1.2 * w + 0.25 },
                     Lane { x_from: x0 + 95.0, x_to: x0 + 110.0, y_center: 0.0, width: 1.3 * w + 0.25 },
                 ];
-                let cones = cones(&lanes);
+                let cones = cones(&lanes, if tangent_cones { CONE_RADIUS } else { 0.0 });
                 let transitions = vec![
                     (x0 + 15.0 - lead, x0 + 45.0 + lead, 0.0, offset),
                     (x0 + 70.0 - lead, x0 + 95.0 + lead, offset, 0.0),
@@ -135,7 +146,7 @@ impl Course {
             }
             CourseSpec::Iso3888_2 { start_x: x0, turn_in, arrive } => {
                 let w = vehicle_width;
-                let (w1, w2, w3) = (1.1 * w + 0.25, w + 1.0, 3.0);
+                let (w1, w2, w3) = (1.1 * w + 0.25, w + 1.0, (1.3 * w + 0.25).max(3.0));
                 let y2 = 0.5 * w1 + 1.0 + 0.5 * w2;
                 let y3 = -0.5 * w1 + 0.5 * w3;
                 let lanes = vec![
@@ -143,9 +154,10 @@ impl Course {
                     Lane { x_from: x0 + 25.5, x_to: x0 + 36.5, y_center: y2, width: w2 },
                     Lane { x_from: x0 + 49.0, x_to: x0 + 61.0, y_center: y3, width: w3 },
                 ];
-                let cones = cones(&lanes);
+                // ISO 3888-2:2011, 4.2: the track limits are tangent to the cones' bases.
+                let cones = cones(&lanes, CONE_RADIUS);
                 let transitions = vec![
-                    (x0 + 12.0 + turn_in, x0 + 25.5 + arrive, 0.0, y2),
+                    (x0 + 12.0 + turn_in, x0 + 25.5 + arrive, -SET_UP_2, y2),
                     (x0 + 36.5 + turn_in, x0 + 49.0 + arrive, y2, y3),
                 ];
                 Course { name: "iso3888-2", lanes, cones, transitions }
@@ -207,7 +219,7 @@ mod tests {
 
     #[test]
     fn iso_geometry_and_reference_line() {
-        let spec = CourseSpec::Iso3888_1 { start_x: 100.0, offset: 3.5, lead: 2.0 };
+        let spec = CourseSpec::Iso3888_1 { start_x: 100.0, offset: 3.5, lead: 2.0, tangent_cones: false };
         let c = Course::build(&spec, 1.725);
         assert_eq!(c.lanes.len(), 3);
         assert!((c.lanes[0].width - 2.1475).abs() < 1e-12);
@@ -224,12 +236,21 @@ mod tests {
         // A car centred in lane 1 touches nothing; one 0.3 m off does.
         assert_eq!(c.cones_hit(107.0, 0.0, 0.0, 4.7, 1.725).count(), 0);
         assert!(c.cones_hit(107.0, 0.3, 0.0, 4.7, 1.725).count() > 0);
+        // Tangent cones give the lane's whole width: (2.1475 − 1.725) / 2 = 0.21 m a side.
+        let t = Course::build(
+            &CourseSpec::Iso3888_1 { start_x: 100.0, offset: 3.5, lead: 2.0, tangent_cones: true },
+            1.725,
+        );
+        assert_eq!(t.lanes, c.lanes);
+        assert_eq!(t.cones_hit(107.0, 0.2, 0.0, 4.7, 1.725).count(), 0);
+        assert!(t.cones_hit(107.0, 0.22, 0.0, 4.7, 1.725).count() > 0);
     }
 
     #[test]
     fn iso_3888_2_geometry() {
         let w = 1.725;
-        let c = Course::build(&CourseSpec::Iso3888_2 { start_x: 50.0, turn_in: 3.0, arrive: -3.0 }, w);
+        let spec = CourseSpec::Iso3888_2 { start_x: 50.0, turn_in: TURN_IN_2, arrive: ARRIVE_2 };
+        let c = Course::build(&spec, w);
         assert_eq!(c.name, "iso3888-2");
         let l = &c.lanes;
         // Lengths and gaps: 12, 13.5, 11, 12.5, 12 m; 61 m in all.
@@ -246,12 +267,31 @@ mod tests {
         assert!((right(&l[1]) - left(&l[0]) - 1.0).abs() < 1e-12);
         assert!((right(&l[2]) - right(&l[0])).abs() < 1e-12);
         assert!((l[1].y_center - (0.5 * (1.1 * w + 0.25) + 1.0 + 0.5 * (w + 1.0))).abs() < 1e-12);
-        // Cones no more than 2.5 m apart on every edge, both ends included.
+        // Cones no more than 2.5 m apart on every edge, both ends included, the lane's edges
+        // tangent to their bases.
         assert_eq!(c.cones.iter().filter(|p| p.0 == 50.0 || p.0 == 62.0).count(), 4);
-        // The reference line is in each lane's centre inside the lane.
-        assert_eq!(c.reference(55.0).0, 0.0);
-        assert_eq!(c.reference(64.9).0, 0.0);
+        for (x, y) in [(50.0, left(&l[0])), (62.0, right(&l[0])), (75.5, right(&l[1]))] {
+            let d = |p: &&(f64, f64)| p.0 == x && ((p.1 - y).abs() - CONE_RADIUS).abs() < 1e-12;
+            assert_eq!(c.cones.iter().filter(d).count(), 1, "{x} {y}");
+        }
+        for l in &c.lanes {
+            let beside = c.cones.iter().filter(|p| p.0 >= l.x_from && p.0 <= l.x_to);
+            assert!(beside
+                .clone()
+                .all(|p| ((p.1 - l.y_center).abs() - 0.5 * l.width - CONE_RADIUS).abs() < 1e-12));
+            assert_eq!(beside.count(), 2 * ((l.x_to - l.x_from) / CONE_SPACING).ceil() as usize + 2);
+        }
+        // A car centred in lane 1 has (1.1 w + 0.25 − w) / 2 = 0.21 m a side.
+        assert_eq!(c.cones_hit(55.0, 0.0, 0.0, 4.7, w).count(), 0);
+        assert_eq!(c.cones_hit(55.0, 0.2, 0.0, 4.7, w).count(), 0);
+        assert!(c.cones_hit(55.0, 0.22, 0.0, 4.7, w).count() > 0);
+        // The reference line: set up right of the centre in lane 1, then the lane centres.
+        assert_eq!(c.reference(55.0).0, -SET_UP_2);
+        assert_eq!(c.reference(62.0 + TURN_IN_2 - 0.1).0, -SET_UP_2);
         assert!((c.reference(81.0).0 - l[1].y_center).abs() < 1e-12);
         assert!((c.reference(105.0).0 - l[2].y_center).abs() < 1e-12);
+        // Lane 3 is 1.3 w + 0.25 m wide when that is more than 3 m.
+        let wide = Course::build(&spec, 2.5);
+        assert!((wide.lanes[2].width - 3.5).abs() < 1e-12);
     }
 }

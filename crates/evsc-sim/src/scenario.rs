@@ -254,7 +254,7 @@ impl Scenario {
         }
         match self.course {
             CourseSpec::Straight => {}
-            CourseSpec::Iso3888_1 { start_x, offset, lead } => {
+            CourseSpec::Iso3888_1 { start_x, offset, lead, .. } => {
                 fields.push(Field::new("course.start_x", start_x, 0.0, 1e5, "m"));
                 fields.push(Field::new("course.offset", offset, -20.0, 20.0, "m"));
                 fields.push(Field::new("course.lead", lead, 0.0, 12.0, "m"));

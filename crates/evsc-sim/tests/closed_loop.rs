@@ -17,7 +17,12 @@ fn lane_change_60() -> Scenario {
     s.speed.initial_kmh = 60.0;
     s.speed.ax = 0.0;
     s.duration = 10.0;
-    s.course = evsc_sim::course::CourseSpec::Iso3888_1 { start_x: 30.0, offset: 3.5, lead: 1.0 };
+    s.course = evsc_sim::course::CourseSpec::Iso3888_1 {
+        start_x: 30.0,
+        offset: 3.5,
+        lead: 1.0,
+        tangent_cones: false,
+    };
     s
 }
 

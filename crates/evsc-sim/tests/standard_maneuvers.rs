@@ -217,12 +217,36 @@ fn the_new_builtins_run_and_report_their_figures() {
 }
 
 #[test]
-fn the_iso_3888_2_driver_gets_through_at_moderate_speed_and_not_at_90() {
+fn the_iso_3888_2_driver_passes_at_every_speed_up_to_60_and_not_beyond_70() {
+    // The uncontrolled car on μ 0.9: clean from walking pace to 60 km/h (the limit is 63 km/h),
+    // spun from 70 km/h on; pass/fail is monotone in the entry speed.
     let mut s = Scenario::builtin("iso3888-2").unwrap();
-    s.speed.initial_kmh = 45.0;
-    let slow = summarize(&simulate(&s));
-    assert!(slow.completed && slow.cone_hits == 0 && slow.maneuver["pass"] == true, "{slow:?}");
-    s.speed.initial_kmh = 90.0;
-    let fast = summarize(&simulate(&s));
-    assert!(fast.spun && fast.maneuver["pass"] == false, "{fast:?}");
+    for kmh in [20.0, 30.0, 40.0, 50.0, 60.0] {
+        s.speed.initial_kmh = kmh;
+        let sum = summarize(&simulate(&s));
+        assert!(sum.completed && sum.cone_hits == 0 && sum.maneuver["pass"] == true, "{kmh}: {sum:?}");
+    }
+    for kmh in [70.0, 90.0] {
+        s.speed.initial_kmh = kmh;
+        let sum = summarize(&simulate(&s));
+        assert!(sum.spun && sum.maneuver["pass"] == false, "{kmh}: {sum:?}");
+    }
+    // On μ 0.6 the car still gets through at 50 km/h.
+    s.road = s.road.with_mu(0.6);
+    s.speed.initial_kmh = 50.0;
+    let wet = summarize(&simulate(&s));
+    assert!(wet.completed && wet.cone_hits == 0, "{wet:?}");
+}
+
+#[test]
+fn the_iso_3888_1_driver_passes_at_80_on_a_dry_road() {
+    let s = Scenario::builtin("iso3888-1").unwrap();
+    assert_eq!(s.speed.initial_kmh, 80.0);
+    let sum = summarize(&simulate(&s));
+    assert!(sum.completed && sum.cone_hits == 0 && sum.maneuver["pass"] == true, "{sum:?}");
+    // Not a course that anything passes: at 100 km/h the same driver leaves the lanes.
+    let mut fast = s.clone();
+    fast.speed.initial_kmh = 100.0;
+    let sum = summarize(&simulate(&fast));
+    assert!(sum.cone_hits > 0 && sum.maneuver["pass"] == false, "{sum:?}");
 }
