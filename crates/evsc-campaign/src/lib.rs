@@ -28,11 +28,11 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 /// run it again: `evsc simulate <folder>/scenario.toml --controller …`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Runs {
-    /// The runs the report shows (one per cell) also get `timeseries.csv` and `run.png`/`.svg`:
-    /// the default battery's folder stays near 50 MB instead of about 750 MB.
+    /// The runs the report shows (one per cell) also get `timeseries.csv`: the default battery's
+    /// folder stays near 150 MB instead of about 1 GB.
     #[default]
     Key,
-    /// Every run's folder as `evsc simulate` writes it.
+    /// Every run's folder as `evsc simulate` writes it, `run.png`/`.svg` included.
     All,
 }
 
@@ -109,7 +109,8 @@ impl Ctx<'_> {
             let out = runner::run(scenario, self.params, c.as_mut(), &mut |_| {});
             let summary = summarize(&out);
             let path = self.dir.join(folder);
-            write_run(&out, &summary, &path, key || self.runs == Runs::All)
+            let all = self.runs == Runs::All;
+            write_run(&out, &summary, &path, key || all, all)
                 .map_err(|e| format!("cannot write {}: {e:#}", path.display()))?;
             Ok(Done { out, summary, folder: folder.to_string() })
         }));
@@ -133,13 +134,15 @@ impl Ctx<'_> {
     }
 }
 
-/// A run's folder: its summary and scenario, and when `full` its time series and pictures, as
-/// `evsc simulate` writes them.
-fn write_run(out: &RunOutput, summary: &Summary, dir: &Path, full: bool) -> Result<()> {
+/// A run's folder: its summary and scenario, with `series` its time series, with `pictures` its
+/// `run.png`/`.svg`, as `evsc simulate` writes them.
+fn write_run(out: &RunOutput, summary: &Summary, dir: &Path, series: bool, pictures: bool) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     evsc_report::atomic::write(&dir.join("scenario.toml"), out.scenario.to_toml().as_bytes())?;
-    if full {
+    if series {
         evsc_report::run::write_timeseries(out, &dir.join("timeseries.csv"))?;
+    }
+    if pictures {
         evsc_report::run::plot_run(out, &dir.join("run"))?;
     }
     evsc_report::run::write_json(summary, &dir.join("summary.json"))?;
@@ -343,7 +346,7 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
                 battery::index_figures(&d.summary, &mut figures);
                 // Its full folder: the runs were written before the search knew which it would show.
                 let path = ctx.dir.join(&d.folder);
-                if let Err(e) = write_run(&d.out, &d.summary, &path, true) {
+                if let Err(e) = write_run(&d.out, &d.summary, &path, true, ctx.runs == Runs::All) {
                     let why = format!("cannot write {}: {e:#}", path.display());
                     return (error_cell(controller, Verdict::Error, why, vec![]), Kept::default());
                 }

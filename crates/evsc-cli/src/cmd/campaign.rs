@@ -23,8 +23,8 @@ pub struct Args {
     /// Print the scorecard JSON to stdout instead of the table.
     #[arg(long)]
     json: bool,
-    /// Which runs get their time series and pictures besides summary and scenario: `key` (the
-    /// ones the report shows) or `all` (every run's folder as `evsc simulate` writes it).
+    /// Besides every run's summary and scenario: `key` writes the time series of the runs the
+    /// report shows, `all` every run's folder as `evsc simulate` writes it.
     #[arg(long, default_value = "key", value_parser = ["key", "all"])]
     runs: String,
     /// Print a built-in campaign's TOML (a starting point for your own file) and stop.
