@@ -29,7 +29,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Runs {
     /// The runs the report shows (one per cell) also get `timeseries.csv`: the default battery's
-    /// folder stays near 150 MB instead of about 1 GB.
+    /// folder stays near 150 MB instead of about 1.7 GB.
     #[default]
     Key,
     /// Every run's folder as `evsc simulate` writes it, `run.png`/`.svg` included.
