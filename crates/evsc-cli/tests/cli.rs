@@ -1,17 +1,13 @@
 //! The `evsc` binary as a user runs it: outputs, round trips and bad input.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn evsc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_evsc")).args(args).output().expect("evsc runs")
-}
+use common::{evsc, TmpDir};
+use std::path::Path;
+use std::process::Output;
 
-fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("evsc-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp_dir(name: &str) -> TmpDir {
+    TmpDir::new("evsc-cli", name)
 }
 
 fn stdout(o: &Output) -> String {

@@ -1,18 +1,14 @@
 //! `evsc export-fmu`: the archives it writes, and the FMUs run by FMPy against the native run.
 
+mod common;
+
+use common::{evsc, TmpDir};
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
-fn evsc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_evsc")).args(args).output().expect("evsc runs")
-}
-
-fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("evsc-fmu-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp_dir(name: &str) -> TmpDir {
+    TmpDir::new("evsc-fmu", name)
 }
 
 fn text(b: &[u8]) -> String {
@@ -108,8 +104,11 @@ fn fmpy_validates_the_fmus_and_they_reproduce_the_native_run() {
     assert!(o.status.success(), "{}", text(&o.stderr));
     let run = std::fs::read_dir(d.join("native")).unwrap().next().unwrap().unwrap().path();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fmu/fmpy_check.py");
-    let o =
-        Command::new("python3").arg(&script).args([&c, &p, &run, &cfg, &d]).output().expect("python3 runs");
+    let o = Command::new("python3")
+        .arg(&script)
+        .args([&c, &p, &run, &cfg, &d.to_path_buf()])
+        .output()
+        .expect("python3 runs");
     println!("{}", text(&o.stdout));
     assert!(o.status.success(), "{}\n{}", text(&o.stdout), text(&o.stderr));
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();

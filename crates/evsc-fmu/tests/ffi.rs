@@ -136,7 +136,9 @@ fn deterministic_config() -> String {
     // Written once: tests run in parallel, and a rewrite could be read half-done.
     static FILE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
     FILE.get_or_init(|| {
-        let f = std::env::temp_dir().join(format!("evsc-fmu-{}-det.toml", std::process::id()));
+        // In cargo's scratch folder for integration tests (under target/), not the system's.
+        let f = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("evsc-fmu-{}-det.toml", std::process::id()));
         std::fs::write(&f, "[upper]\nmax_time = 1.0\n").unwrap();
         f.display().to_string()
     })
@@ -443,7 +445,8 @@ fn plant_outputs_are_the_start_state_already_in_initialization_mode() {
 
 #[test]
 fn parameters_left_at_their_start_values_do_not_override_the_config_file() {
-    let file = std::env::temp_dir().join(format!("evsc-fmu-{}-heavy.toml", std::process::id()));
+    let file = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("evsc-fmu-{}-heavy.toml", std::process::id()));
     std::fs::write(&file, "[vehicle]\nmass = 2000.0\nyaw_inertia = 3500.0\n[upper]\nhorizon = 20.0\n")
         .unwrap();
     let f = Fmu::new(Kind::Controller, "cfg-override");
