@@ -178,7 +178,7 @@ pub fn rows(spec: &TestSpec, params: &SimParams) -> Result<Vec<Row>> {
                 let near = (near_limit * limit_g * 100.0).floor() / 100.0;
                 let top = if *near_limit > 0.0 { near } else { limit_g };
                 let mut levels: Vec<f64> = ay_g.iter().copied().filter(|&a| a < top - 1e-9).collect();
-                if *near_limit > 0.0 {
+                if *near_limit > 0.0 && near >= 0.01 {
                     levels.push(near);
                 }
                 for a in levels {
@@ -464,7 +464,7 @@ pub fn judge_fmvss(
     let r1 = if missing("yaw_ratio_1s") { None } else { max_of("yaw_ratio_1s") };
     let r175 = if missing("yaw_ratio_1_75s") { None } else { max_of("yaw_ratio_1_75s") };
     let five: Vec<&&Summary> =
-        runs.iter().filter(|s| fig(s, "amplitude_over_a").is_some_and(|k| k >= 5.0 - 1e-9)).collect();
+        runs.iter().filter(|s| fig(s, "amplitude_over_a").is_some_and(|k| k >= 5.0 * (1.0 - 1e-6))).collect();
     let lat = if five.iter().any(|s| fig(s, "lateral_displacement_m").is_none()) {
         None
     } else {

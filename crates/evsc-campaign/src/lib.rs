@@ -93,17 +93,21 @@ struct Ctx<'a> {
 
 impl Ctx<'_> {
     /// Runs `scenario` with `controller` into `<dir>/<folder>`; a panic, a fault or a file that
-    /// cannot be written is the run's failure.
+    /// cannot be written is the run's failure. A `key` run's folder gets its time series. Only
+    /// runs that `keep` their log hold it in memory (the report may draw them); the others keep
+    /// their summary.
     fn execute(
         &self,
         scenario: &Scenario,
         controller: &str,
         folder: &str,
-        key: bool,
+        (key, keep): (bool, bool),
+        started: &AtomicUsize,
     ) -> Result<Done, RunError> {
         if self.cancel.load(Ordering::Relaxed) {
             return Err(RunError::Cancelled);
         }
+        started.fetch_add(1, Ordering::Relaxed);
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<Done, String> {
             let mut c = controllers::make(controller, self.params).map_err(|e| e.to_string())?;
             let out = runner::run(scenario, self.params, c.as_mut(), &mut |_| {});
@@ -112,6 +116,10 @@ impl Ctx<'_> {
             let all = self.runs == Runs::All;
             write_run(&out, &summary, &path, key || all, all)
                 .map_err(|e| format!("cannot write {}: {e:#}", path.display()))?;
+            let mut out = out;
+            if !keep {
+                out.log = Vec::new();
+            }
             Ok(Done { out, summary, folder: folder.to_string() })
         }));
         let n = self.done.fetch_add(1, Ordering::Relaxed) + 1;
@@ -238,7 +246,14 @@ pub fn fmvss_a(params: &SimParams) -> Result<f64> {
     Ok(sis.a_deg)
 }
 
-fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>) -> (Cell, Kept) {
+/// One cell; `started` counts the runs it set going (for the progress total).
+fn cell_for(
+    ctx: &Ctx,
+    row: &Row,
+    controller: &str,
+    a_deg: &Result<f64, String>,
+    started: &AtomicUsize,
+) -> (Cell, Kept) {
     let base = format!("{}/{}", row.id, controller);
     match &row.plan {
         Plan::Fmvss { mu, amplitudes_a, lateral_applies } => {
@@ -253,11 +268,13 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
                 None => battery::fmvss_amplitudes(a),
             };
             let last = amps.iter().copied().fold(0.0, f64::max);
-            let jobs: Vec<(&str, f64)> =
-                ["left", "right"].iter().flat_map(|d| amps.iter().map(move |&x| (*d, x))).collect();
+            let jobs: Vec<(&str, usize, f64)> = ["left", "right"]
+                .iter()
+                .flat_map(|d| amps.iter().enumerate().map(move |(k, &x)| (*d, k, x)))
+                .collect();
             let results: Vec<_> = jobs
                 .par_iter()
-                .map(|&(dir, amp)| {
+                .map(|&(dir, k, amp)| {
                     let s = battery::builtin_with(
                         "sine-dwell",
                         &[
@@ -265,12 +282,14 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
                             ("steering.first", Some(dir.into())),
                             ("steering.a_deg", Some(a.into())),
                             ("steering.amplitude_a", None),
-                            ("steering.amplitude_deg", Some(((amp * 1000.0).round() / 1000.0).into())),
+                            ("steering.amplitude_deg", Some(amp.into())),
                         ],
                     )
                     .map_err(|e| RunError::Failed(format!("{e:#}")))?;
-                    let folder = format!("{base}/{dir}-{:.2}A", amp / a);
-                    ctx.execute(&s, controller, &folder, dir == "left" && amp == last)
+                    // Numbered: two amplitudes that print alike never share a folder.
+                    let folder = format!("{base}/{dir}-{k:02}-{:.2}A", amp / a);
+                    let key = dir == "left" && amp == last;
+                    ctx.execute(&s, controller, &folder, (key, key), started)
                 })
                 .collect();
             let done = match gather(controller, results) {
@@ -293,13 +312,14 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
             (judged_cell(controller, criteria, key, figures, runs), kept)
         }
         Plan::Iso3888_2 { mu, from_kmh, to_kmh } => {
-            let run_at = |kmh: f64, key: bool| -> Result<Done, RunError> {
+            // Every search run keeps its log until the search knows which one the report shows.
+            let run_at = |kmh: f64| -> Result<Done, RunError> {
                 let s = battery::builtin_with(
                     "iso3888-2",
                     &[("road", battery::uniform(*mu)), ("speed.initial_kmh", Some(kmh.into()))],
                 )
                 .map_err(|e| RunError::Failed(format!("{e:#}")))?;
-                ctx.execute(&s, controller, &format!("{base}/{kmh:.0}kmh"), key)
+                ctx.execute(&s, controller, &format!("{base}/{kmh}kmh"), (false, true), started)
             };
             let mut grid: Vec<f64> = Vec::new();
             let mut v = *from_kmh;
@@ -308,7 +328,7 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
                 v += 5.0;
             }
             grid.push(*to_kmh);
-            let coarse: Vec<_> = grid.par_iter().map(|&v| run_at(v, false)).collect();
+            let coarse: Vec<_> = grid.par_iter().map(|&v| run_at(v)).collect();
             let mut done = match gather(controller, coarse) {
                 Ok(d) => d,
                 Err(c) => return (*c, Kept::default()),
@@ -319,14 +339,11 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
             };
             if let Some(b) = battery::best_speed(&tries(&done)) {
                 let fine: Vec<f64> = (1..5).map(|k| b + k as f64).filter(|&v| v < *to_kmh - 1e-9).collect();
-                ctx.total.fetch_sub(4 - fine.len(), Ordering::Relaxed);
-                let more: Vec<_> = fine.par_iter().map(|&v| run_at(v, false)).collect();
+                let more: Vec<_> = fine.par_iter().map(|&v| run_at(v)).collect();
                 match gather(controller, more) {
                     Ok(d) => done.extend(d),
                     Err(c) => return (*c, Kept::default()),
                 }
-            } else {
-                ctx.total.fetch_sub(4, Ordering::Relaxed);
             }
             done.sort_by(|a, b| speed(a).total_cmp(&speed(b)));
             let t = tries(&done);
@@ -367,7 +384,7 @@ fn cell_for(ctx: &Ctx, row: &Row, controller: &str, a_deg: &Result<f64, String>)
             (cell, kept)
         }
         Plan::Single { scenario, kind } => {
-            let r = ctx.execute(scenario, controller, &base, true);
+            let r = ctx.execute(scenario, controller, &base, (true, true), started);
             let done = match gather(controller, vec![r]) {
                 Ok(mut d) => d.remove(0),
                 Err(c) => return (*c, Kept::default()),
@@ -399,11 +416,26 @@ fn planned_runs(row: &Row, a_deg: Option<f64>) -> usize {
     }
 }
 
-/// The rows of a campaign, with unique ids.
+/// A row id as a folder name: letters, digits, `.`, `_` and `-` only, never empty, never starting
+/// with a dot (a scenario file's `name` could otherwise lead outside the campaign's folder).
+pub fn slug(id: &str) -> String {
+    let s: String =
+        id.chars().map(|c| if c.is_ascii_alphanumeric() || "._-".contains(c) { c } else { '-' }).collect();
+    let s = s.trim_start_matches(['.', '-']).to_string();
+    if s.is_empty() {
+        "test".into()
+    } else {
+        s
+    }
+}
+
+/// The rows of a campaign, with unique ids that are safe folder names.
 pub fn plan(campaign: &Campaign, params: &SimParams) -> Result<Vec<Row>> {
     let mut rows: Vec<Row> = Vec::new();
-    for t in &campaign.tests {
-        for mut r in battery::rows(t, params)? {
+    for (i, t) in campaign.tests.iter().enumerate() {
+        let made = battery::rows(t, params).with_context(|| format!("test[{i}] ({})", t.kind()))?;
+        for mut r in made {
+            r.id = slug(&r.id);
             let base = r.id.clone();
             let mut n = 2;
             while rows.iter().any(|x| x.id == r.id) {
@@ -445,8 +477,20 @@ pub fn run(
     };
     let jobs: Vec<(usize, usize)> =
         (0..rows.len()).flat_map(|r| (0..campaign.controllers.len()).map(move |c| (r, c))).collect();
-    let results: Vec<(Cell, Kept)> =
-        jobs.par_iter().map(|&(r, c)| cell_for(&ctx, &rows[r], &campaign.controllers[c], &a_deg)).collect();
+    let a_ok = a_deg.as_ref().ok().copied();
+    let results: Vec<(Cell, Kept)> = jobs
+        .par_iter()
+        .map(|&(r, c)| {
+            let started = AtomicUsize::new(0);
+            let res = cell_for(&ctx, &rows[r], &campaign.controllers[c], &a_deg, &started);
+            // What the cell planned but did not start (a shorter search, an error, a cancel)
+            // leaves the total, so that the bar ends at its end.
+            let skipped = planned_runs(&rows[r], a_ok).saturating_sub(started.load(Ordering::Relaxed));
+            let total = ctx.total.fetch_sub(skipped, Ordering::Relaxed).saturating_sub(skipped);
+            (ctx.progress)(ctx.done.load(Ordering::Relaxed), total);
+            res
+        })
+        .collect();
 
     let mut grid: Vec<Vec<(Cell, Kept)>> = (0..rows.len()).map(|_| Vec::new()).collect();
     for ((r, _), res) in jobs.iter().zip(results) {

@@ -14,6 +14,9 @@ pub const BUILTIN: [(&str, &str); 2] = [
     ("smoke", include_str!("../campaigns/smoke.toml")),
 ];
 
+/// The longest list a campaign file may give for one key (μ values, amplitudes, levels).
+pub const MAX_LIST: usize = 100;
+
 /// One entry of `[[test]]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
@@ -233,10 +236,17 @@ impl Campaign {
                     Err(bad(key(k), format!("{v} is outside the allowed range [{min}, {max}] {unit}")))
                 }
             };
+            let list = |k: &str, v: &[f64]| -> Result<(), SpecError> {
+                if v.len() > MAX_LIST {
+                    return Err(bad(key(k), format!("{} values; at most {MAX_LIST}", v.len())));
+                }
+                Ok(())
+            };
             let mus = |k: &str, v: &[f64], may_be_empty: bool| -> Result<(), SpecError> {
                 if v.is_empty() && !may_be_empty {
                     return Err(bad(key(k), "the list is empty".into()));
                 }
+                list(k, v)?;
                 v.iter().try_for_each(|&m| num(k, m, lo, hi, "-"))
             };
             match t {
@@ -246,6 +256,7 @@ impl Campaign {
                         if a.is_empty() {
                             return Err(bad(key("amplitudes_a"), "the list is empty".into()));
                         }
+                        list("amplitudes_a", a)?;
                         a.iter().try_for_each(|&x| num("amplitudes_a", x, 0.1, 20.0, "× A"))?;
                     }
                 }
@@ -260,8 +271,11 @@ impl Campaign {
                 }
                 TestSpec::StepSteer { mu, ay_g, near_limit, speed_kmh } => {
                     mus("mu", mu, false)?;
+                    list("ay_g", ay_g)?;
                     ay_g.iter().try_for_each(|&a| num("ay_g", a, 0.01, 1.5, "g"))?;
-                    num("near_limit", *near_limit, 0.0, 1.0, "× μ")?;
+                    if *near_limit != 0.0 {
+                        num("near_limit", *near_limit, 0.05, 1.0, "× the lateral limit (or 0: none)")?;
+                    }
                     if ay_g.is_empty() && *near_limit == 0.0 {
                         return Err(bad(
                             key("ay_g"),
@@ -277,6 +291,7 @@ impl Campaign {
                     if brake_mps2.is_empty() {
                         return Err(bad(key("brake_mps2"), "the list is empty".into()));
                     }
+                    list("brake_mps2", brake_mps2)?;
                     brake_mps2.iter().try_for_each(|&b| num("brake_mps2", b, 0.1, 12.0, "m/s²"))?;
                 }
                 TestSpec::MuSplitBraking { mu_high, mu_low } | TestSpec::MuSplitAccel { mu_high, mu_low } => {
@@ -341,6 +356,15 @@ mod tests {
             "name = \"x\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"iso3888-2\"\nspeed_from_kmh = 90.0\nspeed_to_kmh = 60.0\n",
         );
         assert!(e.contains("speed_to_kmh"), "{e}");
+        let many = vec!["1.0"; MAX_LIST + 1].join(", ");
+        let e = err(&format!(
+            "name = \"x\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"fmvss126\"\namplitudes_a = [{many}]\n"
+        ));
+        assert!(e.contains("amplitudes_a") && e.contains("at most"), "{e}");
+        let e = err(
+            "name = \"x\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"step-steer\"\nnear_limit = 0.01\n",
+        );
+        assert!(e.contains("near_limit"), "{e}");
         assert!(Campaign::resolve("nonesuch").unwrap_err().to_string().contains("default"));
         assert!(Campaign::resolve("/nonexistent/c.toml")
             .unwrap_err()

@@ -87,6 +87,18 @@ fn smoke_campaign_writes_scorecard_report_and_runs() {
         let c1 = cell.criteria.iter().find(|k| k.source.contains("S5.2.1")).unwrap();
         assert_eq!(c1.pass, r1 <= 0.35);
     }
+    // 5 A is the first amplitude the lateral-displacement criterion covers, however A prints.
+    for cell in &fmvss.cells {
+        assert!(cell.criteria.iter().any(|k| k.source.contains("S5.3")), "{cell:?}");
+        let at5: Vec<&String> = cell.runs.iter().filter(|r| r.ends_with("-5.00A")).collect();
+        assert_eq!(at5.len(), 2, "{:?}", cell.runs);
+        for r in at5 {
+            let s: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(o.dir.join(r).join("summary.json")).unwrap())
+                    .unwrap();
+            assert!(s["maneuver"]["pass_lateral"].is_boolean(), "{r}: {}", s["maneuver"]);
+        }
+    }
     // Counts add up.
     for t in &sc.totals {
         assert_eq!(t.pass + t.fail + t.info + t.error + t.not_run, sc.tests.len());
@@ -167,5 +179,35 @@ fn an_interrupted_campaign_writes_a_partial_scorecard() {
     let mut tmps = Vec::new();
     walk(&o.dir, &mut tmps);
     assert!(tmps.is_empty(), "{tmps:?}");
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn row_ids_are_folder_names_inside_the_campaign() {
+    let out = tmp("names");
+    std::fs::create_dir_all(&out).unwrap();
+    let mut ids = Vec::new();
+    for (k, name) in ["../../escape", "/tmp/absolute", "", ".hidden"].iter().enumerate() {
+        let text = evsc_sim::scenario::Scenario::builtin("step-steer")
+            .unwrap()
+            .to_toml()
+            .replace("name = \"step-steer\"", &format!("name = {name:?}"));
+        let f = out.join(format!("s{k}.toml"));
+        std::fs::write(&f, text).unwrap();
+        let c = Campaign::parse(
+            &format!(
+                "name = \"x\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"scenario\"\nscenario = {:?}\n",
+                f.to_str().unwrap()
+            ),
+            "c.toml",
+        )
+        .unwrap();
+        let rows = evsc_campaign::plan(&c, &params()).unwrap();
+        ids.push(rows[0].id.clone());
+    }
+    for id in &ids {
+        assert!(!id.is_empty() && !id.starts_with('.') && !id.contains('/'), "{id}");
+        assert!(Path::new(id).components().count() == 1, "{id}");
+    }
     std::fs::remove_dir_all(&out).unwrap();
 }

@@ -170,7 +170,8 @@ fn sine_dwell(
     let pass_1 = r1.map(|r| r <= 0.35);
     let pass_175 = r175.map(|r| r <= 0.20);
     // The lateral-displacement criterion applies from 5 A on.
-    let applies = a.is_finite() && amp >= 5.0 * a - 1e-9;
+    // A relative tolerance: an amplitude written to a file as 5 A may read back a hair below it.
+    let applies = a.is_finite() && amp >= 5.0 * a * (1.0 - 1e-6);
     let pass_lat = if applies { Some(lat.is_some_and(|l| l >= 1.83)) } else { None };
     let pass = pass_1 == Some(true) && pass_175 == Some(true) && pass_lat != Some(false);
     let mut m = Map::new();

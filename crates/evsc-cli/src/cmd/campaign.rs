@@ -118,9 +118,9 @@ pub fn print_scorecard(sc: &Scorecard) {
         }
         println!();
     }
-    print!("{:<34}", "passed / judged");
+    print!("{:<34}", "passed (of judged)");
     for t in &sc.totals {
-        print!(" {:<W$}", format!("{} / {}", t.pass, t.pass + t.fail + t.error));
+        print!(" {:<W$}", t.passed_text());
     }
     println!();
 }
