@@ -124,16 +124,18 @@ fn controller(a: ControllerArgs) -> Result<()> {
         "{:<18} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "controller", "steps", "median", "p99", "max", "upper", "lower", "fallback", "vs first"
     );
+    // A controller without layers (esc) has no layer times.
+    let us = |x: f64| if x.is_finite() { format!("{x:.1}") } else { "-".into() };
     for r in &rows {
         println!(
-            "{:<18} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9} {:>8.2}×",
+            "{:<18} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9} {:>9} {:>9} {:>8.2}×",
             r.controller,
             r.steps,
             r.step_us.median,
             r.step_us.p99,
             r.step_us.max,
-            r.upper_us.median,
-            r.lower_us.median,
+            us(r.upper_us.median),
+            us(r.lower_us.median),
             r.fallbacks,
             r.ratio
         );
