@@ -53,15 +53,75 @@ pub struct Outcome {
     pub files: Vec<PathBuf>,
 }
 
-/// A new folder `<parent>/<stem>-NNN`, numbered after the existing ones: runs never overwrite.
-pub fn new_run_dir(parent: &Path, stem: &str) -> Result<PathBuf> {
+/// A run folder being written. It lives under the hidden name `<parent>/.<stem>-NNN.part` until
+/// [`finish`](RunDir::finish) renames it to `<parent>/<stem>-NNN`, so a folder under its final
+/// name is always complete; dropped unfinished, it is removed.
+#[derive(Debug)]
+pub struct RunDir {
+    part: PathBuf,
+    dest: PathBuf,
+    done: bool,
+}
+
+impl RunDir {
+    /// Where to write: the `.part` folder.
+    pub fn path(&self) -> &Path {
+        &self.part
+    }
+
+    /// The final name, `<parent>/<stem>-NNN`.
+    pub fn dest(&self) -> &Path {
+        &self.dest
+    }
+
+    /// Gives the folder its final name; returns it.
+    pub fn finish(mut self) -> Result<PathBuf> {
+        std::fs::rename(&self.part, &self.dest)
+            .with_context(|| format!("cannot rename {} to {}", self.part.display(), self.dest.display()))?;
+        self.done = true;
+        Ok(self.dest.clone())
+    }
+
+    /// Leaves the unfinished `.part` folder where it is (for what it holds); returns its path.
+    pub fn keep(mut self) -> PathBuf {
+        self.done = true;
+        self.part.clone()
+    }
+}
+
+impl Drop for RunDir {
+    fn drop(&mut self) {
+        if !self.done {
+            let _ = std::fs::remove_dir_all(&self.part);
+        }
+    }
+}
+
+/// A new run folder `<parent>/<stem>-NNN` (see [`RunDir`]), numbered after the existing ones:
+/// runs never overwrite. `stem` goes through [`slug`], so the folder is always inside `parent`.
+///
+/// A number is claimed by creating `.<stem>-NNN.part` (only one process can), skipping numbers
+/// whose final or `.part` name exists; the final name is checked again after the claim, in case
+/// a run holding the number finished in between. An interrupted run's leftover `.part` only
+/// costs its number.
+pub fn new_run_dir(parent: &Path, stem: &str) -> Result<RunDir> {
+    let stem = slug(stem);
     std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
+    let taken = |p: &Path| p.symlink_metadata().is_ok();
     for n in 1..10_000 {
-        let d = parent.join(format!("{stem}-{n:03}"));
-        match std::fs::create_dir(&d) {
-            Ok(()) => return Ok(d),
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(e).with_context(|| format!("cannot create {}", d.display())),
+        let name = format!("{stem}-{n:03}");
+        let dest = parent.join(&name);
+        if taken(&dest) {
+            continue;
+        }
+        let part = parent.join(format!(".{name}.part"));
+        match std::fs::create_dir(&part) {
+            Ok(()) if taken(&dest) => {
+                let _ = std::fs::remove_dir(&part);
+            }
+            Ok(()) => return Ok(RunDir { part, dest, done: false }),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+            Err(e) => return Err(e).with_context(|| format!("cannot create {}", part.display())),
         }
     }
     anyhow::bail!("{} holds too many runs named {stem}-NNN", parent.display())
@@ -460,7 +520,9 @@ pub fn run(
 ) -> Result<Outcome> {
     let started = std::time::Instant::now();
     let rows = plan(campaign, params)?;
-    let dir = new_run_dir(&opts.out, "campaign")?;
+    // Written as `.campaign-NNN.part`, renamed once the scorecard is written.
+    let run_dir = new_run_dir(&opts.out, "campaign")?;
+    let dir = run_dir.path().to_path_buf();
     let needs_a = rows.iter().any(|r| matches!(r.plan, Plan::Fmvss { .. }));
     let a_deg: Result<f64, String> =
         if needs_a { fmvss_a(params).map_err(|e| format!("{e:#}")) } else { Err("not needed".into()) };
@@ -540,10 +602,26 @@ pub fn run(
     scorecard.tally();
     // The per-test figures, then the scorecard and the page (the scorecard last but one, so a
     // folder with a scorecard always has its runs).
-    let sections = figures::sections(&rows, &grid, &dir, a_deg.as_ref().ok().copied())?;
-    scorecard.wall_time_s = started.elapsed().as_secs_f64();
-    let mut files = vec![evsc_report::run::write_json(&scorecard, &dir.join("scorecard.json"))?];
-    files.extend(evsc_report::scorecard::save(&scorecard, &dir.join("scorecard"))?);
-    files.push(evsc_report::html::write(&dir.join("report.html"), &scorecard, &sections)?);
-    Ok(Outcome { dir, scorecard, files })
+    let written = (|| -> Result<Vec<PathBuf>> {
+        let sections = figures::sections(&rows, &grid, &dir, a_deg.as_ref().ok().copied())?;
+        scorecard.wall_time_s = started.elapsed().as_secs_f64();
+        let mut files = vec![evsc_report::run::write_json(&scorecard, &dir.join("scorecard.json"))?];
+        files.extend(evsc_report::scorecard::save(&scorecard, &dir.join("scorecard"))?);
+        files.push(evsc_report::html::write(&dir.join("report.html"), &scorecard, &sections)?);
+        Ok(files)
+    })();
+    let files = match written {
+        Ok(files) => files,
+        // The runs may be hours of work: an incomplete folder keeps its `.part` name, not its runs' loss.
+        Err(e) => {
+            let part = run_dir.keep();
+            return Err(e.context(format!("the runs written so far are in {}", part.display())));
+        }
+    };
+    let final_dir = run_dir.finish()?;
+    let files = files
+        .iter()
+        .map(|f| f.strip_prefix(&dir).map(|r| final_dir.join(r)).unwrap_or_else(|_| f.clone()))
+        .collect();
+    Ok(Outcome { dir: final_dir, scorecard, files })
 }

@@ -51,7 +51,8 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(c) = a.controllers {
         campaign = campaign.with_controllers(c, "--controllers")?;
     }
-    // First Ctrl-C: finish the runs under way, write the partial scorecard; a second one quits.
+    // First Ctrl-C (or SIGTERM): finish the runs under way, write the partial scorecard; a second
+    // one quits, leaving the unfinished folder under its hidden `.campaign-NNN.part` name.
     let _ = ctrlc::set_handler(|| {
         if CANCEL.swap(true, Ordering::SeqCst) {
             eprintln!("\ninterrupted again: stopping now");
@@ -78,7 +79,10 @@ pub fn run(a: Args) -> Result<()> {
         println!("Wrote {} (scorecard.json, scorecard.png/.svg, report.html)", outcome.dir.display());
     }
     if sc.partial {
-        anyhow::bail!("the campaign was interrupted; {} holds the partial scorecard", outcome.dir.display());
+        // Interrupted, like `simulate`, `compare` and `sweep`: one line, exit 130. The folder
+        // got its final name once its (partial) scorecard was written.
+        eprintln!("interrupted: {} holds the partial scorecard", outcome.dir.display());
+        std::process::exit(130);
     }
     let errors: usize = sc.totals.iter().map(|t| t.error).sum();
     if errors > 0 {

@@ -1,7 +1,7 @@
 //! `evsc compare`: one scenario under several controllers.
 
 use super::simulate::{print_table, run_one};
-use super::{make_controller, new_run_dir, RunArgs};
+use super::{catch_interrupts, finish, make_controller, new_run_dir, stop_if_interrupted, RunArgs};
 use anyhow::Result;
 use evsc_sim::indices::summarize;
 use serde_json::json;
@@ -27,19 +27,27 @@ pub fn run(a: Args) -> Result<()> {
             controllers.push(c.clone());
         }
     }
+    catch_interrupts();
     let outs = controllers.iter().map(|c| run_one(&scenario, &params, c)).collect::<Result<Vec<_>>>()?;
+    stop_if_interrupted(None);
     let summaries: Vec<_> = outs.iter().map(summarize).collect();
-    let dir = new_run_dir(&a.run.out, &format!("compare-{}", scenario.name))?;
+    // Written as `.compare-<name>-NNN.part`, renamed when complete; an interrupt removes it.
+    let run_dir = new_run_dir(&a.run.out, &format!("compare-{}", evsc_campaign::slug(&scenario.name)))?;
+    let part = run_dir.path();
     for o in &outs {
-        evsc_report::run::write_timeseries(o, &dir.join(format!("timeseries-{}.csv", o.controller)))?;
+        evsc_report::run::write_timeseries(o, &part.join(format!("timeseries-{}.csv", o.controller)))?;
+        stop_if_interrupted(Some(&run_dir));
     }
     let doc = json!({ "scenario": scenario.name, "runs": summaries });
-    evsc_report::run::write_json(&doc, &dir.join("summary.json"))?;
-    evsc_report::atomic::write(&dir.join("scenario.toml"), scenario.to_toml().as_bytes())?;
+    evsc_report::run::write_json(&doc, &part.join("summary.json"))?;
+    evsc_report::atomic::write(&part.join("scenario.toml"), scenario.to_toml().as_bytes())?;
     let refs: Vec<_> = outs.iter().collect();
-    evsc_report::run::plot_compare(&refs, &dir.join("compare"))?;
-    evsc_report::run::plot_controllers(&refs, &dir.join("controllers"))?;
-    evsc_report::run::plot_radar(&summaries, &dir.join("radar"))?;
+    stop_if_interrupted(Some(&run_dir));
+    evsc_report::run::plot_compare(&refs, &part.join("compare"))?;
+    stop_if_interrupted(Some(&run_dir));
+    evsc_report::run::plot_controllers(&refs, &part.join("controllers"))?;
+    evsc_report::run::plot_radar(&summaries, &part.join("radar"))?;
+    let dir = finish(run_dir)?;
     if a.run.json {
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
@@ -47,8 +55,17 @@ pub fn run(a: Args) -> Result<()> {
         print_table(&summaries);
         println!("Wrote {}", dir.display());
     }
-    if let Some(o) = outs.iter().find(|o| o.failure.is_some()) {
-        anyhow::bail!("{} ({}) in {}", o.failure.as_deref().unwrap_or(""), o.controller, dir.display());
+    // Every failed run, not only the first.
+    let failed: Vec<String> =
+        outs.iter().filter_map(|o| o.failure.as_ref().map(|f| format!("{}: {f}", o.controller))).collect();
+    if !failed.is_empty() {
+        anyhow::bail!(
+            "{} of {} runs failed ({}); what they gave is in {}",
+            failed.len(),
+            outs.len(),
+            failed.join("; "),
+            dir.display()
+        );
     }
     Ok(())
 }

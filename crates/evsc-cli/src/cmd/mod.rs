@@ -16,6 +16,7 @@ use evsc_core::control::Controller;
 use evsc_sim::params::SimParams;
 use evsc_sim::scenario::Scenario;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// `--params FILE`, shared by every command that uses the parameter set.
 #[derive(clap::Args, Debug, Clone)]
@@ -87,9 +88,64 @@ impl RunArgs {
     }
 }
 
-/// A new folder `<parent>/<stem>-NNN`, numbered after the existing ones: runs never overwrite.
-pub fn new_run_dir(parent: &Path, stem: &str) -> Result<PathBuf> {
+pub use evsc_campaign::RunDir;
+
+/// A new run folder `<parent>/<stem>-NNN`, numbered after the existing ones: runs never overwrite.
+/// It is written as `.<stem>-NNN.part` and appears under its final name only when
+/// [`finish`]ed; `stem` (user input: a scenario's name) is made a safe folder name, so the folder
+/// stays inside `parent`.
+pub fn new_run_dir(parent: &Path, stem: &str) -> Result<RunDir> {
     evsc_campaign::new_run_dir(parent, stem)
+}
+
+/// Set by the first SIGINT/SIGTERM (see [`catch_interrupts`]).
+static CANCEL: AtomicBool = AtomicBool::new(false);
+
+/// Ctrl-C (SIGINT, SIGTERM, SIGHUP) for `simulate`, `compare` and `sweep` (and `stability-space`,
+/// `tire-curves`): the first one sets a flag that the command checks while it simulates (in the
+/// progress callback, every 50 steps) and between the files it writes; it then stops, removes its
+/// unfinished `.part` folder, says so in one line and exits with 130. No run folder exists while
+/// runs are under way, so stopping there leaves nothing behind; a signal after the folder got its
+/// final name is too late to matter and the command ends normally. A second signal exits at once
+/// (which may leave a hidden `.part` folder, never a folder under a final name).
+pub fn catch_interrupts() {
+    let _ = ctrlc::set_handler(|| {
+        if CANCEL.swap(true, Ordering::SeqCst) {
+            eprintln!("\ninterrupted again: stopping now");
+            std::process::exit(130);
+        }
+    });
+}
+
+/// Whether an interrupt arrived.
+pub fn cancelled() -> bool {
+    CANCEL.load(Ordering::SeqCst)
+}
+
+/// If an interrupt arrived: removes the unfinished folder `part` (if any), prints one line and
+/// exits with 130. Safe to call from several threads at once: one of them exits.
+pub fn stop_if_interrupted(part: Option<&RunDir>) {
+    if !cancelled() {
+        return;
+    }
+    static STOPPING: AtomicBool = AtomicBool::new(false);
+    if STOPPING.swap(true, Ordering::SeqCst) {
+        // Another thread is exiting the process.
+        loop {
+            std::thread::park();
+        }
+    }
+    if let Some(d) = part {
+        let _ = std::fs::remove_dir_all(d.path());
+    }
+    eprintln!("\ninterrupted: stopped; nothing unfinished was left behind (finished folders are kept)");
+    std::process::exit(130);
+}
+
+/// Renames a finished run folder to its final name, unless an interrupt arrived first.
+pub fn finish(dir: RunDir) -> Result<PathBuf> {
+    stop_if_interrupted(Some(&dir));
+    dir.finish()
 }
 
 /// A progress bar on stderr (drawn only on a terminal).

@@ -1,6 +1,8 @@
 //! `evsc simulate`: one scenario, one controller.
 
-use super::{make_controller, new_run_dir, progress_bar, RunArgs};
+use super::{
+    catch_interrupts, finish, make_controller, new_run_dir, progress_bar, stop_if_interrupted, RunArgs,
+};
 use anyhow::Result;
 use evsc_sim::indices::{summarize, Summary};
 use evsc_sim::runner::{self, RunOutput};
@@ -16,7 +18,8 @@ pub struct Args {
     run: RunArgs,
 }
 
-/// Runs one scenario with one controller, with a progress bar.
+/// Runs one scenario with one controller, with a progress bar. An interrupt (see
+/// [`catch_interrupts`]) stops the process during the run: nothing has been written then.
 pub fn run_one(
     scenario: &evsc_sim::scenario::Scenario,
     params: &evsc_sim::params::SimParams,
@@ -24,7 +27,10 @@ pub fn run_one(
 ) -> Result<RunOutput> {
     let mut c = make_controller(controller, params)?;
     let bar = progress_bar(1000, &format!("{} / {controller}", scenario.name));
-    let out = runner::run(scenario, params, c.as_mut(), &mut |f| bar.set_position((f * 1000.0) as u64));
+    let out = runner::run(scenario, params, c.as_mut(), &mut |f| {
+        stop_if_interrupted(None);
+        bar.set_position((f * 1000.0) as u64)
+    });
     bar.finish_and_clear();
     Ok(out)
 }
@@ -75,15 +81,21 @@ pub fn run(a: Args) -> Result<()> {
     let (scenario, params) = a.run.resolve(&a.scenario)?;
     // Refuse a bad controller name before anything is written.
     make_controller(&a.controller, &params)?;
+    catch_interrupts();
     let out = run_one(&scenario, &params, &a.controller)?;
+    stop_if_interrupted(None);
     let summary = summarize(&out);
-    let dir = new_run_dir(&a.run.out, &format!("{}-{}", scenario.name, a.controller))?;
-    let mut files = vec![
-        evsc_report::run::write_timeseries(&out, &dir.join("timeseries.csv"))?,
-        evsc_report::run::write_json(&summary, &dir.join("summary.json"))?,
-    ];
-    evsc_report::atomic::write(&dir.join("scenario.toml"), scenario.to_toml().as_bytes())?;
-    files.extend(evsc_report::run::plot_run(&out, &dir.join("run"))?);
+    // Written as `.<stem>-NNN.part`, renamed when complete; an interrupt removes it.
+    let run_dir =
+        new_run_dir(&a.run.out, &format!("{}-{}", evsc_campaign::slug(&scenario.name), a.controller))?;
+    let part = run_dir.path();
+    let mut files = vec![evsc_report::run::write_timeseries(&out, &part.join("timeseries.csv"))?];
+    stop_if_interrupted(Some(&run_dir));
+    files.push(evsc_report::run::write_json(&summary, &part.join("summary.json"))?);
+    files.push(evsc_report::atomic::write(&part.join("scenario.toml"), scenario.to_toml().as_bytes())?);
+    stop_if_interrupted(Some(&run_dir));
+    files.extend(evsc_report::run::plot_run(&out, &part.join("run"))?);
+    let dir = finish(run_dir)?;
     if a.run.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
@@ -92,7 +104,7 @@ pub fn run(a: Args) -> Result<()> {
             scenario.name, scenario.description, out.mu, out.sim_time
         );
         print_table(std::slice::from_ref(&summary));
-        println!("Wrote {} ({} files)", dir.display(), files.len() + 1);
+        println!("Wrote {} ({} files)", dir.display(), files.len());
     }
     if let Some(f) = &out.failure {
         anyhow::bail!("{f} in {}", dir.display());

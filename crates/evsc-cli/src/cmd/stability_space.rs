@@ -1,6 +1,6 @@
 //! `evsc stability-space`.
 
-use super::{check_mu, ParamsArg};
+use super::{catch_interrupts, check_mu, stop_if_interrupted, ParamsArg};
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 
@@ -40,9 +40,15 @@ pub fn run(a: Args) -> Result<()> {
             "--ax {ax} is outside the allowed range [-15, 15] m/s²"
         );
     }
-    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    // `--out` is a plain folder (not numbered) whose files are each written atomically; an
+    // interrupt is honoured before and after writing them, never in the middle (no temporaries
+    // left, every file from this run or none).
+    catch_interrupts();
     let r = evsc_report::stability::report(&p, a.vx / 3.6, a.mu, &a.ax);
+    stop_if_interrupted(None);
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let files = evsc_report::stability::write(&p, &r, &a.out)?;
+    stop_if_interrupted(None);
     if a.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
         return Ok(());

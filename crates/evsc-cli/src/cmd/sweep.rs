@@ -1,6 +1,9 @@
 //! `evsc sweep`: one scenario over a range of road friction, for several controllers, in parallel.
 
-use super::{check_mu, make_controller, new_run_dir, progress_bar, ParamsArg};
+use super::{
+    catch_interrupts, check_mu, finish, make_controller, new_run_dir, progress_bar, stop_if_interrupted,
+    ParamsArg,
+};
 use anyhow::{Context, Result};
 use evsc_report::plot::{Figure, Legend, Panel, Series, PALETTE};
 use evsc_sim::indices::{summarize, Summary};
@@ -22,7 +25,7 @@ pub struct Args {
     /// Parent directory of the sweep folder.
     #[arg(long, value_name = "DIR", default_value = "out")]
     out: PathBuf,
-    /// Print `{"scenario","rows":[summary,…]}` instead of the table.
+    /// Print `{"scenario","rows":[summary,…],"failures":[{"controller","mu","reason"},…]}` instead of the table.
     #[arg(long)]
     json: bool,
     #[command(flatten)]
@@ -63,24 +66,47 @@ pub fn run(a: Args) -> Result<()> {
     }
     let jobs: Vec<(f64, String)> =
         mus.iter().flat_map(|&mu| controllers.iter().map(move |c| (mu, c.clone()))).collect();
+    catch_interrupts();
     let bar = progress_bar(jobs.len() as u64, &format!("sweep {}", scenario.name));
-    let rows: Vec<Result<Summary>> = jobs
+    // An interrupt stops the process during the runs (nothing is written before they end).
+    let results: Vec<Result<Summary, String>> = jobs
         .par_iter()
         .map(|(mu, c)| {
+            stop_if_interrupted(None);
             let mut s = scenario.clone();
             s.road = s.road.with_mu(*mu);
-            let mut ctl = make_controller(c, &params)?;
-            let out = runner::run(&s, &params, ctl.as_mut(), &mut |_| {});
+            let mut ctl = make_controller(c, &params).map_err(|e| format!("{e:#}"))?;
+            let out = runner::run(&s, &params, ctl.as_mut(), &mut |_| stop_if_interrupted(None));
             bar.inc(1);
             Ok(summarize(&out))
         })
         .collect();
     bar.finish_and_clear();
-    let rows: Vec<Summary> = rows.into_iter().collect::<Result<_>>()?;
+    stop_if_interrupted(None);
+    // Which (controller, μ) failed and why; the failed runs stay out of the figure.
+    let mut failures: Vec<serde_json::Value> = Vec::new();
+    let mut all: Vec<Summary> = Vec::new();
+    for ((mu, c), r) in jobs.iter().zip(results) {
+        let why = match r {
+            Ok(s) => {
+                let why = s.failure.clone();
+                all.push(s);
+                why
+            }
+            Err(e) => Some(e),
+        };
+        if let Some(reason) = why {
+            failures.push(json!({ "controller": c, "mu": mu, "reason": reason }));
+        }
+    }
+    let rows: Vec<&Summary> = all.iter().filter(|r| r.failure.is_none()).collect();
 
-    let dir = new_run_dir(&a.out, &format!("sweep-{}", scenario.name))?;
-    let doc = json!({ "scenario": scenario.name, "rows": rows });
-    evsc_report::run::write_json(&doc, &dir.join("summary.json"))?;
+    // Written as `.sweep-<name>-NNN.part`, renamed when complete; an interrupt removes it.
+    let run_dir = new_run_dir(&a.out, &format!("sweep-{}", evsc_campaign::slug(&scenario.name)))?;
+    let part = run_dir.path();
+    let doc = json!({ "scenario": scenario.name, "rows": all, "failures": failures });
+    evsc_report::run::write_json(&doc, &part.join("summary.json"))?;
+    stop_if_interrupted(Some(&run_dir));
     let by = |f: &dyn Fn(&Summary) -> f64| -> Vec<Series> {
         controllers
             .iter()
@@ -125,7 +151,8 @@ pub fn run(a: Args) -> Result<()> {
         panels,
         panel_size: (700, 380),
     };
-    fig.save(&dir.join("sweep")).context("cannot draw the sweep")?;
+    fig.save(&part.join("sweep")).context("cannot draw the sweep")?;
+    let dir = finish(run_dir)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
@@ -133,13 +160,34 @@ pub fn run(a: Args) -> Result<()> {
             "{:<10} {:>5} {:>9} {:>6} {:>5} {:>9} {:>8}",
             "controller", "mu", "completed", "spun", "cones", "Pγ", "PVy"
         );
-        for r in &rows {
+        for r in &all {
+            if r.failure.is_some() {
+                println!("{:<10} {:>5.2} {:>9}", r.controller, r.mu, "FAILED");
+                continue;
+            }
             println!(
                 "{:<10} {:>5.2} {:>9} {:>6} {:>5} {:>9.4} {:>8.3}",
                 r.controller, r.mu, r.completed, r.spun, r.cone_hits, r.indices.p_gamma, r.indices.p_vy
             );
         }
         println!("Wrote {}", dir.display());
+    }
+    if !failures.is_empty() {
+        for f in &failures {
+            eprintln!(
+                "failed: {} at μ = {}: {}",
+                f["controller"].as_str().unwrap_or(""),
+                f["mu"],
+                f["reason"].as_str().unwrap_or("")
+            );
+        }
+        anyhow::bail!(
+            "{} of {} sweep runs failed (listed above, and under \"failures\" in {}); the figure shows the {} that finished",
+            failures.len(),
+            jobs.len(),
+            dir.join("summary.json").display(),
+            rows.len()
+        );
     }
     Ok(())
 }

@@ -1,6 +1,6 @@
 //! `evsc tire-curves`.
 
-use super::{check_mu, ParamsArg};
+use super::{catch_interrupts, check_mu, stop_if_interrupted, ParamsArg};
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 
@@ -21,9 +21,13 @@ pub fn run(a: Args) -> Result<()> {
     for &mu in &a.mu {
         check_mu("--mu", mu)?;
     }
+    // `--out` is a plain folder (not numbered) whose files are each written atomically; an
+    // interrupt is honoured after writing them, never in the middle (no temporaries left).
+    catch_interrupts();
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let p = p.core();
     let files = evsc_report::tire::write_tire_curves(&p, &a.mu, &a.out)?;
+    stop_if_interrupted(None);
     println!("Peak friction of the LuGre tire, pure slip, as force over vertical load (Fx/Fz, |Fy|/Fz):");
     println!("  mu    speed    drive peak   at kappa   brake peak   at kappa   lateral peak   at alpha     locked   C_alpha/Fz");
     for r in evsc_report::tire::peaks(&p, &a.mu) {
