@@ -115,3 +115,55 @@ fn fmpy_validates_the_fmus_and_they_reproduce_the_native_run() {
     assert_eq!(report["validate"], "no problems");
     assert!(report["native"]["p_vy"].as_f64().unwrap() > 0.0);
 }
+
+/// The library of this build that `evsc export-fmu` packs by default.
+fn built_library() -> PathBuf {
+    let exe = Path::new(env!("CARGO_BIN_EXE_evsc"));
+    let dir = exe.parent().unwrap();
+    [dir.join("libevsc_fmu.so"), dir.join("deps/libevsc_fmu.so")]
+        .into_iter()
+        .find(|p| p.is_file())
+        .expect("the evsc-fmu library is built beside evsc")
+}
+
+#[test]
+fn export_fmu_refuses_a_library_that_is_not_an_fmu_shared_object_and_writes_nothing() {
+    let d = tmp_dir("badlib");
+    let text_file = d.join("notes.txt");
+    std::fs::write(&text_file, "not a library\n").unwrap();
+    let real = std::fs::read(built_library()).unwrap();
+    let mut elf32 = real[..64].to_vec();
+    elf32[4] = 1;
+    let elf32_file = d.join("lib32.so");
+    std::fs::write(&elf32_file, &elf32).unwrap();
+    let mut object = real.clone();
+    object[16] = 1; // e_type ET_REL
+    let object_file = d.join("object.so");
+    std::fs::write(&object_file, &object).unwrap();
+    let truncated_file = d.join("truncated.so");
+    std::fs::write(&truncated_file, &real[..4096]).unwrap();
+    // The evsc executable is an ELF shared object too (position-independent) but exports no FMI.
+    let exe = PathBuf::from(env!("CARGO_BIN_EXE_evsc"));
+    let cases: [(&Path, &str); 6] = [
+        (&text_file, "not an ELF file"),
+        (&elf32_file, "a 32-bit ELF file"),
+        (&object_file, "a relocatable object (.o), not a shared library"),
+        (&truncated_file, "damaged"),
+        (&exe, "it does not export fmi2Instantiate"),
+        (Path::new("/dev/zero"), "/dev/zero: not a regular file"),
+    ];
+    let out = d.join("c.fmu");
+    for (lib, why) in cases {
+        let o = evsc(&["export-fmu", "--lib", lib.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert!(!o.status.success(), "{}", lib.display());
+        let err = text(&o.stderr);
+        assert!(err.starts_with(&format!("error: {}", lib.display())), "{err}");
+        assert!(err.contains(why) && err.lines().count() == 1, "{why}: {err}");
+        assert!(!out.exists() && !d.join("c.fmu.part").exists(), "{err}");
+        assert!(o.stdout.is_empty(), "{}", text(&o.stdout));
+    }
+    // The real library, named by --lib, is packed.
+    let o = evsc(&["export-fmu", "--lib", built_library().to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(out.is_file());
+}

@@ -14,9 +14,12 @@ pub enum ConfigError {
     // Not a `source`: the message already carries it, and a chain would print it twice.
     #[error("cannot read {}: {reason}", path.display())]
     Io { path: PathBuf, reason: std::io::Error },
+    /// Readable, but not a text file evsc reads: a device, a folder, too large, not UTF-8.
+    #[error("cannot read {}: {reason}", path.display())]
+    Refused { path: PathBuf, reason: String },
     #[error("{origin}:{line}:{column}: {message}")]
     Syntax { origin: String, line: usize, column: usize, message: String },
-    #[error("{origin}: {error}")]
+    #[error("{origin}: {}", shorten_numbers(&error.to_string()))]
     Invalid { origin: String, error: ParamError },
 }
 
@@ -36,10 +39,15 @@ pub fn from_toml_str<T: DeserializeOwned + Validate>(text: &str, origin: &str) -
     let value: T = toml::from_str(text).map_err(|e| {
         let start = e.span().map_or(0, |s| s.start);
         let (line, column) = line_col(text, start);
-        let mut message = one_line(e.message());
+        let mut message = shorten_quoted(&one_line(e.message()));
+        if let Some(m) = wrong_kind(&message, text, start) {
+            message = m;
+        }
         // A wrong value's message names only the type: say whose value it is.
-        if let Some(key) =
-            key_at(text, start).filter(|k| !message.contains(k.rsplit('.').next().unwrap_or(k)))
+        if let Some(key) = key_at(text, start)
+            .or_else(|| header_at(text, start))
+            .map(|k| shorten(&k, MAX_ECHO))
+            .filter(|k| !message.contains(k.rsplit('.').next().unwrap_or(k)))
         {
             message = format!("{key}: {message}");
         }
@@ -51,9 +59,69 @@ pub fn from_toml_str<T: DeserializeOwned + Validate>(text: &str, origin: &str) -
 
 /// Loads `T` from a TOML file over its defaults.
 pub fn from_toml_file<T: DeserializeOwned + Validate>(path: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|reason| ConfigError::Io { path: path.to_path_buf(), reason })?;
+    let text = read_text(path)?;
     from_toml_str(&text, &path.display().to_string())
+}
+
+/// The largest file [`read_text`] reads: parameter and scenario files are a few kB, the largest
+/// input evsc ships (the recorded upper-layer instances) well under 1 MB.
+pub const MAX_TEXT_BYTES: u64 = 16 << 20;
+
+/// Reads a user-named text file (parameters, scenario, campaign, recorded instances): only a
+/// regular file, so that a device (`/dev/zero`) or a FIFO is refused instead of read forever or
+/// waited on; at most [`MAX_TEXT_BYTES`]; UTF-8.
+pub fn read_text(path: &Path) -> Result<String, ConfigError> {
+    use std::io::Read;
+    let io = |reason| ConfigError::Io { path: path.to_path_buf(), reason };
+    let refused = |reason: String| ConfigError::Refused { path: path.to_path_buf(), reason };
+    let too_large =
+        || refused(format!("larger than {} MiB (a parameter file is a few kB)", MAX_TEXT_BYTES >> 20));
+    // `metadata` follows symbolic links: a link to a regular file is fine.
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(refused(format!("not a regular file but {}", file_kind(&meta.file_type()))));
+    }
+    if meta.len() > MAX_TEXT_BYTES {
+        return Err(too_large());
+    }
+    let file = std::fs::File::open(path).map_err(io)?;
+    // The file may have grown since `metadata`: read one byte past the limit to tell.
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    file.take(MAX_TEXT_BYTES + 1).read_to_end(&mut bytes).map_err(io)?;
+    if bytes.len() as u64 > MAX_TEXT_BYTES {
+        return Err(too_large());
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        let at = e.utf8_error().valid_up_to();
+        let (line, column) = line_col(std::str::from_utf8(&e.as_bytes()[..at]).unwrap_or(""), at);
+        refused(format!(
+            "not UTF-8 text (an invalid byte at line {line}, column {column}); is it a text file?"
+        ))
+    })
+}
+
+fn file_kind(t: &std::fs::FileType) -> &'static str {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_char_device() {
+            return "a character device";
+        }
+        if t.is_block_device() {
+            return "a block device";
+        }
+        if t.is_fifo() {
+            return "a named pipe";
+        }
+        if t.is_socket() {
+            return "a socket";
+        }
+    }
+    if t.is_dir() {
+        "a folder"
+    } else {
+        "a special file"
+    }
 }
 
 /// The parameter set: the built-in defaults, overridden by `path` when given.
@@ -101,6 +169,83 @@ fn key_at(text: &str, offset: usize) -> Option<String> {
 
 fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// The most characters of a file's text a message echoes (a value, a key).
+const MAX_ECHO: usize = 40;
+
+/// `s` cut to `max` characters, `…` marking the cut.
+fn shorten(s: &str, max: usize) -> String {
+    match s.char_indices().nth(max) {
+        Some((i, _)) => format!("{}…", &s[..i]),
+        None => s.to_string(),
+    }
+}
+
+/// `message` with every "…" or `…` quotation (a value or a key echoed from the file) cut to a
+/// few dozen characters, for the messages of any parser (TOML, JSON) that echo what they read.
+pub fn shorten_quoted(message: &str) -> String {
+    let mut out = String::with_capacity(message.len().min(512));
+    let mut rest = message;
+    while let Some(open) = rest.find(['"', '`']) {
+        let q = rest[open..].chars().next().unwrap_or('"');
+        out.push_str(&rest[..=open]);
+        rest = &rest[open + 1..];
+        // A quotation that does not close runs to the end of the message.
+        let close = rest.find(q).unwrap_or(rest.len());
+        out.push_str(&shorten(&rest[..close], MAX_ECHO));
+        rest = &rest[close..];
+        if let Some(c) = rest.chars().next() {
+            out.push(c);
+            rest = &rest[c.len_utf8()..];
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// Numbers of more than 24 characters (`1e300` printed in full) in scientific notation.
+fn shorten_numbers(message: &str) -> String {
+    let words: Vec<String> = message
+        .split(' ')
+        .map(|w| match w.parse::<f64>() {
+            Ok(x) if w.len() > 24 => format!("{x:e}"),
+            _ => shorten(w, 2 * MAX_ECHO),
+        })
+        .collect();
+    words.join(" ")
+}
+
+/// Serde's "invalid type: …, expected f64" in the file's words: a table, date or array where a
+/// scalar belongs says so ("expected a number, found a table"), Rust's type names become TOML's.
+fn wrong_kind(message: &str, text: &str, offset: usize) -> Option<String> {
+    let rest = message.strip_prefix("invalid type: ")?;
+    let (found, expected) = rest.split_once(", expected ")?;
+    let expected = match expected {
+        "f64" | "f32" => "a number",
+        "a boolean" | "bool" => "true or false",
+        "u8" | "u16" | "u32" | "u64" | "usize" | "i8" | "i16" | "i32" | "i64" | "isize" => "an integer",
+        e if e.starts_with("struct ") => "a table",
+        e => e,
+    };
+    let value = text.get(offset..).unwrap_or("").trim_start();
+    Some(match found {
+        "map" if value.starts_with(|c: char| c.is_ascii_digit()) => {
+            format!("expected {expected}, found a date or time")
+        }
+        "map" => format!("expected {expected}, found a table"),
+        "sequence" => format!("expected {expected}, found an array"),
+        _ => format!("invalid type: {found}, expected {expected}"),
+    })
+}
+
+/// The dotted name of the `[section]` or `[[section]]` header holding `offset`, if it is one.
+fn header_at(text: &str, offset: usize) -> Option<String> {
+    let before = &text[..offset.min(text.len())];
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next()?.trim();
+    let name = line.strip_prefix('[')?.split(']').next()?.trim_matches(|c| c == '[' || c == ' ');
+    (!name.is_empty()).then(|| name.to_string())
 }
 
 #[cfg(test)]
@@ -168,7 +313,7 @@ mod tests {
     #[test]
     fn wrong_type_is_refused() {
         let msg = from_toml_str::<Params>("[vehicle]\nmass = \"heavy\"\n", "p.toml").unwrap_err().to_string();
-        assert!(msg.starts_with("p.toml:2:8: vehicle.mass: invalid type"), "{msg}");
+        assert_eq!(msg, "p.toml:2:8: vehicle.mass: invalid type: string \"heavy\", expected a number");
         let msg = from_toml_str::<Params>("[road]\nmu = 1\n[upper]\nhorizon = [1]\n", "p.toml")
             .unwrap_err()
             .to_string();
@@ -180,6 +325,106 @@ mod tests {
         let e = load_params(Some(Path::new("/nonexistent/params.toml"))).unwrap_err().to_string();
         assert!(e.starts_with("cannot read /nonexistent/params.toml:"), "{e}");
         assert_eq!(e.matches("No such file").count(), 1, "{e}");
+    }
+
+    #[test]
+    fn a_huge_value_or_key_is_echoed_short() {
+        let big = "x".repeat(10_000);
+        for text in [
+            format!("[vehicle]\nmass = \"{big}\"\n"),
+            format!("[vehicle]\n{big} = 1\n"),
+            format!("[{big}]\nmass = 1\n"),
+            format!("[vehicle]\nmass = 1{big}\n"),
+            format!("[vehicle]\nmass = 1{}\n", "0".repeat(300)),
+        ] {
+            let msg = from_toml_str::<Params>(&text, "p.toml").unwrap_err().to_string();
+            assert!(msg.chars().count() < 400 && !msg.contains('\n'), "{} chars: {msg}", msg.len());
+            assert!(!msg.contains(&"x".repeat(MAX_ECHO + 1)), "{msg}");
+        }
+        let msg = from_toml_str::<Params>(&format!("[vehicle]\nmass = \"{big}\"\n"), "p.toml")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            msg,
+            format!(
+                "p.toml:2:8: vehicle.mass: invalid type: string \"{}…\", expected a number",
+                "x".repeat(40)
+            )
+        );
+        let msg = from_toml_str::<Params>("[vehicle]\nmass = 1e300\n", "p.toml").unwrap_err().to_string();
+        assert_eq!(msg, "p.toml: vehicle.mass = 1e300 is outside the allowed range [100, 10000] kg");
+    }
+
+    #[test]
+    fn a_table_date_or_array_for_a_number_says_so() {
+        let err = |t: &str| from_toml_str::<Params>(t, "p.toml").unwrap_err().to_string();
+        assert_eq!(
+            err("[vehicle]\nmass = { a = 1 }\n"),
+            "p.toml:2:8: vehicle.mass: expected a number, found a table"
+        );
+        assert_eq!(
+            err("[vehicle]\nmass = 1979-05-27\n"),
+            "p.toml:2:8: vehicle.mass: expected a number, found a date or time"
+        );
+        assert_eq!(
+            err("[vehicle]\nmass = [1, 2]\n"),
+            "p.toml:2:8: vehicle.mass: expected a number, found an array"
+        );
+        assert_eq!(
+            err("[vehicle.mass]\na = 1\n"),
+            "p.toml:1:1: vehicle.mass: expected a number, found a table"
+        );
+        assert_eq!(err("vehicle = 3\n"), "p.toml:1:11: vehicle: invalid type: integer `3`, expected a table");
+    }
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("evsc-config-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d.join(name)
+    }
+
+    #[test]
+    fn special_huge_and_binary_files_are_refused() {
+        let e = load_params(Some(Path::new("/dev/zero"))).unwrap_err().to_string();
+        assert_eq!(e, "cannot read /dev/zero: not a regular file but a character device");
+        let e = load_params(Some(Path::new("/"))).unwrap_err().to_string();
+        assert_eq!(e, "cannot read /: not a regular file but a folder");
+        #[cfg(unix)]
+        {
+            // A FIFO nobody writes to would block a reader forever.
+            let fifo = scratch("fifo.toml");
+            let _ = std::fs::remove_file(&fifo);
+            let made = std::process::Command::new("mkfifo").arg(&fifo).status().is_ok_and(|s| s.success());
+            if made {
+                let e = read_text(&fifo).unwrap_err().to_string();
+                assert!(e.ends_with("not a regular file but a named pipe"), "{e}");
+                std::fs::remove_file(&fifo).unwrap();
+            }
+        }
+        // A sparse file: large to read, cheap to make.
+        let huge = scratch("huge.toml");
+        std::fs::File::create(&huge).unwrap().set_len(MAX_TEXT_BYTES + 1).unwrap();
+        let e = load_params(Some(&huge)).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!("cannot read {}: larger than 16 MiB (a parameter file is a few kB)", huge.display())
+        );
+        std::fs::remove_file(&huge).unwrap();
+        let bin = scratch("bin.toml");
+        std::fs::write(&bin, b"[vehicle]\nmass = \xff\xfe\n").unwrap();
+        let e = load_params(Some(&bin)).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!(
+                "cannot read {}: not UTF-8 text (an invalid byte at line 2, column 8); is it a text file?",
+                bin.display()
+            )
+        );
+        std::fs::remove_file(&bin).unwrap();
+        let ok = scratch("ok.toml");
+        std::fs::write(&ok, "[vehicle]\nmass = 1800.0\n").unwrap();
+        assert_eq!(load_params(Some(&ok)).unwrap().vehicle.mass, 1800.0);
+        std::fs::remove_dir_all(ok.parent().unwrap()).unwrap();
     }
 
     #[test]

@@ -260,3 +260,18 @@ impl Model for PlantFmu {
         Ok(None)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_config_file_that_is_a_device_is_refused_not_read_forever() {
+        for m in [&mut PlantFmu::new() as &mut dyn Model, &mut crate::controller::ControllerFmu::new()] {
+            let vr = if m.get_string(vars::P_CONFIG).is_ok() { vars::P_CONFIG } else { vars::C_CONFIG };
+            m.set_string(vr, "/dev/zero").unwrap();
+            let e = m.initialize(0.0).unwrap_err();
+            assert_eq!(e, "config_file: cannot read /dev/zero: not a regular file but a character device");
+        }
+    }
+}

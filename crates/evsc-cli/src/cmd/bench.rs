@@ -16,7 +16,9 @@ pub enum BenchCommand {
     /// Upper-layer OCP solvers on recorded closed-loop instances: PMP (the paper's shooting),
     /// PMP-Newton (the improved variant) and IPOPT (when built with --features ipopt).
     Upper(UpperArgs),
-    /// Record upper-layer instances from a closed-loop run (regenerates the shipped set).
+    /// Record upper-layer instances from a closed-loop run, for `bench upper --instances`. Writes
+    /// out/upper_instances.json unless --out says otherwise; regenerating the shipped set takes
+    /// `--out crates/evsc-sim/data/upper_instances.json` from the repository's root.
     RecordUpper(RecordArgs),
     /// Whole controller steps in closed loop, controllers side by side: step, upper- and
     /// lower-layer times and the ratio to the first controller.
@@ -169,15 +171,19 @@ pub struct RecordArgs {
     /// Scenario to record (built-in name or file).
     #[arg(long, default_value = "dlc-decel")]
     scenario: String,
-    /// Record from this time [s].
+    /// Record from this time [s]: at least 0, before the car spins and the run ends.
     #[arg(long, default_value_t = 4.0)]
     from: f64,
-    /// Output file.
-    #[arg(long, default_value = "crates/evsc-sim/data/upper_instances.json")]
+    /// Output file (replaced atomically). The shipped set,
+    /// crates/evsc-sim/data/upper_instances.json, is only written when named here.
+    #[arg(long, default_value = DEFAULT_RECORD_OUT)]
     out: PathBuf,
     #[command(flatten)]
     params: super::ParamsArg,
 }
+
+/// Where `bench record-upper` writes by default: beside the other outputs, not over the shipped set.
+const DEFAULT_RECORD_OUT: &str = "out/upper_instances.json";
 
 #[derive(Serialize)]
 struct Row {
@@ -278,16 +284,40 @@ pub fn run(c: BenchCommand) -> Result<()> {
 fn record_upper(a: RecordArgs) -> Result<()> {
     let params = a.params.load()?;
     let scenario = evsc_sim::scenario::Scenario::resolve(&a.scenario)?;
-    let inst = record::record(&scenario, &params, a.from);
+    anyhow::ensure!(a.from.is_finite(), "--from {} is not a finite number", a.from);
+    anyhow::ensure!(
+        (0.0..scenario.max_duration).contains(&a.from),
+        "--from {} is outside the run of {}: choose a time in [0, {}) s",
+        if a.from.abs() < 1e6 { a.from.to_string() } else { format!("{:e}", a.from) },
+        scenario.name,
+        scenario.max_duration
+    );
+    let rec = record::record(&scenario, &params, a.from);
+    if rec.instances.is_empty() {
+        let why = match rec.spun_at {
+            Some(t) => format!("the uncontrolled car spins at {t:.2} s and recording stops there"),
+            None => format!("the run ends at {:.2} s", rec.end),
+        };
+        anyhow::bail!(
+            "no instance recorded from --from {} s: {why}; choose an earlier --from (nothing written to {})",
+            a.from,
+            a.out.display()
+        );
+    }
     let set = RecordedSet {
         source: format!(
             "{} with the uncontrolled car, every control step from {} s until it spins; weights and limits from the adaptive strategy",
             scenario.name, a.from
         ),
-        instances: inst.into_iter().map(|(t, ocp)| RecordedInstance { t, ocp }).collect(),
+        instances: rec.instances.into_iter().map(|(t, ocp)| RecordedInstance { t, ocp }).collect(),
     };
-    std::fs::write(&a.out, serde_json::to_string(&set)? + "\n")
-        .with_context(|| format!("cannot write {}", a.out.display()))?;
+    // What is written must read back: `bench upper` refuses what `parse` refuses.
+    let text = serde_json::to_string(&set)? + "\n";
+    record::parse(&text).with_context(|| format!("the recording of {} is not usable", scenario.name))?;
+    if let Some(d) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+    }
+    evsc_report::atomic::write(&a.out, text.as_bytes())?;
     println!("Wrote {} instances to {}", set.instances.len(), a.out.display());
     Ok(())
 }
@@ -298,11 +328,14 @@ fn upper(a: UpperArgs) -> Result<()> {
     }
     anyhow::ensure!(a.every >= 1, "--every must be at least 1");
     let text = match &a.instances {
-        Some(f) => std::fs::read_to_string(f).with_context(|| format!("cannot read {}", f.display()))?,
+        Some(f) => evsc_config::read_text(f)?,
         None => record::SHIPPED.to_string(),
     };
     let origin = a.instances.as_ref().map_or("the shipped set".to_string(), |f| f.display().to_string());
-    let set = record::parse(&text).with_context(|| format!("{origin} is not a recorded instance set"))?;
+    let set = record::parse(&text).map_err(|e| match e {
+        record::SetError::Json(_) => anyhow::anyhow!("{origin} is not a recorded instance set: {e}"),
+        record::SetError::Instance { .. } => anyhow::anyhow!("{origin}: {e}"),
+    })?;
     let chosen: Vec<&RecordedInstance> = set.instances.iter().step_by(a.every).collect();
     anyhow::ensure!(!chosen.is_empty(), "{origin} holds no instances");
     let p = a.params.load()?.core();

@@ -53,6 +53,43 @@ pub struct Weights {
     pub gamma_du: f64,
 }
 
+/// What [`Ocp::validate`] found wrong: the field (`u_low`, `weights.gamma_u`), the element of an
+/// array field, and the problem. Displays as `u_low[2] = 0.2 is above u_up[2] = 0.1`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OcpError {
+    pub field: &'static str,
+    pub index: Option<usize>,
+    pub problem: OcpProblem,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum OcpProblem {
+    NotFinite(f64),
+    /// The lower bound and the upper bound it exceeds.
+    AboveUpper(f64, f64),
+    NotPositive(f64),
+    Negative(f64),
+    Horizon(usize),
+}
+
+impl core::fmt::Display for OcpError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.field)?;
+        if let Some(i) = self.index {
+            write!(f, "[{i}]")?;
+        }
+        match self.problem {
+            OcpProblem::NotFinite(x) => write!(f, " = {x} is not a finite number"),
+            OcpProblem::AboveUpper(low, up) => {
+                write!(f, " = {low} is above u_up[{}] = {up}", self.index.unwrap_or(0))
+            }
+            OcpProblem::NotPositive(x) => write!(f, " = {x} must be positive"),
+            OcpProblem::Negative(x) => write!(f, " = {x} must not be negative"),
+            OcpProblem::Horizon(n) => write!(f, " = {n} is outside the supported range [1, {MAX_HORIZON}]"),
+        }
+    }
+}
+
 /// One instance of the upper-layer OCP.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -145,6 +182,69 @@ impl Ocp {
             ts: 0.01,
             horizon: 10,
         }
+    }
+
+    /// Why a solver cannot take this instance (one read from a file, say), naming the field:
+    /// a non-finite number, `u_low > u_up`, a non-positive step, friction or bound, a negative
+    /// weight or barrier, a horizon outside 1 … [`MAX_HORIZON`]. The solvers clip to the bounds,
+    /// which must therefore be ordered.
+    pub fn validate(&self) -> Result<(), OcpError> {
+        let w = &self.weights;
+        let err = |field, index, problem| Err(OcpError { field, index, problem });
+        let scalars = [
+            ("delta", self.delta),
+            ("mu", self.mu),
+            ("ax", self.ax),
+            ("gamma_ref", self.gamma_ref),
+            ("vy_ref", self.vy_ref),
+            ("weights.gamma_r", w.gamma_r),
+            ("weights.gamma_y", w.gamma_y),
+            ("weights.gamma_u", w.gamma_u),
+            ("weights.gamma_du", w.gamma_du),
+            ("barrier_height", self.barrier_height),
+            ("barrier_steepness", self.barrier_steepness),
+            ("vy_bound", self.vy_bound),
+            ("ts", self.ts),
+        ];
+        if let Some(&(name, x)) = scalars.iter().find(|(_, x)| !x.is_finite()) {
+            return err(name, None, OcpProblem::NotFinite(x));
+        }
+        let arrays: [(&'static str, &[f64]); 5] = [
+            ("x0", &self.x0),
+            ("u_low", &self.u_low),
+            ("u_up", &self.u_up),
+            ("u_prev", &self.u_prev),
+            ("u_nominal", &self.u_nominal),
+        ];
+        for (name, a) in arrays {
+            if let Some((i, &x)) = a.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                return err(name, Some(i), OcpProblem::NotFinite(x));
+            }
+        }
+        for i in 0..4 {
+            if self.u_low[i] > self.u_up[i] {
+                return err("u_low", Some(i), OcpProblem::AboveUpper(self.u_low[i], self.u_up[i]));
+            }
+        }
+        let positive = [("mu", self.mu), ("vy_bound", self.vy_bound), ("ts", self.ts)];
+        if let Some(&(name, x)) = positive.iter().find(|(_, x)| *x <= 0.0) {
+            return err(name, None, OcpProblem::NotPositive(x));
+        }
+        let nonnegative = [
+            ("weights.gamma_r", w.gamma_r),
+            ("weights.gamma_y", w.gamma_y),
+            ("weights.gamma_u", w.gamma_u),
+            ("weights.gamma_du", w.gamma_du),
+            ("barrier_height", self.barrier_height),
+            ("barrier_steepness", self.barrier_steepness),
+        ];
+        if let Some(&(name, x)) = nonnegative.iter().find(|(_, x)| *x < 0.0) {
+            return err(name, None, OcpProblem::Negative(x));
+        }
+        if !(1..=MAX_HORIZON).contains(&self.horizon) {
+            return err("horizon", None, OcpProblem::Horizon(self.horizon));
+        }
+        Ok(())
     }
 
     /// The model context held over the horizon.
@@ -293,6 +393,28 @@ pub(crate) mod tests {
                 assert!((fd - g[i][j]).abs() < 1e-6 * scale, "u[{i}][{j}]: {} vs {fd}", g[i][j]);
             }
         }
+    }
+
+    #[test]
+    fn validate_names_the_field_at_fault() {
+        assert_eq!(Ocp::example().validate(), Ok(()));
+        extern crate std;
+        use std::string::{String, ToString};
+        let bad = |f: &dyn Fn(&mut Ocp)| -> String {
+            let mut o = Ocp::example();
+            f(&mut o);
+            o.validate().unwrap_err().to_string()
+        };
+        assert_eq!(bad(&|o| o.u_low[2] = 0.2), "u_low[2] = 0.2 is above u_up[2] = 0.1");
+        assert_eq!(bad(&|o| o.x0[1] = f64::NAN), "x0[1] = NaN is not a finite number");
+        assert_eq!(
+            bad(&|o| o.weights.gamma_u = f64::INFINITY),
+            "weights.gamma_u = inf is not a finite number"
+        );
+        assert_eq!(bad(&|o| o.ts = 0.0), "ts = 0 must be positive");
+        assert_eq!(bad(&|o| o.weights.gamma_du = -1.0), "weights.gamma_du = -1 must not be negative");
+        assert_eq!(bad(&|o| o.horizon = 0), "horizon = 0 is outside the supported range [1, 50]");
+        assert_eq!(bad(&|o| o.horizon = 51), "horizon = 51 is outside the supported range [1, 50]");
     }
 
     #[test]
