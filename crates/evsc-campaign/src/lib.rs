@@ -460,6 +460,19 @@ pub fn run(
 ) -> Result<Outcome> {
     let started = std::time::Instant::now();
     let rows = plan(campaign, params)?;
+    // Every scenario the campaign runs, checked against the parameter set before anything runs.
+    for r in &rows {
+        let s = match &r.plan {
+            Plan::Single { scenario, .. } => (**scenario).clone(),
+            Plan::Fmvss { .. } => {
+                Scenario::builtin("sine-dwell").context("the built-in sine-dwell is missing")?
+            }
+            Plan::Iso3888_2 { .. } => {
+                Scenario::builtin("iso3888-2").context("the built-in iso3888-2 is missing")?
+            }
+        };
+        evsc_sim::params::check_run(&s, params).with_context(|| format!("test {}", r.id))?;
+    }
     let dir = new_run_dir(&opts.out, "campaign")?;
     let needs_a = rows.iter().any(|r| matches!(r.plan, Plan::Fmvss { .. }));
     let a_deg: Result<f64, String> =

@@ -502,3 +502,97 @@ fn campaign_prints_its_scorecard_and_writes_its_folder() {
     assert!(d.join("campaign-002").join("scorecard.json").exists());
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// The built-in `name` as a file in `d`, with `from` replaced by `to`.
+fn edited_scenario(d: &Path, name: &str, from: &str, to: &str) -> std::path::PathBuf {
+    let show = evsc(&["scenarios", "--show", name]);
+    assert!(show.status.success());
+    let text = stdout(&show);
+    assert!(text.contains(from), "{from} not in {name}");
+    let f = d.join(format!("{name}-edited.toml"));
+    std::fs::write(&f, text.replace(from, to)).unwrap();
+    f
+}
+
+/// `o` failed with one clear error line containing `expect`.
+fn one_error_line(o: &Output, expect: &str) {
+    assert!(!o.status.success());
+    let e = stderr(o);
+    assert!(e.starts_with("error: ") && e.contains(expect), "{e} should contain {expect}");
+    assert_eq!(e.lines().count(), 1, "{e}");
+    assert!(!e.contains("panicked"), "{e}");
+}
+
+#[test]
+fn a_control_period_other_than_upper_ts_is_refused_before_anything_runs() {
+    let d = tmp_dir("period");
+    let out = d.join("out");
+    let out_s = out.to_str().unwrap();
+    let expect = "scenario control_period = 0.02 s differs from the parameter set's upper.ts = 0.01 s; \
+                  the controller runs at upper.ts";
+    let f = edited_scenario(&d, "dlc-decel", "control_period = 0.01", "control_period = 0.02");
+    let fs = f.to_str().unwrap();
+    one_error_line(&evsc(&["simulate", fs, "--out", out_s]), expect);
+    one_error_line(&evsc(&["compare", fs, "--out", out_s]), expect);
+    // The same the other way round: the parameter set's period changed.
+    let p = d.join("p.toml");
+    std::fs::write(&p, "[upper]\nts = 0.02\n").unwrap();
+    let ps = p.to_str().unwrap();
+    one_error_line(
+        &evsc(&["simulate", "dlc-decel", "--params", ps, "--out", out_s]),
+        "scenario control_period = 0.01 s differs from the parameter set's upper.ts = 0.02 s",
+    );
+    // A campaign checks every scenario it would run.
+    let c = d.join("c.toml");
+    std::fs::write(
+        &c,
+        format!("name = \"x\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"scenario\"\nscenario = {fs:?}\n"),
+    )
+    .unwrap();
+    one_error_line(&evsc(&["campaign", c.to_str().unwrap(), "--out", out_s]), expect);
+    one_error_line(
+        &evsc(&["campaign", "smoke", "--params", ps, "--out", out_s]),
+        "differs from the parameter set's upper.ts = 0.02 s",
+    );
+    assert!(!out.exists(), "nothing may be written for a refused run");
+}
+
+#[test]
+fn a_scenario_that_would_log_too_many_samples_is_refused() {
+    let d = tmp_dir("samples");
+    let f = edited_scenario(
+        &d,
+        "dlc-decel",
+        "duration = 11.0\nmax_duration = 60.0\ncontrol_period = 0.01",
+        "duration = 600.0\nmax_duration = 600.0\ncontrol_period = 0.0001",
+    );
+    let out = d.join("out");
+    let o = evsc(&["simulate", f.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    one_error_line(&o, "max_duration = 600 is more than 1000000 periods of control_period");
+    assert!(!out.exists());
+}
+
+#[test]
+fn a_very_stiff_legal_tire_gives_a_finite_reference_and_indices() {
+    let d = tmp_dir("stiff-tire");
+    let p = d.join("p.toml");
+    std::fs::write(&p, "[tire]\nsigma0 = 10000.0\nsigma2 = 0.001\n").unwrap();
+    let out = d.join("out");
+    let o = evsc(&[
+        "simulate",
+        "dlc-decel",
+        "--params",
+        p.to_str().unwrap(),
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    for k in ["p_gamma", "p_vy", "p_t", "p_kappa"] {
+        assert!(v["indices"][k].as_f64().is_some_and(f64::is_finite), "{k}: {}", v["indices"][k]);
+    }
+    let (h, rows) = read_csv(&out.join("dlc-decel-off-001").join("timeseries.csv"));
+    let col = h.iter().position(|c| c == "yaw_rate_ref_radps").unwrap();
+    assert!(rows.iter().all(|r| r[col].parse::<f64>().is_ok_and(f64::is_finite)));
+}

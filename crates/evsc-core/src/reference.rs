@@ -83,6 +83,9 @@ pub fn discretize(c: &Coefficients, ts: f64) -> ([[f64; 2]; 2], [f64; 2]) {
     // e^{At} = e^{st} (cI + h(A − sI)), s = tr A / 2, d² = s² − det A (Cayley–Hamilton).
     let s = -c.zeta * c.wn;
     let d2 = s * s - w2;
+    if d2 > 1e-12 && libm::sqrt(d2) * ts > STIFF_DT {
+        return discretize_real_poles(s, libm::sqrt(d2), w2, ts);
+    }
     let (cc, h) = if d2 > 1e-12 {
         let d = libm::sqrt(d2);
         (libm::cosh(d * ts), libm::sinh(d * ts) / d)
@@ -99,6 +102,28 @@ pub fn discretize(c: &Coefficients, ts: f64) -> ([[f64; 2]; 2], [f64; 2]) {
     let (p01, p11) = (phi[0][1], phi[1][1] - 1.0);
     let gamma = [(a[1][1] * p01 - p11) / w2, p01];
     (phi, gamma)
+}
+
+/// Beyond this spread of the real poles over one period, `d·ts`, the cosh/sinh form of
+/// [`discretize`] would overflow (cosh(d·ts)·e^{s·ts} is ∞·0 past d·ts ≈ 710) and the exponentials of
+/// the two poles are used instead.
+const STIFF_DT: f64 = 20.0;
+
+/// Exact ZOH transition for two distinct real poles `λ1 = s + d`, `λ2 = s − d` (`λ1 λ2 = ωn²`),
+/// written with `e^{λ t}` only, so that a pole much faster than the period just decays within it
+/// (Sylvester's formula: `e^{At} = ((A − λ2 I) e^{λ1 t} − (A − λ1 I) e^{λ2 t}) / (λ1 − λ2)`).
+fn discretize_real_poles(s: f64, d: f64, w2: f64, ts: f64) -> ([[f64; 2]; 2], [f64; 2]) {
+    // λ2 without cancellation; λ1 from the product of the poles (s + d cancels when d ≈ |s|).
+    let l2 = s - d;
+    let l1 = w2 / l2;
+    let (e1, e2) = (libm::exp(l1 * ts), libm::exp(l2 * ts));
+    let dl = l1 - l2;
+    let p01 = (e1 - e2) / dl;
+    let phi = [[(l1 * e2 - l2 * e1) / dl, p01], [-w2 * p01, (l1 * e1 - l2 * e2) / dl]];
+    // Γ = ∫₀ᵗˢ e^{Aτ} B dτ: the integral of φ01, and φ01 itself.
+    let i1 = if l1 * ts == 0.0 { ts } else { libm::expm1(l1 * ts) / l1 };
+    let i2 = libm::expm1(l2 * ts) / l2;
+    (phi, [(i1 - i2) / dl, p01])
 }
 
 /// The running reference filter.
@@ -214,6 +239,83 @@ mod tests {
                     }
                 }
                 assert!((xd[0] - xc[0]).abs() < 1e-10 && (xd[1] - xc[1]).abs() < 1e-10);
+            }
+        }
+    }
+
+    /// Vehicles and tires at the corners of the validated ranges.
+    fn extreme_sets() -> [(Vehicle, Tire); 20] {
+        let p = Params::default();
+        let tires = [(10_000.0, 0.0, 1e-3), (10_000.0, 1.0, 1e-3), (1.0, 0.0, 1000.0), (46.0, 1.0, 2.0)];
+        let cars = [
+            (p.vehicle.mass, p.vehicle.yaw_inertia, p.vehicle.lf, p.vehicle.lr),
+            (100.0, 50_000.0, 0.2, 5.0),
+            (10_000.0, 50.0, 5.0, 0.2),
+            (100.0, 50.0, 0.2, 0.2),
+            (10_000.0, 50_000.0, 5.0, 5.0),
+        ];
+        core::array::from_fn(|i| {
+            let (s0, s1, s2) = tires[i / cars.len()];
+            let (m, iz, lf, lr) = cars[i % cars.len()];
+            let mut v = p.vehicle;
+            (v.mass, v.yaw_inertia, v.lf, v.lr) = (m, iz, lf, lr);
+            let mut t = p.tire;
+            (t.sigma0, t.sigma1, t.sigma2) = (s0, s1, s2);
+            (v, t)
+        })
+    }
+
+    #[test]
+    fn extreme_legal_parameters_give_a_finite_reference_with_the_steady_state_gain() {
+        for (v, t) in extreme_sets() {
+            for vx in [0.0, 1.0, 20.0, 250.0 / 3.6] {
+                let b = Bicycle::from_params(&v, &t, vx);
+                let c = b.coefficients(vx);
+                for ts in [1e-4, 1e-3, 0.01, 0.1] {
+                    let (phi, g) = discretize(&c, ts);
+                    let all = [phi[0][0], phi[0][1], phi[1][0], phi[1][1], g[0], g[1]];
+                    assert!(all.iter().all(|x| x.is_finite()), "{v:?} {t:?} vx {vx} ts {ts}: {all:?}");
+                    // The continuous steady state x = (1/ωn², 0) is a fixed point of the discrete map.
+                    let x0 = 1.0 / (c.wn * c.wn);
+                    let r0 = phi[0][0] * x0 + g[0] - x0;
+                    let r1 = phi[1][0] * x0 + g[1];
+                    assert!(
+                        r0.abs() <= 1e-9 * x0 && r1.abs() <= 1e-9 * x0 * c.wn,
+                        "vx {vx} ts {ts}: {r0} {r1}"
+                    );
+                    let mut r = YawReference::new(ts);
+                    let delta = 1e-4;
+                    let mut y = 0.0;
+                    for _ in 0..200 {
+                        y = r.step(&b, vx, 1.5, delta);
+                        assert!(y.is_finite(), "{v:?} {t:?} vx {vx} ts {ts}");
+                    }
+                    // Where the poles are faster than the period, the reference has settled on Kγ δ.
+                    let fast = c.zeta * c.wn + libm::sqrt((c.zeta * c.zeta - 1.0).max(0.0)) * c.wn;
+                    let slow = c.wn * c.wn / fast;
+                    if slow * ts > 1.0 {
+                        let want = (c.k_gamma * delta).clamp(-1.5 * G / vx.max(1.0), 1.5 * G / vx.max(1.0));
+                        assert!((y - want).abs() <= 1e-9 * want.abs(), "vx {vx} ts {ts}: {y} vs {want}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_exponential_form_agrees_with_the_hyperbolic_one() {
+        // Overdamped sets with d·ts around the switch: both forms are exact there.
+        for (wn, zeta, ts) in [(6.0, 1.4, 0.05), (40.0, 3.0, 0.2), (300.0, 1.2, 0.2), (9.0, 1.01, 0.01)] {
+            let c = Coefficients { k_gamma: 3.0, tau: 0.05, wn, zeta };
+            let (phi, g) = discretize(&c, ts);
+            let s = -zeta * wn;
+            let d = libm::sqrt(s * s - wn * wn);
+            let (phi2, g2) = discretize_real_poles(s, d, wn * wn, ts);
+            for i in 0..2 {
+                for j in 0..2 {
+                    assert!((phi[i][j] - phi2[i][j]).abs() < 1e-12 * (1.0 + phi[i][j].abs()), "{wn} {zeta}");
+                }
+                assert!((g[i] - g2[i]).abs() < 1e-12 * g[i].abs().max(1e-12), "{wn} {zeta}: {g:?} {g2:?}");
             }
         }
     }

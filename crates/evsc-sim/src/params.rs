@@ -102,6 +102,34 @@ impl evsc_config::Validate for SimParams {
     }
 }
 
+/// Why a scenario cannot be run with a parameter set.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum RunCheckError {
+    /// A value of the scenario or of the parameter set is refused on its own.
+    #[error("{0}")]
+    Param(ParamError),
+    /// The controllers run (predict, filter the yaw reference, integrate) at `upper.ts`, while the
+    /// runner calls them every `control_period`: the two must be the same.
+    #[error(
+        "scenario control_period = {control_period} s differs from the parameter set's upper.ts = \
+         {upper_ts} s; the controller runs at upper.ts"
+    )]
+    Period { control_period: f64, upper_ts: f64 },
+}
+
+/// Checks that `scenario` can be run with `params`: each valid on its own, and the scenario's
+/// control period equal to the controllers' `upper.ts` (to 1e-9 relative). Every entry point that
+/// runs a scenario with a parameter set calls it before anything runs.
+pub fn check_run(scenario: &crate::scenario::Scenario, params: &SimParams) -> Result<(), RunCheckError> {
+    scenario.validate().map_err(RunCheckError::Param)?;
+    params.validate().map_err(RunCheckError::Param)?;
+    let (control_period, upper_ts) = (scenario.control_period, params.upper.ts);
+    if (control_period - upper_ts).abs() > 1e-9 * upper_ts {
+        return Err(RunCheckError::Period { control_period, upper_ts });
+    }
+    Ok(())
+}
+
 /// Loads the parameter file over the defaults, or the defaults when `path` is `None`.
 pub fn load(path: Option<&std::path::Path>) -> Result<SimParams, evsc_config::ConfigError> {
     match path {
@@ -127,6 +155,21 @@ mod tests {
         }
         let table: toml::Table = toml::from_str(&text).unwrap();
         assert_eq!(table["plant"].as_table().unwrap().len(), p.plant.fields().len());
+    }
+
+    #[test]
+    fn the_control_period_must_be_the_controllers_period() {
+        let mut s = crate::scenario::Scenario::builtin("dlc-decel").unwrap();
+        let p = SimParams::default();
+        check_run(&s, &p).unwrap();
+        s.control_period = 0.02;
+        assert_eq!(
+            check_run(&s, &p).unwrap_err().to_string(),
+            "scenario control_period = 0.02 s differs from the parameter set's upper.ts = 0.01 s; the \
+             controller runs at upper.ts"
+        );
+        s.control_period = 0.0;
+        assert!(check_run(&s, &p).unwrap_err().to_string().starts_with("control_period = 0 is outside"));
     }
 
     #[test]

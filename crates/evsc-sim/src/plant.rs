@@ -127,6 +127,19 @@ impl Plant {
         Plant { p: *p, road, pos, state, t: 0.0 }
     }
 
+    /// A torque command clipped to the motor limit `±plant.motor_torque_max`, as the plant clips
+    /// every command.
+    pub fn clip_torque(&self, t: f64) -> f64 {
+        let m = self.p.plant.motor_torque_max;
+        t.clamp(-m, m)
+    }
+
+    /// Sets the motors' torques (the state of their lag) to `t`, clipped to the motor limit: the
+    /// start of a run at steady speed.
+    pub fn set_torque(&mut self, t: [f64; 4]) {
+        self.state.torque = t.map(|t| self.clip_torque(t));
+    }
+
     pub fn params(&self) -> &SimParams {
         &self.p
     }
@@ -190,7 +203,7 @@ impl Plant {
             }
             let t_roll = v.rolling_resistance * fz[i] * v.wheel_radius * (s.omega[i] / ROLLING_OMEGA).tanh();
             d.omega[i] = (t - v.wheel_radius * fx - t_roll) / v.wheel_inertia;
-            let t_cmd = u.torque_cmd[i].clamp(-pl.motor_torque_max, pl.motor_torque_max);
+            let t_cmd = self.clip_torque(u.torque_cmd[i]);
             d.torque[i] =
                 if v.motor_time_constant > 0.0 { (t_cmd - s.torque[i]) / v.motor_time_constant } else { 0.0 };
 
@@ -237,8 +250,7 @@ impl Plant {
     /// Advances one RK4 step of `h` seconds with `u` held.
     pub fn step_by(&mut self, u: &Input, h: f64) {
         if self.p.vehicle.motor_time_constant <= 0.0 {
-            let m = self.p.plant.motor_torque_max;
-            self.state.torque = u.torque_cmd.map(|t| t.clamp(-m, m));
+            self.set_torque(u.torque_cmd);
         }
         let s0 = self.state;
         let eval = |s: &State| self.derivatives(s, u).0;

@@ -165,7 +165,7 @@ fn hold_speed_and_steer(
         release_x: None,
     };
     let mut speed = SpeedController::new(profile, &p, period);
-    plant.state.torque = [speed.feedforward(v0, 0.0); 4];
+    plant.set_torque([speed.feedforward(v0, 0.0); 4]);
     let mut out = Vec::new();
     let steps = (max_t / period).round() as usize;
     for k in 0..steps {
@@ -440,6 +440,9 @@ pub fn steady_handwheel(
     Err(format!("no steady turn found for {}", target.describe(speed_kmh)))
 }
 
+/// Most samples the log reserves before a run [-] (a minute at the default period).
+const LOG_CAPACITY: usize = 8192;
+
 /// Length of the car's body, for cone hits and for "past the course" [m].
 pub const VEHICLE_LENGTH: f64 = 4.70;
 
@@ -580,7 +583,12 @@ pub fn run(
     let mut reference = YawReference::new(period);
     let vehicle_length = VEHICLE_LENGTH;
 
-    let (open_loop, sine_dwell_amplitude, handwheel_deg, sis) = match resolve_steering(scenario, &p) {
+    // A scenario that cannot run with these parameters is refused here too, for callers that did
+    // not check first.
+    let resolved = crate::params::check_run(scenario, params)
+        .map_err(|e| e.to_string())
+        .and_then(|()| resolve_steering(scenario, &p));
+    let (open_loop, sine_dwell_amplitude, handwheel_deg, sis) = match resolved {
         Ok(r) => r,
         Err(why) => {
             // Nothing can be run: the log holds the initial state only.
@@ -609,9 +617,11 @@ pub fn run(
 
     controller.reset();
     let td0 = speed.feedforward(v0, 0.0);
-    plant.state.torque = [td0; 4];
+    // The motors start at the torque that holds v0, within their limit like any command.
+    plant.set_torque([td0; 4]);
     let mut input = Input { handwheel: 0.0, torque_cmd: [td0; 4] };
-    let mut log = Vec::with_capacity((scenario.duration / period) as usize + 2);
+    // A modest start: the log grows as the run goes, up to `MAX_SAMPLES` (see `Scenario::validate`).
+    let mut log = Vec::with_capacity(((scenario.duration / period) as usize + 2).min(LOG_CAPACITY));
     let mut cones_hit = BTreeSet::new();
     let mut failure = None;
     let mut spun_at: Option<f64> = None;
@@ -793,6 +803,38 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_run_that_cannot_start_says_why() {
+        let mut s = Scenario::builtin("dlc-decel").unwrap();
+        s.control_period = 0.02;
+        let out = run(&s, &SimParams::default(), &mut evsc_core::control::Off, &mut |_| {});
+        let why = out.failure.unwrap();
+        assert!(why.contains("control_period = 0.02 s differs from the parameter set's upper.ts"), "{why}");
+        assert_eq!(out.log.len(), 1);
+    }
+
+    #[test]
+    fn the_motors_start_within_their_limit() {
+        // The torque that holds the initial speed is above this motor limit.
+        let mut p = SimParams::default();
+        p.plant.motor_torque_max = 5.0;
+        let mut s = Scenario::builtin("dlc-decel").unwrap();
+        s.speed.initial_kmh = 200.0;
+        s.duration = 0.1;
+        s.max_duration = 0.1;
+        let speed = SpeedController::new(s.speed, &p, s.control_period);
+        assert!(speed.feedforward(200.0 / 3.6, 0.0) > 5.0);
+        let out = run(&s, &p, &mut evsc_core::control::Off, &mut |_| {});
+        assert_eq!(out.failure, None);
+        assert!(out.log.len() > 5);
+        for smp in &out.log {
+            for t in smp.torque {
+                assert!(t.abs() <= 5.0, "t {}: motor torque {t} beyond its 5 N·m limit", smp.t);
+            }
+        }
+        assert_eq!(out.log[0].torque, [5.0; 4]);
+    }
 
     #[test]
     fn the_lateral_limit_follows_friction_and_its_share_is_reachable() {

@@ -144,6 +144,11 @@ fn straight() -> CourseSpec {
     CourseSpec::Straight
 }
 
+/// Most control periods a scenario may last, `max_duration / control_period`: a run logs one
+/// sample (about 0.5 kB) per period and keeps the log in memory, so this bounds a run's log near
+/// 0.5 GB. At the default 10 ms period it allows 10 000 s, more than `max_duration` ever can be.
+pub const MAX_SAMPLES: usize = 1_000_000;
+
 /// The built-in scenarios: (name, TOML text).
 pub const BUILTIN: [(&str, &str); 9] = [
     ("dlc-decel", include_str!("../scenarios/dlc-decel.toml")),
@@ -269,6 +274,14 @@ impl Scenario {
         for f in &fields {
             f.check()?;
         }
+        if self.max_duration / self.control_period > MAX_SAMPLES as f64 {
+            return Err(ParamError::Relation {
+                key: "max_duration",
+                value: self.max_duration,
+                rule: "is more than 1000000 periods of control_period (one logged sample each); \
+                       lower max_duration or raise control_period",
+            });
+        }
         if self.speed.mode != SpeedMode::Track && self.speed.ax != 0.0 {
             return Err(ParamError::Relation {
                 key: "speed.ax",
@@ -371,6 +384,23 @@ mod tests {
     fn unknown_names_list_the_valid_ones() {
         let e = Scenario::resolve("dlc-fast").unwrap_err().to_string();
         assert!(e.contains("dlc-decel") && e.contains("mu-split-braking"), "{e}");
+    }
+
+    #[test]
+    fn a_run_may_not_log_more_than_max_samples() {
+        let mut s = Scenario::builtin("dlc-decel").unwrap();
+        (s.control_period, s.duration, s.max_duration) = (1e-4, 600.0, 600.0);
+        let e = s.validate().unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "max_duration = 600 is more than 1000000 periods of control_period (one logged sample each); \
+             lower max_duration or raise control_period"
+        );
+        // The longest run at the default period, and exactly the limit, are fine.
+        (s.control_period, s.max_duration) = (0.01, 3600.0);
+        s.validate().unwrap();
+        (s.control_period, s.duration, s.max_duration) = (1e-4, 100.0, 100.0);
+        s.validate().unwrap();
     }
 
     #[test]

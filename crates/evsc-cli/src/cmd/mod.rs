@@ -83,6 +83,7 @@ impl RunArgs {
             s.speed.initial_kmh = v;
             s.description = format!("{} [--speed {v} km/h]", s.description);
         }
+        evsc_sim::params::check_run(&s, &params)?;
         Ok((s, params))
     }
 }
