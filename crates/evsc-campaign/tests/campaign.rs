@@ -137,9 +137,10 @@ fn a_failing_run_is_an_error_cell_and_the_campaign_goes_on() {
     let text = "name = \"fault\"\ncontrollers = [\"off\"]\n[[test]]\nkind = \"mu-split-braking\"\n\
                 [[test]]\nkind = \"iso3888-1\"\n";
     let c = Campaign::parse(text, "fault.toml").unwrap();
-    // A legal but unstable plant setting: every run becomes non-finite.
+    // A legal but unstable plant setting: a motor lag so short that even the plant's most
+    // sub-steps leave RK4 unstable, so every run becomes non-finite.
     let mut p = params();
-    p.plant.relaxation_long = 0.01;
+    p.vehicle.motor_time_constant = 1e-9;
     let o = run(&c, &p, &out, false);
     assert_eq!(o.scorecard.tests.len(), 2);
     for row in &o.scorecard.tests {

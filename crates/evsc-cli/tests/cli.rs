@@ -596,3 +596,27 @@ fn a_very_stiff_legal_tire_gives_a_finite_reference_and_indices() {
     let col = h.iter().position(|c| c == "yaw_rate_ref_radps").unwrap();
     assert!(rows.iter().all(|r| r[col].parse::<f64>().is_ok_and(f64::is_finite)));
 }
+
+#[test]
+fn a_short_legal_relaxation_length_runs_to_the_end() {
+    let d = tmp_dir("short-relaxation");
+    let p = d.join("p.toml");
+    std::fs::write(&p, "[plant]\nrelaxation_long = 0.01\nrelaxation_lat = 0.05\n").unwrap();
+    let out = d.join("out");
+    let o = evsc(&[
+        "simulate",
+        "dlc-decel",
+        "--params",
+        p.to_str().unwrap(),
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let failure = v["failure"].as_str().unwrap_or("");
+    assert!(!failure.contains("non-finite"), "{failure}");
+    for k in ["p_gamma", "p_vy", "p_t", "p_kappa"] {
+        assert!(v["indices"][k].as_f64().is_some_and(f64::is_finite), "{k}: {}", v["indices"][k]);
+    }
+}

@@ -12,6 +12,10 @@
 //!   first-order lag; aerodynamic drag; road μ per wheel.
 //!
 //! Integration: classic Runge–Kutta 4 at the fixed step `plant.step`, inputs held over the step.
+//! A step is split into equal sub-steps when the plant's fastest modes would make it unstable:
+//! the tire relaxation (time constant σ/V, short for a short relaxation length or at high speed),
+//! the wheel spin against the tire's deflection, the load-transfer and motor lags
+//! ([`RK4_RATE_STEP_MAX`]). With the default parameters no step is split.
 
 use crate::magic_formula::Tire as MfTire;
 use crate::params::SimParams;
@@ -25,6 +29,13 @@ pub const RELAXATION_VX_MIN: f64 = 0.5;
 pub const BRAKE_HOLD_OMEGA: f64 = 1.0;
 /// Spin speed [rad/s] over which the rolling-resistance torque changes sign smoothly.
 pub const ROLLING_OMEGA: f64 = 0.5;
+
+/// Largest product of an RK4 step and the fastest rate of the plant's stiff modes [-]. RK4 is
+/// stable up to 2.79 on the negative real axis and 2.83 on the imaginary axis; 1.5 keeps a margin
+/// for the rates being estimates and keeps the fast modes damped like the exact solution.
+pub const RK4_RATE_STEP_MAX: f64 = 1.5;
+/// Most sub-steps one step is split into.
+pub const MAX_SUBSTEPS: usize = 1000;
 
 /// Plant state. Body frame: x forward, y left; ground frame: X, Y with ψ from X towards Y.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -117,6 +128,9 @@ pub struct Plant {
     pub state: State,
     /// Simulated time [s].
     pub t: f64,
+    /// Largest rate of the wheel spin against the tire's longitudinal deflection, over every
+    /// load a wheel can carry [1/s] (see [`Plant::stiff_rate`]).
+    spin_rate_max: f64,
 }
 
 impl Plant {
@@ -124,7 +138,16 @@ impl Plant {
     pub fn new(p: &SimParams, road: Road, vx: f64) -> Self {
         let pos = evsc_core::vehicle::kinematics::wheel_positions(&p.vehicle);
         let state = State { vx, omega: [vx / p.vehicle.wheel_radius; 4], ..State::default() };
-        Plant { p: *p, road, pos, state, t: 0.0 }
+        // The slip stiffness Cκ does not depend on μ; its largest value over the loads from none
+        // to the whole car's weight.
+        let fz_max = p.vehicle.mass * G;
+        let c_kappa = (1..=200)
+            .filter_map(|k| MfTire::new(fz_max * k as f64 / 200.0, 1.0))
+            .map(|t| 100.0 * t.long.stiffness().abs())
+            .fold(0.0, f64::max);
+        let r = p.vehicle.wheel_radius;
+        let spin_rate_max = (r * r * c_kappa / (p.vehicle.wheel_inertia * p.plant.relaxation_long)).sqrt();
+        Plant { p: *p, road, pos, state, t: 0.0, spin_rate_max }
     }
 
     /// A torque command clipped to the motor limit `±plant.motor_torque_max`, as the plant clips
@@ -247,11 +270,49 @@ impl Plant {
         self.step_by(u, self.p.plant.step);
     }
 
-    /// Advances one RK4 step of `h` seconds with `u` held.
+    /// Upper bound of the rates [1/s] of the plant's stiff modes at state `s`: per wheel the
+    /// relaxation `V / σ`; the wheel spin against the tire's longitudinal deflection
+    /// `√(r² Cκ / (Iw σx))` with the largest Cκ of any load (the modulus of the pair's eigenvalues
+    /// when they are complex; when they are real, the larger is below `V / σx`); the load-transfer
+    /// lag; the motor lag.
+    pub fn stiff_rate(&self, s: &State) -> f64 {
+        let v = &self.p.vehicle;
+        let pl = &self.p.plant;
+        let mut rate = (1.0 / pl.load_transfer_lag).max(self.spin_rate_max);
+        if v.motor_time_constant > 0.0 {
+            rate = rate.max(1.0 / v.motor_time_constant);
+        }
+        for i in 0..4 {
+            let (xi, yi) = self.pos[i];
+            // The wheel's speed over ground bounds its speed along the wheel's heading.
+            let vw = (s.vx - s.yaw_rate * yi).hypot(s.vy + s.yaw_rate * xi).max(RELAXATION_VX_MIN);
+            rate = rate.max(vw / pl.relaxation_long.min(pl.relaxation_lat));
+        }
+        rate
+    }
+
+    /// Advances `h` seconds with `u` held: one RK4 step, or as many equal ones as the plant's
+    /// stiff modes need ([`RK4_RATE_STEP_MAX`], at most [`MAX_SUBSTEPS`]).
     pub fn step_by(&mut self, u: &Input, h: f64) {
         if self.p.vehicle.motor_time_constant <= 0.0 {
             self.set_torque(u.torque_cmd);
         }
+        let need = (h * self.stiff_rate(&self.state) / RK4_RATE_STEP_MAX).ceil();
+        // NaN (a state gone bad) gives one step: the caller sees the non-finite state.
+        let n = if need > 1.0 { (need as usize).min(MAX_SUBSTEPS) } else { 1 };
+        if n == 1 {
+            self.rk4(u, h);
+        } else {
+            let t0 = self.t;
+            for _ in 0..n {
+                self.rk4(u, h / n as f64);
+            }
+            self.t = t0 + h;
+        }
+    }
+
+    /// One classic RK4 step of `h` seconds with `u` held.
+    fn rk4(&mut self, u: &Input, h: f64) {
         let s0 = self.state;
         let eval = |s: &State| self.derivatives(s, u).0;
         let k1 = eval(&s0);
@@ -387,6 +448,32 @@ mod tests {
         }
         // Deceleration is then the sliding friction, below μ g.
         assert!(o.ax < 0.0 && o.ax.abs() <= 0.3 * G * 1.05);
+    }
+
+    #[test]
+    fn short_relaxation_lengths_and_lags_stay_finite_and_agree_with_a_fine_step() {
+        // σ/V is 0.33 ms at 30 m/s for σx = 0.01 m, far below the 2.5 ms step.
+        for (sx, sy, lag) in [(0.01, 0.6, 0.05), (0.15, 0.05, 0.05), (0.01, 0.05, 0.001)] {
+            let mut p = SimParams::default();
+            (p.plant.relaxation_long, p.plant.relaxation_lat, p.plant.load_transfer_lag) = (sx, sy, lag);
+            let drive = |pl: &Plant| {
+                let t = pl.t;
+                let hw = if t > 0.5 { 0.15 } else { 0.0 };
+                let tq = if t > 1.0 { -300.0 } else { 150.0 };
+                Input { handwheel: hw, torque_cmd: [tq; 4] }
+            };
+            let coarse = run(&p, Road::Uniform { mu: 0.8 }, 30.0, 2.0, drive);
+            assert!(coarse.state.is_finite(), "σx {sx} σy {sy}: {:?}", coarse.state);
+            let mut fine_p = p;
+            fine_p.plant.step = 2.5e-5;
+            let fine = run(&fine_p, Road::Uniform { mu: 0.8 }, 30.0, 2.0, drive);
+            let (a, b) = (coarse.state, fine.state);
+            assert!((a.vx - b.vx).abs() < 0.05 && (a.yaw_rate - b.yaw_rate).abs() < 0.01, "{a:?} vs {b:?}");
+        }
+        // The default parameters never split a step, up to 250 km/h.
+        let p = SimParams::default();
+        let plant = Plant::new(&p, Road::Uniform { mu: 1.5 }, 250.0 / 3.6);
+        assert!(p.plant.step * plant.stiff_rate(&plant.state) <= RK4_RATE_STEP_MAX);
     }
 
     #[test]
