@@ -520,6 +520,19 @@ pub fn run(
 ) -> Result<Outcome> {
     let started = std::time::Instant::now();
     let rows = plan(campaign, params)?;
+    // Every scenario the campaign runs, checked against the parameter set before anything runs.
+    for r in &rows {
+        let s = match &r.plan {
+            Plan::Single { scenario, .. } => (**scenario).clone(),
+            Plan::Fmvss { .. } => {
+                Scenario::builtin("sine-dwell").context("the built-in sine-dwell is missing")?
+            }
+            Plan::Iso3888_2 { .. } => {
+                Scenario::builtin("iso3888-2").context("the built-in iso3888-2 is missing")?
+            }
+        };
+        evsc_sim::params::check_run(&s, params).with_context(|| format!("test {}", r.id))?;
+    }
     // Written as `.campaign-NNN.part`, renamed once the scorecard is written.
     let run_dir = new_run_dir(&opts.out, "campaign")?;
     let dir = run_dir.path().to_path_buf();
