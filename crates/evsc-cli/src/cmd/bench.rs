@@ -75,6 +75,7 @@ fn stats(mut v: Vec<f64>) -> Stats {
 fn controller(a: ControllerArgs) -> Result<()> {
     let params = a.params.load()?;
     let scenario = evsc_sim::scenario::Scenario::resolve(&a.scenario)?;
+    evsc_sim::params::check_run(&scenario, &params)?;
     anyhow::ensure!(!a.controllers.is_empty(), "--controllers is empty");
     anyhow::ensure!(
         (1..=100).contains(&a.repeat),
@@ -284,6 +285,7 @@ pub fn run(c: BenchCommand) -> Result<()> {
 fn record_upper(a: RecordArgs) -> Result<()> {
     let params = a.params.load()?;
     let scenario = evsc_sim::scenario::Scenario::resolve(&a.scenario)?;
+    evsc_sim::params::check_run(&scenario, &params)?;
     anyhow::ensure!(a.from.is_finite(), "--from {} is not a finite number", a.from);
     anyhow::ensure!(
         (0.0..scenario.max_duration).contains(&a.from),

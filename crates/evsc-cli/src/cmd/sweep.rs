@@ -56,6 +56,7 @@ pub fn parse_mu(text: &str) -> Result<Vec<f64>> {
 pub fn run(a: Args) -> Result<()> {
     let params = a.params.load()?;
     let scenario = evsc_sim::scenario::Scenario::resolve(&a.scenario)?;
+    evsc_sim::params::check_run(&scenario, &params)?;
     let mus = parse_mu(&a.mu)?;
     let mut controllers: Vec<String> = Vec::new();
     for c in &a.controllers {
