@@ -188,7 +188,7 @@ fn interrupts_at_any_moment_leave_only_complete_folders() {
 #[test]
 fn a_sweep_whose_runs_fail_says_which_and_fails() {
     let d = TmpDir::new("evsc-outputs", "failing");
-    let p = write(&d.join("p.toml"), "[plant]\nrelaxation_long = 0.01\n");
+    let p = write(&d.join("p.toml"), "[vehicle]\nmotor_time_constant = 1e-9\n");
     let out = d.join("out");
     let o = out.to_str().unwrap();
     let r =
