@@ -572,11 +572,12 @@ fn a_scenario_that_would_log_too_many_samples_is_refused() {
     assert!(!out.exists());
 }
 
-#[test]
-fn a_very_stiff_legal_tire_gives_a_finite_reference_and_indices() {
-    let d = tmp_dir("stiff-tire");
+/// `simulate dlc-decel --json` with a parameter file holding `params`: its folder, the summary and
+/// the run folder; the four indices must be finite.
+fn simulate_dlc_decel_with(name: &str, params: &str) -> (TmpDir, serde_json::Value, std::path::PathBuf) {
+    let d = tmp_dir(name);
     let p = d.join("p.toml");
-    std::fs::write(&p, "[tire]\nsigma0 = 10000.0\nsigma2 = 0.001\n").unwrap();
+    std::fs::write(&p, params).unwrap();
     let out = d.join("out");
     let o = evsc(&[
         "simulate",
@@ -592,31 +593,23 @@ fn a_very_stiff_legal_tire_gives_a_finite_reference_and_indices() {
     for k in ["p_gamma", "p_vy", "p_t", "p_kappa"] {
         assert!(v["indices"][k].as_f64().is_some_and(f64::is_finite), "{k}: {}", v["indices"][k]);
     }
-    let (h, rows) = read_csv(&out.join("dlc-decel-off-001").join("timeseries.csv"));
+    (d, v, out.join("dlc-decel-off-001"))
+}
+
+#[test]
+fn a_very_stiff_legal_tire_gives_a_finite_reference_and_indices() {
+    let (_d, _v, run) = simulate_dlc_decel_with("stiff-tire", "[tire]\nsigma0 = 10000.0\nsigma2 = 0.001\n");
+    let (h, rows) = read_csv(&run.join("timeseries.csv"));
     let col = h.iter().position(|c| c == "yaw_rate_ref_radps").unwrap();
     assert!(rows.iter().all(|r| r[col].parse::<f64>().is_ok_and(f64::is_finite)));
 }
 
 #[test]
 fn a_short_legal_relaxation_length_runs_to_the_end() {
-    let d = tmp_dir("short-relaxation");
-    let p = d.join("p.toml");
-    std::fs::write(&p, "[plant]\nrelaxation_long = 0.01\nrelaxation_lat = 0.05\n").unwrap();
-    let out = d.join("out");
-    let o = evsc(&[
-        "simulate",
-        "dlc-decel",
-        "--params",
-        p.to_str().unwrap(),
-        "--json",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let (_d, v, _run) = simulate_dlc_decel_with(
+        "short-relaxation",
+        "[plant]\nrelaxation_long = 0.01\nrelaxation_lat = 0.05\n",
+    );
     let failure = v["failure"].as_str().unwrap_or("");
     assert!(!failure.contains("non-finite"), "{failure}");
-    for k in ["p_gamma", "p_vy", "p_t", "p_kappa"] {
-        assert!(v["indices"][k].as_f64().is_some_and(f64::is_finite), "{k}: {}", v["indices"][k]);
-    }
 }
