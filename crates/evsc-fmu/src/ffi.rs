@@ -2,13 +2,19 @@
 //! state, turns errors into fmi2Error with a message through the importer's logger, and catches
 //! panics so that none crosses into the importer. Functions the FMU does not support (FMU state,
 //! directional derivatives, input interpolation, asynchronous steps) return fmi2Error.
+//!
+//! The component handed to the importer is an opaque handle, never reused, looked up in a
+//! registry of live instances at every entry: a null, stale (after fmi2FreeInstance) or foreign
+//! component is fmi2Error (nothing for the void fmi2FreeInstance) and is never dereferenced.
 
 #![allow(clippy::missing_safety_doc)]
 
 use crate::vars::{self, Causality, Type};
 use crate::{new_model, Kind, Model};
+use std::collections::BTreeMap;
 use std::ffi::{c_char, c_double, c_int, c_uint, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::{Mutex, MutexGuard};
 
 pub type Fmi2Status = c_int;
 pub const OK: Fmi2Status = 0;
@@ -114,6 +120,34 @@ impl Instance {
     }
 }
 
+/// The live instances: handle → the instance's address (from `Box::into_raw`). Handles count up
+/// from 1 and are never reused, so a stale handle cannot designate a later instance either.
+struct Registry {
+    next: usize,
+    live: BTreeMap<usize, usize>,
+}
+
+static REGISTRY: Mutex<Registry> = Mutex::new(Registry { next: 1, live: BTreeMap::new() });
+
+fn registry() -> MutexGuard<'static, Registry> {
+    // Nothing panics while the lock is held; a poisoned lock still holds a consistent map.
+    REGISTRY.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Registers a new instance and returns its handle.
+fn register(inst: Box<Instance>) -> *mut c_void {
+    let mut r = registry();
+    let handle = r.next;
+    r.next += 1;
+    r.live.insert(handle, Box::into_raw(inst) as usize);
+    handle as *mut c_void
+}
+
+/// The instance behind a live handle; None for null, freed or unknown handles.
+fn lookup(c: *mut c_void) -> Option<*mut Instance> {
+    registry().live.get(&(c as usize)).map(|&p| p as *mut Instance)
+}
+
 fn panic_text(e: &(dyn std::any::Any + Send)) -> String {
     e.downcast_ref::<&str>()
         .map(|s| s.to_string())
@@ -130,11 +164,13 @@ unsafe fn with(
     what: &str,
     f: impl FnOnce(&mut Instance) -> Result<Fmi2Status, String>,
 ) -> Fmi2Status {
-    if c.is_null() {
+    // Null, freed or foreign: there is no instance, and so no logger, to tell.
+    let Some(p) = lookup(c) else {
         return ERROR;
-    }
-    // SAFETY: a non-null component is a pointer made by fmi2Instantiate and not yet freed.
-    let inst = unsafe { &mut *(c as *mut Instance) };
+    };
+    // SAFETY: a live instance made by fmi2Instantiate; FMI 2.0 forbids concurrent calls on one
+    // instance, and fmi2FreeInstance removes it from the registry before dropping it.
+    let inst = unsafe { &mut *p };
     let allowed_when_broken = what == "fmi2Reset" || what.starts_with("fmi2Get");
     if inst.phase == Phase::Broken && !allowed_when_broken {
         inst.log(
@@ -234,7 +270,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
                 kind.model_identifier()
             ));
         }
-        let inst = Box::new(Instance {
+        register(Box::new(Instance {
             kind,
             name,
             logger,
@@ -246,18 +282,20 @@ pub unsafe extern "C" fn fmi2Instantiate(
             time: 0.0,
             last_step: OK,
             strings: Vec::new(),
-        });
-        Box::into_raw(inst) as *mut c_void
+        }))
     }));
     made.unwrap_or(std::ptr::null_mut())
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2FreeInstance(c: *mut c_void) {
-    if !c.is_null() {
-        // SAFETY: made by Box::into_raw in fmi2Instantiate; the importer frees it once.
-        let _ = catch_unwind(AssertUnwindSafe(|| drop(unsafe { Box::from_raw(c as *mut Instance) })));
-    }
+    // A null, stale or foreign component is ignored: the instance is freed once, by its handle.
+    let Some(p) = registry().live.remove(&(c as usize)) else {
+        return;
+    };
+    // SAFETY: made by Box::into_raw in fmi2Instantiate and just removed from the registry, so no
+    // later call reaches it.
+    let _ = catch_unwind(AssertUnwindSafe(|| drop(unsafe { Box::from_raw(p as *mut Instance) })));
 }
 
 #[no_mangle]
