@@ -33,9 +33,14 @@ unsafe extern "C" fn logger(
     let s = |p: *const c_char| unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned();
     assert_eq!(s(format), "%s");
     assert!((0..=4).contains(&status));
-    let _ = s(message);
+    if s(message).contains("internal error") {
+        INTERNAL.lock().unwrap().push(format!("{}: {}", s(name), s(message)));
+    }
     *LOGGED.lock().unwrap().get_or_insert_with(HashMap::new).entry(s(name)).or_default() += 1;
 }
+
+/// Messages of caught panics: none is expected.
+static INTERNAL: Mutex<Vec<String>> = Mutex::new(Vec::new());
 
 fn logged(name: &str) -> usize {
     LOGGED.lock().unwrap().as_ref().and_then(|m| m.get(name).copied()).unwrap_or(0)
@@ -236,7 +241,7 @@ fn call(rng: &mut Rng, s: &mut Slot, trace: &mut Vec<String>) -> Result<(), Stri
     };
     let (desc, st, allowed, ok_set): (String, i32, bool, &[i32]) = match op {
         0 => {
-            let start = rng.pick(&[0.0, 1.5, -3.0, 1e6, f64::NAN, f64::INFINITY]);
+            let start = rng.pick(&[0.0, 1.5, -3.0, 1e6, 1e300, -1e300, f64::NAN, f64::INFINITY]);
             let st = unsafe { fmi2SetupExperiment(c, rng.below(2) as c_int, 1e-4, start, 0, 0.0) };
             let allowed = s.phase == Phase::Instantiated && start.is_finite();
             if s.live && st == OK {
@@ -262,7 +267,12 @@ fn call(rng: &mut Rng, s: &mut Slot, trace: &mut Vec<String>) -> Result<(), Stri
         }
         5 => {
             let (vr, v) = pick_var(rng, s.kind, Type::Real);
-            let x = rng.pick(REALS);
+            // Often near the current value (legal corners of the parameter ranges), else anything.
+            let mut x = rng.pick(REALS);
+            let mut now = f64::NAN;
+            if rng.chance(50) && unsafe { fmi2GetReal(c, &vr, 1, &mut now) } == OK {
+                x = now * rng.pick(&[0.1, 0.5, 0.9, 1.0, 1.1, 2.0, 10.0, -1.0]);
+            }
             let st = unsafe { fmi2SetReal(c, &vr, 1, &x) };
             let allowed = v.is_some_and(|v| may_set(v, s.phase));
             (format!("fmi2SetReal(vr {vr} = {x})"), st, allowed, &[OK, ERROR])
@@ -271,12 +281,16 @@ fn call(rng: &mut Rng, s: &mut Slot, trace: &mut Vec<String>) -> Result<(), Stri
             let (vr, v) = pick_var(rng, s.kind, Type::Real);
             let (vrs, mut out) = ([vr, vr], [f64::NAN; 2]);
             let n = rng.below(3);
-            let st = unsafe { fmi2GetReal(c, vrs.as_ptr(), n, out.as_mut_ptr()) };
-            (format!("fmi2GetReal(vr {vr} ×{n})"), st, v.is_some() || n == 0, &[OK])
+            // Now and then a null array: refused unless it is empty.
+            let null_array = rng.chance(10);
+            let p = if null_array { null_mut() } else { out.as_mut_ptr() };
+            let st = unsafe { fmi2GetReal(c, vrs.as_ptr(), n, p) };
+            let allowed = n == 0 || (v.is_some() && !null_array);
+            (format!("fmi2GetReal(vr {vr} ×{n}, null {null_array})"), st, allowed, &[OK])
         }
         7 => {
             let (vr, v) = pick_var(rng, s.kind, Type::Integer);
-            let x = rng.pick(INTS);
+            let x = if rng.chance(50) { rng.below(60) as i32 } else { rng.pick(INTS) };
             let st = unsafe { fmi2SetInteger(c, &vr, 1, &x) };
             let allowed = v.is_some_and(|v| may_set(v, s.phase));
             (format!("fmi2SetInteger(vr {vr} = {x})"), st, allowed, &[OK, ERROR])
@@ -408,6 +422,9 @@ fn call(rng: &mut Rng, s: &mut Slot, trace: &mut Vec<String>) -> Result<(), Stri
     };
     trace.push(format!("{desc} on {who} [{:?}] -> {st}", s.phase));
     status_ok(st)?;
+    if let Some(m) = INTERNAL.lock().unwrap().pop() {
+        return Err(format!("a panic was caught: {m}"));
+    }
     if st == FATAL {
         return Err("fmi2Fatal: the FMU never gives it".into());
     }
