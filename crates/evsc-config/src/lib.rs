@@ -43,11 +43,14 @@ pub fn from_toml_str<T: DeserializeOwned + Validate>(text: &str, origin: &str) -
         if let Some(m) = wrong_kind(&message, text, start) {
             message = m;
         }
-        // A wrong value's message names only the type: say whose value it is.
+        // A wrong value's message names only the type: say whose value it is. A table read as a
+        // whole (a tagged one: `[road]`, `[steering]`) is reported at its header: name its key
+        // holding the value.
         if let Some(key) = key_at(text, start)
             .or_else(|| header_at(text, start))
             .map(|k| shorten(&k, MAX_ECHO))
-            .filter(|k| !message.contains(k.rsplit('.').next().unwrap_or(k)))
+            .map(|k| key_in_table(text, &k, e.message()).unwrap_or(k))
+            .filter(|k| !names(&message, k))
         {
             message = format!("{key}: {message}");
         }
@@ -239,6 +242,50 @@ fn wrong_kind(message: &str, text: &str, offset: usize) -> Option<String> {
     })
 }
 
+/// Whether `message` already names `key`: the dotted key, or serde's "unknown field `mas`" for
+/// its last part; not merely the letters somewhere in another word ("unknown variant `a`" of a
+/// table `speed.mode = { a = 1 }` does not say whose variant).
+fn names(message: &str, key: &str) -> bool {
+    let last = key.rsplit('.').next().unwrap_or(key);
+    message.contains(key) || message.starts_with(&format!("unknown field `{last}`"))
+}
+
+/// When `message` is serde's "invalid type: …" or "unknown variant `…`" for the table at `key`
+/// read as a whole, the dotted keys of that table holding such a value (one, or a few joined by
+/// "or").
+fn key_in_table(text: &str, key: &str, message: &str) -> Option<String> {
+    // A variant is given as a string (`first = "up"`) or as a table (`first = { up = 1 }`).
+    let variant = message.strip_prefix("unknown variant `").and_then(|m| m.split_once('`')).map(|(v, _)| v);
+    let as_string = variant.map(|v| format!("string {v:?}"));
+    let found = match &as_string {
+        Some(v) => v.as_str(),
+        None => message.strip_prefix("invalid type: ")?.rsplit_once(", expected ")?.0,
+    };
+    let root: toml::Table = toml::from_str(text).ok()?;
+    let mut table = &root;
+    for part in key.split('.') {
+        table = table.get(part)?.as_table()?;
+    }
+    let echoed = |prefix: &str| found.strip_prefix(prefix).map(|v| v.trim_matches('`'));
+    let matches = |v: &toml::Value| match v {
+        toml::Value::String(s) => found.strip_prefix("string ").is_some_and(|q| q == format!("{s:?}")),
+        toml::Value::Integer(i) => echoed("integer ").is_some_and(|x| x == i.to_string()),
+        toml::Value::Float(f) => echoed("floating point ")
+            .and_then(|x| x.parse::<f64>().ok())
+            .is_some_and(|x| x == *f || (x.is_nan() && f.is_nan())),
+        toml::Value::Boolean(b) => echoed("boolean ").is_some_and(|x| x == b.to_string()),
+        toml::Value::Datetime(_) => false,
+        toml::Value::Array(_) => found == "sequence",
+        toml::Value::Table(t) => found == "map" || variant.is_some_and(|v| t.contains_key(v)),
+    };
+    let hits: Vec<String> = table
+        .iter()
+        .filter(|(_, v)| matches(v))
+        .map(|(k, _)| format!("{key}.{}", shorten(k, MAX_ECHO)))
+        .collect();
+    (!hits.is_empty() && hits.len() <= 3).then(|| hits.join(" or "))
+}
+
 /// The dotted name of the `[section]` or `[[section]]` header holding `offset`, if it is one.
 fn header_at(text: &str, offset: usize) -> Option<String> {
     let before = &text[..offset.min(text.len())];
@@ -375,6 +422,80 @@ mod tests {
             "p.toml:1:1: vehicle.mass: expected a number, found a table"
         );
         assert_eq!(err("vehicle = 3\n"), "p.toml:1:11: vehicle: invalid type: integer `3`, expected a table");
+    }
+
+    /// A tagged table (`[road]`, `[steering]`) is read as a whole and reported at its header.
+    #[allow(dead_code)] // read by the deserializer only
+    #[derive(serde::Deserialize, Debug)]
+    #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+    enum Tagged {
+        Uniform {
+            mu: f64,
+            #[serde(default)]
+            side: Side,
+        },
+    }
+
+    #[derive(serde::Deserialize, Debug, Default)]
+    #[serde(rename_all = "kebab-case")]
+    enum Side {
+        #[default]
+        Left,
+        Right,
+    }
+
+    #[allow(dead_code)] // read by the deserializer only
+    #[derive(serde::Deserialize, Debug)]
+    #[serde(deny_unknown_fields)]
+    struct File {
+        road: Tagged,
+        #[serde(default)]
+        side: Side,
+    }
+
+    impl Validate for File {
+        fn validate(&self) -> Result<(), ParamError> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_wrong_value_in_a_tagged_table_names_its_key() {
+        let err = |t: &str| from_toml_str::<File>(t, "s.toml").unwrap_err().to_string();
+        let road = "[road]\nkind = \"uniform\"\n";
+        assert_eq!(
+            err(&format!("{road}mu = \"wet\"\n")),
+            "s.toml:1:1: road.mu: invalid type: string \"wet\", expected a number"
+        );
+        assert_eq!(
+            err(&format!("{road}mu = true\n")),
+            "s.toml:1:1: road.mu: invalid type: boolean `true`, expected a number"
+        );
+        assert_eq!(
+            err(&format!("{road}mu = [1]\n")),
+            "s.toml:1:1: road.mu: expected a number, found an array"
+        );
+        assert_eq!(err(&format!("{road}mu = 1\nside = \"up\"\n")).split(": ").nth(1), Some("road.side"));
+        assert_eq!(
+            err(&format!("{road}mu = 1\nside = {{ up = 1 }}\n")).split(": ").nth(1),
+            Some("road.side")
+        );
+        // Two keys holding the value: both are named.
+        let e = err("[road]\nkind = \"uniform\"\nmu = \"x\"\nside = \"x\"\n");
+        assert!(e.contains("road.mu or road.side") || e.contains("road.side or road.mu"), "{e}");
+    }
+
+    #[test]
+    fn an_enum_given_a_table_names_its_key() {
+        // Not hidden by the variant's name happening to be the key's last letters.
+        let e = from_toml_str::<File>("side = { a = 1 }\n[road]\nkind = \"uniform\"\nmu = 1\n", "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("side") && e.contains("unknown variant `a`"), "{e}");
+        let e = from_toml_str::<File>("[road]\nkind = \"uniform\"\nmu = 1\n[side]\na = 1\n", "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("side.a: unknown variant `a`"), "{e}");
     }
 
     fn scratch(name: &str) -> PathBuf {

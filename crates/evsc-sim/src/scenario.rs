@@ -167,7 +167,7 @@ impl Scenario {
     pub fn validate(&self) -> Result<(), ParamError> {
         let mut fields = vec![
             Field::new("duration", self.duration, 0.1, 600.0, "s"),
-            Field::new("max_duration", self.max_duration, self.duration, 3600.0, "s"),
+            Field::new("max_duration", self.max_duration, 0.1, 3600.0, "s"),
             Field::new("control_period", self.control_period, 1e-4, 0.1, "s"),
             Field::new("stop_kmh", self.stop_kmh, 0.0, 100.0, "km/h"),
             Field::new("speed.initial_kmh", self.speed.initial_kmh, 1.0, 250.0, "km/h"),
@@ -273,6 +273,14 @@ impl Scenario {
         fields.extend(self.driver.fields());
         for f in &fields {
             f.check()?;
+        }
+        // A relation, not a range: the message names `duration`, which may be the value at fault.
+        if self.max_duration < self.duration {
+            return Err(ParamError::Relation {
+                key: "max_duration",
+                value: self.max_duration,
+                rule: "must be at least duration",
+            });
         }
         if self.max_duration / self.control_period > MAX_SAMPLES as f64 {
             return Err(ParamError::Relation {
