@@ -86,9 +86,14 @@ enum Kind {
     Date,
 }
 
+/// A fraction of the way through a range, the ends (legal values too) included.
+fn fraction() -> impl Strategy<Value = f64> {
+    prop_oneof![4 => 0.0..=1.0f64, 1 => Just(0.0), 1 => Just(1.0), 1 => 0.0..1e-6f64]
+}
+
 fn kind() -> impl Strategy<Value = Kind> {
     prop_oneof![
-        6 => (0.0..=1.0f64).prop_map(Kind::Inside),
+        6 => fraction().prop_map(Kind::Inside),
         1 => (0.0..=1.0f64).prop_map(Kind::Integer),
         2 => (1e-12..1e-3f64).prop_map(Kind::JustBelow),
         2 => (1e-12..1e-3f64).prop_map(Kind::JustAbove),
@@ -277,13 +282,12 @@ fn state(s: &evsc_sim::log::Sample) -> impl Iterator<Item = (&'static str, f64)>
 
 /// Values inside the range only: the sets that load, for the closed loop.
 fn inside() -> BoxedStrategy<Kind> {
-    prop_oneof![4 => (0.0..=1.0f64).prop_map(Kind::Inside), 1 => (0.0..=1.0f64).prop_map(Kind::Integer)]
-        .boxed()
+    prop_oneof![4 => fraction().prop_map(Kind::Inside), 1 => (0.0..=1.0f64).prop_map(Kind::Integer)].boxed()
 }
 
 proptest! {
     // The expensive part: each case is a 2 s closed loop.
-    #![proptest_config(config(6))]
+    #![proptest_config(config(12))]
 
     #[test]
     fn a_loaded_parameter_set_runs_finite_or_fails_with_a_reason(
@@ -301,6 +305,9 @@ proptest! {
         // The controllers' period is a parameter; the scenario follows it so that the run runs.
         s.control_period = p.upper.ts;
         let out = run(&s, &p, &mut Off, &mut |_| {});
+        if std::env::var_os("EVSC_PROP_TRACE").is_some() {
+            eprintln!("RUN {} samples in {:.2} s, failure {:?}: {}", out.log.len(), out.wall_time, out.failure, text.replace('\n', " "));
+        }
         if let Some(why) = &out.failure {
             prop_assert!(!why.trim().is_empty(), "a failure without a reason\n{text}");
         } else {
