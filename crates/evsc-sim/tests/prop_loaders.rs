@@ -286,8 +286,9 @@ fn inside() -> BoxedStrategy<Kind> {
 }
 
 proptest! {
-    // The expensive part: each case is a 2 s closed loop.
-    #![proptest_config(config(12))]
+    // The expensive part: each case is a 2 s closed loop. About a third of the in-range sets break
+    // a relation and are drawn again: allow for that at any case count.
+    #![proptest_config(ProptestConfig { max_global_rejects: 1024 + 2 * config(12).cases, ..config(12) })]
 
     #[test]
     fn a_loaded_parameter_set_runs_finite_or_fails_with_a_reason(
