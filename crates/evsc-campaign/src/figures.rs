@@ -10,12 +10,13 @@ use evsc_report::scorecard::Cell;
 use evsc_sim::runner::RunOutput;
 use std::path::{Path, PathBuf};
 
-fn svg_of(files: &[PathBuf]) -> Result<String> {
+/// The SVG of a figure just written (`Figure::save` returns the PNG and the SVG), for the page.
+fn inline(caption: &str, files: &[PathBuf]) -> Result<HtmlFigure> {
     let svg = files
         .iter()
         .find(|p| p.extension().is_some_and(|e| e == "svg"))
         .context("a figure was written without its SVG")?;
-    std::fs::read_to_string(svg).with_context(|| format!("cannot read {}", svg.display()))
+    HtmlFigure::from_file(caption, svg)
 }
 
 fn intro(row: &Row, a_deg: Option<f64>) -> String {
@@ -170,17 +171,15 @@ pub(crate) fn sections(
             Plan::Fmvss { .. } => {
                 if cells.iter().any(|c| !c.1.summaries.is_empty()) {
                     let f = fmvss_figure(row, cells, &folder.join("series"))?;
-                    figures.push(HtmlFigure {
-                        caption: "Both series: the yaw-rate ratios and the lateral displacement against the amplitude"
-                            .into(),
-                        svg: svg_of(&f)?,
-                    });
+                    let caption =
+                        "Both series: the yaw-rate ratios and the lateral displacement against the amplitude";
+                    figures.push(inline(caption, &f)?);
                 }
             }
             Plan::Iso3888_2 { .. } => {
                 if cells.iter().any(|c| !c.1.tries.is_empty()) {
                     let f = search_figure(row, cells, &folder.join("search"))?;
-                    figures.push(HtmlFigure { caption: "The entry-speed search".into(), svg: svg_of(&f)? });
+                    figures.push(inline("The entry-speed search", &f)?);
                 }
             }
             Plan::Single { .. } => {}
@@ -192,7 +191,7 @@ pub(crate) fn sections(
                 Plan::Iso3888_2 { .. } => "Each controller's fastest passed run (or its slowest tried)",
                 Plan::Single { .. } => "Every controller's run",
             };
-            figures.push(HtmlFigure { caption: caption.into(), svg: svg_of(&f)? });
+            figures.push(inline(caption, &f)?);
         }
         out.push(Section {
             id: row.id.clone(),
