@@ -16,6 +16,20 @@ pub const SANITY: &str = "evsc: no spin, no fault";
 pub const DO_NO_HARM: &str = "evsc: do no harm (against off)";
 /// Step steers up to this lateral acceleration are judged against the uncontrolled car [g].
 pub const DO_NO_HARM_MAX_G: f64 = 0.45;
+/// Source of the wheel-slip and chatter criteria of every judged cell.
+pub const QUALITY: &str = "evsc: wheels keep rolling, no chatter";
+/// Longest time a wheel may run beyond |κ| = 0.2 at 15 km/h or more [s].
+pub const WHEEL_SLIP_MAX_S: f64 = 0.1;
+/// Largest share of the additional torques' power above 10 Hz. A period-2…4 torque oscillation
+/// (25–50 Hz at 100 Hz control) whose amplitude is half the correction's holds 0.2 of the power;
+/// a pure buzz holds ≈ 1 (docs/campaign.md).
+pub const CHATTER_MAX: f64 = 0.2;
+/// Source of the μ-split braking criteria.
+pub const MU_SPLIT: &str = "evsc: μ-split braking (against esc)";
+/// Largest sideslip in μ-split braking until standstill [°].
+pub const MU_SPLIT_BETA_MAX_DEG: f64 = 5.0;
+/// Largest μ-split stopping distance over `esc`'s [×].
+pub const MU_SPLIT_DISTANCE_MAX: f64 = 1.10;
 
 /// What a row runs.
 #[derive(Clone, Debug)]
@@ -339,6 +353,44 @@ pub fn no_spin(summaries: &[&Summary]) -> Criterion {
     Criterion::new("runs in which the car spun", SANITY, Relation::AtMost, 0.0, Some(spins as f64), "")
 }
 
+/// The wheel-slip and chatter criteria over a cell's runs (the worst run counts).
+pub fn quality(summaries: &[&Summary]) -> Vec<Criterion> {
+    let worst = |f: fn(&Summary) -> f64| {
+        summaries.iter().map(|s| f(s)).fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))))
+    };
+    vec![
+        Criterion::new(
+            "longest time with a wheel beyond |κ| = 0.2 at ≥ 15 km/h",
+            QUALITY,
+            Relation::AtMost,
+            WHEEL_SLIP_MAX_S,
+            worst(|s| s.longest_wheel_slip_s),
+            "s",
+        ),
+        Criterion::new(
+            "share of the additional torques' power above 10 Hz",
+            QUALITY,
+            Relation::AtMost,
+            CHATTER_MAX,
+            worst(|s| s.torque_oscillation.hf_share),
+            "",
+        ),
+    ]
+}
+
+/// The μ-split braking criteria against `esc`'s run of the same test.
+pub fn against_esc(s: &Summary, esc: &Summary) -> Vec<Criterion> {
+    let d = fig(s, "stopping_distance_m").zip(fig(esc, "stopping_distance_m")).map(|(d, d0)| d / d0);
+    vec![Criterion::new(
+        "stopping distance over esc's",
+        MU_SPLIT,
+        Relation::AtMost,
+        MU_SPLIT_DISTANCE_MAX,
+        d,
+        "×",
+    )]
+}
+
 /// The maneuver figures of a summary, as numbers.
 pub fn maneuver_figures(s: &Summary, out: &mut BTreeMap<String, f64>) {
     for (k, v) in &s.maneuver {
@@ -352,6 +404,8 @@ pub fn maneuver_figures(s: &Summary, out: &mut BTreeMap<String, f64>) {
     out.insert("max_abs_beta_deg".into(), s.max_abs_beta_deg);
     out.insert("max_abs_slip".into(), s.max_abs_slip);
     out.insert("completed".into(), if s.completed { 1.0 } else { 0.0 });
+    out.insert("longest_wheel_slip_s".into(), s.longest_wheel_slip_s);
+    out.insert("mean_abs_torque_add_nm".into(), s.mean_abs_torque_add_nm);
 }
 
 fn f2(x: Option<f64>, decimals: usize) -> String {
@@ -361,6 +415,17 @@ fn f2(x: Option<f64>, decimals: usize) -> String {
 /// Criteria and key figure of a single-run cell.
 pub fn judge_single(kind: Single, s: &Summary) -> (Vec<Criterion>, String) {
     let mut c = vec![no_spin(&[s])];
+    c.extend(quality(&[s]));
+    if kind == Single::MuSplitBraking {
+        c.push(Criterion::new(
+            "largest sideslip until standstill",
+            MU_SPLIT,
+            Relation::AtMost,
+            MU_SPLIT_BETA_MAX_DEG,
+            Some(s.max_abs_beta_deg),
+            "°",
+        ));
+    }
     let key = match kind {
         Single::Iso3888_1 => {
             c.push(Criterion::new(
@@ -398,13 +463,13 @@ pub fn judge_single(kind: Single, s: &Summary) -> (Vec<Criterion>, String) {
             "{}m β{}° κ {}s",
             f2(fig(s, "stopping_distance_m"), 1),
             f2(fig(s, "max_abs_beta_deg"), 1),
-            f2(fig(s, "time_slip_over_0_2_s"), 2)
+            f2(Some(s.longest_wheel_slip_s), 2)
         ),
         Single::MuSplitAccel => format!(
             "{}s β{}° κ {}s",
             f2(fig(s, "time_to_target_s"), 2),
             f2(fig(s, "max_abs_beta_deg"), 1),
-            f2(fig(s, "time_slip_over_0_2_s"), 2)
+            f2(Some(s.longest_wheel_slip_s), 2)
         ),
         Single::Scenario => {
             format!("Pγ {:.4} {} cones{}", s.indices.p_gamma, s.cone_hits, if s.spun { " spun" } else { "" })
@@ -501,6 +566,7 @@ pub fn judge_fmvss(
         ));
     }
     c.push(no_spin(runs));
+    c.extend(quality(runs));
     let mut f = BTreeMap::new();
     let passed =
         runs.iter().filter(|s| s.maneuver.get("pass").and_then(Value::as_bool) == Some(true)).count();
@@ -574,5 +640,29 @@ mod tests {
             }
         }
         assert!(ids.len() > 15, "{ids:?}");
+    }
+
+    /// The chatter limit's meaning: a torque oscillation at period 2, 3 or 4 control steps whose
+    /// RMS is half that of the slow correction it rides on holds 0.2 of the power; more fails.
+    #[test]
+    fn the_chatter_limit_is_an_oscillation_of_half_the_correction() {
+        use evsc_sim::metrics::{hf_share, CHATTER_HZ, CHATTER_MIN_RMS};
+        let dt = 0.01;
+        let n = 300;
+        let slow: Vec<f64> =
+            (0..n).map(|k| 200.0 * (2.0 * std::f64::consts::PI * k as f64 * dt).sin()).collect();
+        let rms = |x: &[f64]| (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt();
+        for period in [2usize, 3, 4] {
+            let osc: Vec<f64> =
+                (0..n).map(|k| (2.0 * std::f64::consts::PI * k as f64 / period as f64 + 0.3).cos()).collect();
+            let share = |ratio: f64| {
+                let scale = ratio * rms(&slow) / rms(&osc);
+                let x: Vec<f64> = slow.iter().zip(&osc).map(|(s, o)| s + scale * o).collect();
+                hf_share(&[&x], dt, CHATTER_HZ, CHATTER_MIN_RMS)
+            };
+            assert!((share(0.5) - CHATTER_MAX).abs() < 1e-3, "period {period}: {}", share(0.5));
+            assert!(share(0.6) > CHATTER_MAX && share(0.4) < CHATTER_MAX, "period {period}");
+            assert!(share(100.0) > 0.99);
+        }
     }
 }

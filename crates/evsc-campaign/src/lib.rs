@@ -459,6 +459,24 @@ fn cell_for(
     }
 }
 
+/// Criteria of one run judged against another controller's run of the same test.
+type Judge = fn(&Summary, &Summary) -> Vec<Criterion>;
+
+/// Adds to every judged cell of a row but the `o`th the criteria `judge` draws from its run and
+/// that of the `o`th controller.
+fn judge_against(cells: &mut [(Cell, Kept)], o: usize, judge: Judge) {
+    let Some(other) = cells[o].1.summaries.first().cloned() else { return };
+    for (k, (cell, kept)) in cells.iter_mut().enumerate() {
+        if k == o || !matches!(cell.verdict, Verdict::Pass | Verdict::Fail | Verdict::Info) {
+            continue;
+        }
+        if let Some(s) = kept.summaries.first() {
+            cell.criteria.extend(judge(s, &other));
+            cell.verdict = verdict(&cell.criteria);
+        }
+    }
+}
+
 /// How many runs a row plans per controller (the ISO 3888-2 refinement counted at its largest).
 fn planned_runs(row: &Row, a_deg: Option<f64>) -> usize {
     match &row.plan {
@@ -571,22 +589,19 @@ pub fn run(
     for ((r, _), res) in jobs.iter().zip(results) {
         grid[*r].push(res);
     }
-    // The linear-range step steers are judged against the uncontrolled car, when it ran.
-    let off = campaign.controllers.iter().position(|c| c == "off");
+    // The linear-range step steers are judged against the uncontrolled car, μ-split braking
+    // against `esc`, when they ran.
+    let position = |name: &str| campaign.controllers.iter().position(|c| c == name);
     for (row, cells) in rows.iter().zip(grid.iter_mut()) {
-        let (Plan::Single { kind: Single::StepSteer { do_no_harm: true }, .. }, Some(o)) = (&row.plan, off)
-        else {
-            continue;
+        let (against, judge): (Option<usize>, Judge) = match &row.plan {
+            Plan::Single { kind: Single::StepSteer { do_no_harm: true }, .. } => {
+                (position("off"), battery::do_no_harm)
+            }
+            Plan::Single { kind: Single::MuSplitBraking, .. } => (position("esc"), battery::against_esc),
+            _ => continue,
         };
-        let Some(off_summary) = cells[o].1.summaries.first().cloned() else { continue };
-        for (k, (cell, kept)) in cells.iter_mut().enumerate() {
-            if k == o || !matches!(cell.verdict, Verdict::Pass | Verdict::Fail | Verdict::Info) {
-                continue;
-            }
-            if let Some(s) = kept.summaries.first() {
-                cell.criteria.extend(battery::do_no_harm(s, &off_summary));
-                cell.verdict = verdict(&cell.criteria);
-            }
+        if let Some(o) = against {
+            judge_against(cells, o, judge);
         }
     }
     let partial = cancel.load(Ordering::Relaxed);

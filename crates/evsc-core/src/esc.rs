@@ -17,11 +17,10 @@
 //! yaw moment −y Fx, so braking a left wheel turns the car left (Mz > 0) and braking a right wheel
 //! turns it right. No heap, no state beyond a few filters and integrators.
 
-use crate::control::{additional_torque_range, Controller, Diagnostics, Measurement, Output, Status};
+use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
 use crate::params::{Esc as EscParams, Params, Tire, Vehicle};
 use crate::reference::{Bicycle, YawReference, REFERENCE_VX_MIN};
-use crate::vehicle::kinematics::wheel_speed_coeffs;
-use crate::vehicle::wheel::slip_ratio;
+pub use crate::slip_control::{slip_ratios, slip_threshold, SlipControl, SlipInput, SlipLoop};
 
 /// Which axle carries the yaw moment.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -42,12 +41,7 @@ pub fn ramp(x: f64, lo: f64, hi: f64) -> f64 {
 /// stability factor is `Kus / L`. A production ESC's reference carries the car's own understeer;
 /// the neutral model asks for yaw the car never had and would brake it in every fast corner.
 pub fn reference_model(v: &Vehicle, t: &Tire, e: &EscParams, vx: f64) -> Bicycle {
-    let mut b = Bicycle::from_params(v, t, vx);
-    let l = b.lf + b.lr;
-    let k = e.understeer_gradient / l;
-    // K = m (cr lr − cf lf) / (cf cr L²) solved for cf; positive for every K ≥ 0.
-    b.cf = b.m * b.cr * b.lr / (k * b.cr * l * l + b.m * b.lf);
-    b
+    Bicycle::from_params(v, t, vx).with_understeer(e.understeer_gradient)
 }
 
 /// Yaw-rate deadband [rad/s]: a floor plus a constant lateral-acceleration error over Vx, so that
@@ -130,85 +124,6 @@ pub fn distribute(v: &Vehicle, brake_only: bool, mz: f64, axle: Axle) -> [f64; 4
     }
 }
 
-/// Measured slip ratios from the wheel speeds and the wheel-centre speeds Vx + c_i γ.
-pub fn slip_ratios(v: &Vehicle, m: &Measurement) -> [f64; 4] {
-    let c = wheel_speed_coeffs(v, m.delta_f);
-    core::array::from_fn(|i| slip_ratio(v.wheel_radius * m.omega[i], m.vx + c[i] * m.yaw_rate))
-}
-
-/// Slip threshold [-] at speed `vx` for a wheel whose nominal threshold is `target`: at least
-/// `slip_speed / Vx`, so that at low speed a small absolute slip speed does not trigger it.
-pub fn slip_threshold(e: &EscParams, target: f64, vx: f64) -> f64 {
-    target.max(e.slip_speed / vx.abs().max(REFERENCE_VX_MIN))
-}
-
-/// One wheel's slip loop: anti-lock under braking torque, anti-spin under drive torque.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SlipLoop {
-    /// In control (entered at the threshold, left once released back to zero inside the band).
-    pub active: bool,
-    /// Integral of the correction [N·m].
-    pub integral: f64,
-    /// Slip ratio of the previous period, for the slip rate (NaN: none yet).
-    pub last_slip: f64,
-}
-
-impl Default for SlipLoop {
-    fn default() -> Self {
-        SlipLoop { active: false, integral: 0.0, last_slip: f64::NAN }
-    }
-}
-
-/// What a slip loop needs of one wheel in one period.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SlipInput {
-    /// Measured slip ratio [-].
-    pub slip: f64,
-    /// Slip threshold [-].
-    pub threshold: f64,
-    /// Torque the wheel would get without slip control: driver demand plus yaw torque [N·m].
-    pub torque: f64,
-    /// Largest correction the torque limits allow [N·m].
-    pub max_correction: f64,
-    /// Proportional gain scale Iw Vx / Re [N·m·s per unit slip].
-    pub scale: f64,
-    pub ts: f64,
-}
-
-impl SlipLoop {
-    /// The correction [N·m], ≥ 0, that takes torque off the wheel in the direction it is applied
-    /// (the caller adds `−sgn(torque) · correction`). PI on the slip beyond the threshold:
-    /// release while the wheel slips beyond it, reapply (the integral winds down) once it is
-    /// back; never more than the applied torque, so the wheel's torque never reverses sign.
-    pub fn step(&mut self, e: &EscParams, w: &SlipInput) -> f64 {
-        let dir = if w.torque < 0.0 { -1.0 } else { 1.0 };
-        // Slip rate over the last period: a wheel running away is caught before it crosses the
-        // threshold (the wheel-acceleration threshold of ABS/TCS), over the actuator's delay.
-        let rate = if self.last_slip.is_finite() { (w.slip - self.last_slip) / w.ts } else { 0.0 };
-        self.last_slip = w.slip;
-        // Slip beyond the threshold in the direction the torque drives it, now and predicted.
-        let excess = dir * w.slip - w.threshold;
-        let predicted = excess + e.slip_horizon * (dir * rate).max(0.0);
-        let cap = w.torque.abs().min(w.max_correction).max(0.0);
-        if !self.active {
-            if predicted <= 0.0 {
-                return 0.0;
-            }
-            self.active = true;
-            self.integral = 0.0;
-        }
-        // The integral finds the torque the tire can take, which does not scale with speed; the
-        // proportional part damps the slip dynamics, whose gain falls as 1/Vx.
-        self.integral = (self.integral + w.ts * e.slip_ki * excess).clamp(0.0, cap);
-        let c = (e.slip_kp * w.scale * predicted + self.integral).clamp(0.0, cap);
-        if self.integral <= 0.0 && excess < -e.slip_hysteresis {
-            // Fully reapplied and well inside the band: hand the wheel back.
-            self.active = false;
-        }
-        c
-    }
-}
-
 /// The ESC controller.
 #[derive(Clone, Copy, Debug)]
 pub struct Esc {
@@ -221,7 +136,7 @@ pub struct Esc {
     beta_filtered: f64,
     /// False until the filters have their first value (no derivative kick after a reset).
     primed: bool,
-    slip: [SlipLoop; 4],
+    slip: SlipControl,
 }
 
 impl Esc {
@@ -233,19 +148,19 @@ impl Esc {
             err_filtered: 0.0,
             beta_filtered: 0.0,
             primed: false,
-            slip: [SlipLoop::default(); 4],
+            slip: SlipControl::default(),
         }
     }
 
     /// The slip-loop states (for tests and logs).
     pub fn slip_loops(&self) -> &[SlipLoop; 4] {
-        &self.slip
+        self.slip.loops()
     }
 
     fn hold(&mut self) {
         self.integral = 0.0;
         self.primed = false;
-        self.slip = [SlipLoop::default(); 4];
+        self.slip.reset();
     }
 }
 
@@ -342,41 +257,10 @@ impl Controller for Esc {
         let r = distribute(v, e.brake_only, rear_mz, Axle::Rear);
         let yaw_torque = [f[0], f[1], r[2], r[3]];
 
-        // 5. Slip control on every wheel, on top of (and overriding) the yaw torque.
+        // 5. Slip control on every wheel, on top of (and overriding) the yaw torque; 6. limits.
         let slip = slip_ratios(v, m);
-        let scale = v.wheel_inertia * m.vx / v.wheel_radius;
         let fade = ramp(m.vx, e.vx_min, e.vx_slip);
-        let (lo, hi) = additional_torque_range(m.torque_driver, v.torque_add_max);
-        let mut dir = [1.0; 4];
-        let mut cap = [0.0; 4];
-        let mut correction = [0.0; 4];
-        for i in 0..4 {
-            let applied = m.torque_driver + yaw_torque[i];
-            dir[i] = if applied < 0.0 { -1.0 } else { 1.0 };
-            // ΔT = yaw − dir · c within [lo, hi]: a release may cancel the driver's whole torque.
-            let max_correction = if dir[i] < 0.0 { hi - yaw_torque[i] } else { yaw_torque[i] - lo };
-            cap[i] = applied.abs().min(max_correction).max(0.0);
-            let input = SlipInput {
-                slip: slip[i],
-                threshold: thresholds[i / 2],
-                torque: applied,
-                max_correction,
-                scale,
-                ts,
-            };
-            correction[i] = self.slip[i].step(e, &input);
-        }
-        // Select-low on the braked rear axle (as in ABS): both rear wheels are released as much as
-        // the one on the lower friction needs, so the rear keeps its side force and a μ-split adds
-        // no rear yaw moment.
-        if e.rear_select_low && dir[2] < 0.0 && dir[3] < 0.0 {
-            let c = correction[2].max(correction[3]);
-            correction[2] = c.min(cap[2]);
-            correction[3] = c.min(cap[3]);
-        }
-        // 6. Limits.
-        let torque: [f64; 4] =
-            core::array::from_fn(|i| (yaw_torque[i] - dir[i] * fade * correction[i]).clamp(lo, hi));
+        let torque = self.slip.apply(v, e, m, &slip, thresholds, yaw_torque, fade, ts);
         Output { torque_add: torque, diag }
     }
 }
@@ -384,6 +268,7 @@ impl Controller for Esc {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::vehicle::kinematics::wheel_speed_coeffs;
 
     const VX: f64 = 22.0;
 

@@ -20,6 +20,7 @@ pub mod math;
 pub mod nmpc;
 pub mod params;
 pub mod reference;
+pub mod slip_control;
 pub mod stability;
 pub mod tire;
 pub mod upper;

@@ -5,14 +5,19 @@
 //! * controller **B** (`fixed`): `upper.gamma_r_fixed`, `upper.gamma_y_fixed` and `adaptive.kappa_up`.
 //!
 //! Generic over the upper solver and the QP solver; no heap in `step` beyond what the solvers do
-//! (the PMP solvers allocate nothing). Below `lower.vx_active` it hands back zero torque (status
-//! inactive); a non-finite measurement gives zero torque (status invalid input).
+//! (the PMP solvers allocate nothing). The step reads like the block diagram: reference and
+//! requirements (ξ, weights, limits), upper layer (desired slips), lower layer (torques), then the
+//! anti-lock / anti-spin loops (`lower.slip_control`) and the low-speed fade: full torque from
+//! `lower.vx_full`, fading linearly to zero at `lower.vx_active`, zero below (status inactive). A
+//! non-finite measurement gives zero torque (status invalid input).
 
 use crate::adaptive::requirements;
 use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
+use crate::esc::ramp;
 use crate::lower::{build_qp, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS};
 use crate::params::Params;
 use crate::reference::{Bicycle, YawReference};
+use crate::slip_control::{slip_threshold, SlipControl};
 use crate::stability::stability_index;
 use crate::upper::{Ocp, UpperSolver};
 use crate::vehicle::kinematics::wheel_speed_coeffs;
@@ -79,8 +84,38 @@ pub struct Nmpc<U: UpperSolver, Q: QpSolver> {
     last_torque: [f64; 4],
     /// Wheel speeds and driver torque of the previous step, for the tire-force observer.
     last_omega: Option<([f64; 4], f64)>,
+    /// Anti-lock / anti-spin loops on the lower layer's torques.
+    slip: SlipControl,
     /// Control steps that fell back (upper not converged or a QP failed).
     pub fallbacks: u64,
+}
+
+/// Slip thresholds [-] of the anti-lock / anti-spin loops behind the NMPC, front and rear: the
+/// `esc` targets, but never inside the upper layer's own limit plus a margin (the loops must not
+/// fight the lower layer's tracking of slips the upper layer asked for), at most
+/// [`SLIP_THRESHOLD_MAX`].
+pub fn nmpc_slip_thresholds(p: &Params, limits: [f64; 2], vx: f64) -> [f64; 2] {
+    let e = &p.esc;
+    let targets = [e.slip_target_front, e.slip_target_rear];
+    core::array::from_fn(|i| {
+        let k = targets[i].max(limits[i] + SLIP_THRESHOLD_MARGIN).min(SLIP_THRESHOLD_MAX);
+        slip_threshold(e, k, vx)
+    })
+}
+
+/// Margin of the slip loops' threshold over the upper layer's slip limit [-].
+pub const SLIP_THRESHOLD_MARGIN: f64 = 0.03;
+/// The slip loops' threshold never exceeds this [-] (beyond the peak of a tire's force curve).
+pub const SLIP_THRESHOLD_MAX: f64 = 0.17;
+
+/// Share of the NMPC's torque applied at speed `vx` [m/s]: 0 below `vx_active`, 1 from `vx_full`,
+/// linear between (a step at `vx_active` when the two are equal, as in the paper).
+pub fn low_speed_fade(p: &Params, vx: f64) -> f64 {
+    if vx < p.lower.vx_active {
+        0.0
+    } else {
+        ramp(vx, p.lower.vx_active, p.lower.vx_full)
+    }
 }
 
 impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
@@ -99,6 +134,7 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
             clock,
             last_torque: [0.0; 4],
             last_omega: None,
+            slip: SlipControl::default(),
             fallbacks: 0,
         }
     }
@@ -115,6 +151,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         self.u_prev = [0.0; 4];
         self.last_torque = [0.0; 4];
         self.last_omega = None;
+        self.slip.reset();
     }
 
     fn step(&mut self, m: &Measurement) -> Output {
@@ -126,11 +163,14 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
                 diag: Diagnostics { status: Status::InvalidInput, ..Diagnostics::default() },
             };
         }
-        let bike = Bicycle::from_params(v, t, m.vx);
+        let bike = Bicycle::from_params(v, t, m.vx).with_understeer(p.upper.reference_understeer);
         let gamma_ref = self.reference.step(&bike, m.vx, m.mu, m.delta_f);
-        if m.vx < p.lower.vx_active {
+        let fade = low_speed_fade(&p, m.vx);
+        if fade <= 0.0 {
             self.upper.reset();
+            self.slip.reset();
             self.u_prev = [0.0; 4];
+            self.last_torque = [0.0; 4];
             let diag = Diagnostics {
                 status: Status::Inactive,
                 yaw_rate_ref: Some(gamma_ref),
@@ -142,7 +182,8 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
             .map_or(-2.0, |i| i.xi);
         let (gr, gy, limits) = match self.mode {
             Mode::Adaptive => {
-                let r = requirements(&p.adaptive, xi, m.ax, m.mu);
+                let beta = libm::atan2(m.vy, m.vx);
+                let r = requirements(&p.adaptive, xi, m.ax, m.mu, beta);
                 (r.gamma_r, r.gamma_y, [r.kappa_front, r.kappa_rear])
             }
             Mode::Fixed => (p.upper.gamma_r_fixed, p.upper.gamma_y_fixed, [p.adaptive.kappa_up; 2]),
@@ -176,7 +217,10 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
             Some((_, td0)) => measured_driver_slip(&p, m, &measured, &stiffness, &self.last_torque, td0),
             None => driver_slip(&p, m),
         };
-        let ocp = Ocp::from_measurement(m, &p.upper, gamma_ref, gr, gy, limits, self.u_prev, nominal);
+        let mut ocp = Ocp::from_measurement(m, &p.upper, gamma_ref, gr, gy, limits, self.u_prev, nominal);
+        if p.upper.vy_reference {
+            ocp.vy_ref = bike.steady_lateral_speed(gamma_ref, m.vx);
+        }
         let st = self.upper.solve(&ocp, v, t, &self.clock);
         let t1 = (self.clock)();
         let n = ocp.horizon();
@@ -225,6 +269,11 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
                 Err(_) => status = Status::Fallback,
             }
         }
+        if p.lower.slip_control {
+            let th = nmpc_slip_thresholds(&p, limits, m.vx);
+            torque = self.slip.apply(v, &p.esc, m, &measured, th, torque, 1.0, ts);
+        }
+        let torque = torque.map(|x| fade * x);
         let t2 = (self.clock)();
         if status == Status::Fallback {
             self.fallbacks += 1;
@@ -243,6 +292,42 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
                 upper_time: Some(t1 - t0),
                 lower_time: Some(t2 - t1),
             },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_fade_is_continuous_and_the_papers_is_a_step() {
+        let p = Params::default();
+        let (lo, hi) = (p.lower.vx_active, p.lower.vx_full);
+        assert!(hi > lo);
+        assert_eq!(low_speed_fade(&p, lo - 1e-9), 0.0);
+        assert_eq!(low_speed_fade(&p, hi), 1.0);
+        let mut last = 0.0;
+        for k in 0..=1000 {
+            let f = low_speed_fade(&p, lo - 0.5 + k as f64 * (hi - lo + 1.0) / 1000.0);
+            assert!(f >= last && f - last < 0.01, "{last} → {f}");
+            last = f;
+        }
+        let paper = Params { lower: crate::params::Lower { vx_active: 5.0, vx_full: 5.0, ..p.lower }, ..p };
+        assert_eq!(low_speed_fade(&paper, 4.999), 0.0);
+        assert_eq!(low_speed_fade(&paper, 5.0), 1.0);
+    }
+
+    #[test]
+    fn the_slip_loops_stay_outside_the_upper_layers_limit() {
+        let p = Params::default();
+        for limit in [0.02, 0.1, 0.13, 0.3] {
+            let th = nmpc_slip_thresholds(&p, [limit, limit], 25.0);
+            for t in th {
+                assert!(t >= (limit + SLIP_THRESHOLD_MARGIN).min(SLIP_THRESHOLD_MAX) - 1e-12);
+                assert!(t >= p.esc.slip_target_rear.min(p.esc.slip_target_front));
+                assert!(t <= SLIP_THRESHOLD_MAX.max(p.esc.slip_speed / 25.0));
+            }
         }
     }
 }

@@ -125,6 +125,16 @@ pub struct Adaptive {
     pub kappa_floor: f64,
     /// No weight goes below this [-].
     pub weight_floor: f64,
+    /// Sideslip gate on the ξ-driven rise of Γy: the rise applies in full once |β| exceeds the
+    /// band's top and not at all below its bottom. The band is [`Adaptive::sideslip_gate_band`]:
+    /// these two values times μ, the bottom no lower than `beta_gate_floor` [rad].
+    /// 0 / 0 / 0 is the paper's strategy (no gate).
+    pub beta_gate_low: f64,
+    pub beta_gate_high: f64,
+    pub beta_gate_floor: f64,
+    /// (21) as the paper writes it: the unloaded axle's limit tightened to κup − ζ. False: the
+    /// unloaded axle keeps κup, the loaded one still gets κup + ζ.
+    pub tighten_unloaded: bool,
 }
 
 impl Default for Adaptive {
@@ -139,12 +149,24 @@ impl Default for Adaptive {
             kappa_up: 0.10,
             kappa_floor: 0.02,
             weight_floor: 0.1,
+            beta_gate_low: 0.05,
+            beta_gate_high: 0.12,
+            beta_gate_floor: 0.03,
+            tighten_unloaded: false,
         }
     }
 }
 
 impl Adaptive {
-    pub fn fields(&self) -> [Field; 9] {
+    /// The sideslip band [rad] over which the ξ-driven rise of Γy fades in at friction `mu`.
+    pub fn sideslip_gate_band(&self, mu: f64) -> (f64, f64) {
+        let mu = mu.max(0.0);
+        let lo = (self.beta_gate_low * mu).max(self.beta_gate_floor);
+        let hi = lo + (self.beta_gate_high - self.beta_gate_low) * mu;
+        (lo, hi)
+    }
+
+    pub fn fields(&self) -> [Field; 12] {
         [
             Field::new("adaptive.s1", self.s1, 0.0, 1e6, "-"),
             Field::new("adaptive.s2", self.s2, 0.0, 1e6, "-"),
@@ -155,6 +177,9 @@ impl Adaptive {
             Field::new("adaptive.kappa_up", self.kappa_up, 0.005, 1.0, "-"),
             Field::new("adaptive.kappa_floor", self.kappa_floor, 0.001, 0.5, "-"),
             Field::new("adaptive.weight_floor", self.weight_floor, 0.0, 1e6, "-"),
+            Field::new("adaptive.beta_gate_low", self.beta_gate_low, 0.0, 0.5, "rad"),
+            Field::new("adaptive.beta_gate_high", self.beta_gate_high, 0.0, 0.5, "rad"),
+            Field::new("adaptive.beta_gate_floor", self.beta_gate_floor, 0.0, 0.5, "rad"),
         ]
     }
 }
@@ -184,6 +209,12 @@ pub struct Upper {
     pub max_iter: f64,
     pub tol: f64,
     pub max_time: f64,
+    /// Understeer gradient of the yaw-rate reference, Kus [rad/(m/s²)]: the reference model's
+    /// stability factor is Kus / L. 0 is the paper's neutral bicycle.
+    pub reference_understeer: f64,
+    /// Track the reference model's steady lateral speed Vy,ref = γref (Lr − m Lf Vx² / (Cr L))
+    /// instead of the paper's Vy,ref = 0.
+    pub vy_reference: bool,
 }
 
 impl Default for Upper {
@@ -201,12 +232,14 @@ impl Default for Upper {
             max_iter: 30.0,
             tol: 1e-8,
             max_time: 0.002,
+            reference_understeer: 0.00085,
+            vy_reference: true,
         }
     }
 }
 
 impl Upper {
-    pub fn fields(&self) -> [Field; 12] {
+    pub fn fields(&self) -> [Field; 13] {
         [
             Field::new("upper.ts", self.ts, 1e-3, 0.1, "s"),
             Field::new("upper.horizon", self.horizon, 5.0, 50.0, "-"),
@@ -220,6 +253,7 @@ impl Upper {
             Field::new("upper.max_iter", self.max_iter, 1.0, 1000.0, "-"),
             Field::new("upper.tol", self.tol, 1e-14, 1e-2, "-"),
             Field::new("upper.max_time", self.max_time, 1e-5, 1.0, "s"),
+            Field::new("upper.reference_understeer", self.reference_understeer, 0.0, 0.02, "rad/(m/s²)"),
         ]
     }
 }
@@ -238,8 +272,13 @@ pub struct Lower {
     pub gamma_rho: f64,
     /// Slack bound ρmax [-] (widened when the current slip needs more).
     pub slack_max: f64,
-    /// Below this speed the controllers hand back zero additional torque [m/s].
+    /// Below this speed the NMPC controllers hand back zero additional torque [m/s].
     pub vx_active: f64,
+    /// From this speed up their torque is applied in full; between the two it fades linearly
+    /// (equal to `vx_active`: the paper's step) [m/s].
+    pub vx_full: f64,
+    /// Anti-lock / anti-spin slip loops (those of `esc`) on the lower layer's torques.
+    pub slip_control: bool,
     /// Longitudinal relaxation length of the tire in the wheel model [m] (0: instant force).
     pub relaxation_length: f64,
 }
@@ -249,17 +288,19 @@ impl Default for Lower {
         Lower {
             horizon: 5.0,
             gamma_kappa: 1e4,
-            gamma_t: 1.0,
+            gamma_t: 10.0,
             gamma_rho: 1e6,
             slack_max: 0.05,
-            vx_active: 5.0,
+            vx_active: 1.0,
+            vx_full: 3.0,
+            slip_control: true,
             relaxation_length: 0.15,
         }
     }
 }
 
 impl Lower {
-    pub fn fields(&self) -> [Field; 7] {
+    pub fn fields(&self) -> [Field; 8] {
         [
             Field::new("lower.horizon", self.horizon, 1.0, 10.0, "-"),
             Field::new("lower.gamma_kappa", self.gamma_kappa, 0.0, 1e9, "-"),
@@ -267,6 +308,7 @@ impl Lower {
             Field::new("lower.gamma_rho", self.gamma_rho, 1e-6, 1e12, "-"),
             Field::new("lower.slack_max", self.slack_max, 0.0, 1.0, "-"),
             Field::new("lower.vx_active", self.vx_active, 0.1, 30.0, "m/s"),
+            Field::new("lower.vx_full", self.vx_full, 0.1, 30.0, "m/s"),
             Field::new("lower.relaxation_length", self.relaxation_length, 0.0, 2.0, "m"),
         ]
     }
@@ -561,7 +603,21 @@ impl Params {
                 rule: "must be a whole number",
             });
         }
+        if self.lower.vx_full < self.lower.vx_active {
+            return Err(ParamError::Relation {
+                key: "lower.vx_full",
+                value: self.lower.vx_full,
+                rule: "must be at least lower.vx_active",
+            });
+        }
         let a = &self.adaptive;
+        if a.beta_gate_high < a.beta_gate_low {
+            return Err(ParamError::Relation {
+                key: "adaptive.beta_gate_high",
+                value: a.beta_gate_high,
+                rule: "must be at least adaptive.beta_gate_low",
+            });
+        }
         if a.kappa_floor > a.kappa_up {
             return Err(ParamError::Relation {
                 key: "adaptive.kappa_floor",

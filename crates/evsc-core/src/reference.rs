@@ -51,6 +51,25 @@ impl Bicycle {
         Bicycle { m: v.mass, iz: v.yaw_inertia, lf: v.lf, lr: v.lr, cf: 2.0 * fz[0] * k, cr: 2.0 * fz[2] * k }
     }
 
+    /// The same car with the front cornering stiffness lowered so that its understeer gradient is
+    /// `kus` [rad/(m/s²)] (stability factor Kus / L; 0 leaves the model as it is when it is
+    /// neutral). A reference that carries the car's own understeer asks for no yaw the healthy car
+    /// does not have.
+    pub fn with_understeer(mut self, kus: f64) -> Self {
+        let l = self.lf + self.lr;
+        let k = kus / l;
+        // K = m (cr lr − cf lf) / (cf cr L²) solved for cf; positive for every K ≥ 0.
+        self.cf = self.m * self.cr * self.lr / (k * self.cr * l * l + self.m * self.lf);
+        self
+    }
+
+    /// Steady-state lateral speed [m/s] of the model yawing at `gamma` [rad/s] at speed `vx`:
+    /// Vy = γ (Lr − m Lf Vx² / (Cr L)).
+    pub fn steady_lateral_speed(&self, gamma: f64, vx: f64) -> f64 {
+        let l = self.lf + self.lr;
+        gamma * (self.lr - self.m * self.lf * vx * vx / (self.cr * l))
+    }
+
     /// Stability factor K [s²/m²] (positive: understeer).
     pub fn stability_factor(&self) -> f64 {
         let l = self.lf + self.lr;
@@ -182,6 +201,28 @@ mod tests {
             1.0 - e * (libm::cos(wd * t) + c.zeta / libm::sqrt(1.0 - c.zeta * c.zeta) * libm::sin(wd * t));
         let dh1 = c.wn / libm::sqrt(1.0 - c.zeta * c.zeta) * e * libm::sin(wd * t);
         c.k_gamma * (h1 + c.tau * dh1)
+    }
+
+    #[test]
+    fn the_understeer_gradient_is_the_models_and_its_steady_lateral_speed_balances_the_rear_axle() {
+        let p = Params::default();
+        let kus = 0.00085;
+        let b = Bicycle::from_params(&p.vehicle, &p.tire, 20.0).with_understeer(kus);
+        let l = p.vehicle.wheelbase();
+        // δ = L/R + Kus ay: the steady gain is Vx / (L + Kus Vx²).
+        for vx in [10.0, 22.0, 35.0] {
+            let want = vx / (l + kus * vx * vx);
+            assert!((b.coefficients(vx).k_gamma / want - 1.0).abs() < 1e-12, "vx {vx}");
+        }
+        // Kus = 0 leaves the neutral model as it is.
+        let n = bike();
+        assert!((n.with_understeer(0.0).cf / n.cf - 1.0).abs() < 1e-12);
+        // In the steady turn the rear axle's force Cr αr, αr = −(Vy − Lr γ)/Vx, is its share of the
+        // centripetal force m Vx γ Lf / L.
+        let (vx, gamma) = (22.0, 0.3);
+        let vy = b.steady_lateral_speed(gamma, vx);
+        let rear = b.cr * -(vy - b.lr * gamma) / vx;
+        assert!((rear / (b.m * vx * gamma * b.lf / l) - 1.0).abs() < 1e-12);
     }
 
     #[test]

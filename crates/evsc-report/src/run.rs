@@ -320,6 +320,8 @@ mod tests {
             fallbacks: 0,
             failure: None,
             torque_oscillation: Default::default(),
+            longest_wheel_slip_s: 0.0,
+            mean_abs_torque_add_nm: 0.0,
             maneuver: Map::new(),
         }
     }

@@ -74,6 +74,11 @@ pub struct Summary {
     pub failure: Option<String>,
     /// Chatter of the additional torques.
     pub torque_oscillation: TorqueOscillation,
+    /// Longest uninterrupted time [s] with a wheel's |slip ratio| beyond 0.2 while the car runs at
+    /// 15 km/h or more (UN ECE R13 allows wheel lock below that speed).
+    pub longest_wheel_slip_s: f64,
+    /// Mean over the run of Σ|ΔT| over the four wheels [N·m]: how much the controller intervenes.
+    pub mean_abs_torque_add_nm: f64,
     /// Figures of the maneuver (sine with dwell, step steer, lane change, μ-split).
     pub maneuver: Map<String, Value>,
 }
@@ -446,8 +451,33 @@ pub fn summarize(out: &RunOutput) -> Summary {
         fallbacks: out.log.iter().filter(|s| s.status == 1.0).count(),
         failure,
         torque_oscillation: torque_oscillation(log),
+        longest_wheel_slip_s: longest_wheel_slip(log),
+        mean_abs_torque_add_nm: mean_abs_torque_add(log),
         maneuver,
     }
+}
+
+/// Wheel slip counts from this vehicle speed up [m/s] (15 km/h, UN ECE R13 Annex 13).
+pub const WHEEL_SLIP_MIN_SPEED: f64 = 15.0 / 3.6;
+
+/// Longest stretch [s] with a wheel's |κ| > 0.2 at Vx ≥ [`WHEEL_SLIP_MIN_SPEED`].
+pub fn longest_wheel_slip(log: &[Sample]) -> f64 {
+    let dt = if log.len() > 1 { log[1].t - log[0].t } else { 0.0 };
+    let over: Vec<bool> = log
+        .iter()
+        .skip(1)
+        .map(|s| s.vx >= WHEEL_SLIP_MIN_SPEED && s.slip.iter().any(|k| k.abs() > SPLIT_SLIP))
+        .collect();
+    metrics::time_over(&over, dt).1
+}
+
+/// Mean of Σ|ΔT| [N·m] over the samples after the first.
+pub fn mean_abs_torque_add(log: &[Sample]) -> f64 {
+    if log.len() < 2 {
+        return 0.0;
+    }
+    log[1..].iter().map(|s| s.torque_add.iter().map(|t| t.abs()).sum::<f64>()).sum::<f64>()
+        / (log.len() - 1) as f64
 }
 
 #[cfg(test)]
@@ -470,5 +500,25 @@ mod tests {
         assert!((ix.p_vy - 0.5).abs() < 1e-12);
         assert!((ix.p_t - 5000.0).abs() < 1e-9);
         assert!((ix.p_kappa - 0.15).abs() < 1e-12);
+    }
+
+    #[test]
+    fn wheel_slip_counts_only_above_15_kmh_and_torque_is_averaged() {
+        let mut log = Vec::new();
+        for k in 0..=100 {
+            // 20 m/s falling by 0.2 m/s a sample: 4.17 m/s (15 km/h) is passed after sample 79.
+            let vx = 20.0 - 0.2 * k as f64;
+            let mut s = Sample { t: k as f64 * 0.01, vx, ..Sample::default() };
+            // A locked wheel from sample 50 to the end, and a short stretch at 10..15.
+            if k >= 50 || (10..15).contains(&k) {
+                s.slip = [0.0, -1.0, 0.0, 0.0];
+            }
+            s.torque_add = [100.0, -100.0, 0.0, 50.0];
+            log.push(s);
+        }
+        // Samples 50..=79 are above 15 km/h: 30 periods.
+        assert!((longest_wheel_slip(&log) - 0.30).abs() < 1e-9, "{}", longest_wheel_slip(&log));
+        assert!((mean_abs_torque_add(&log) - 250.0).abs() < 1e-9);
+        assert_eq!(mean_abs_torque_add(&log[..1]), 0.0);
     }
 }

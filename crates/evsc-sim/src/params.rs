@@ -130,9 +130,27 @@ pub fn check_run(scenario: &crate::scenario::Scenario, params: &SimParams) -> Re
     Ok(())
 }
 
-/// Loads the parameter file over the defaults, or the defaults when `path` is `None`.
+/// Built-in parameter sets, by name: `paper`, the paper's controller exactly (every departure of
+/// the defaults switched back).
+pub const BUILTIN: &[(&str, &str)] = &[("paper", include_str!("../params/paper.toml"))];
+
+/// A built-in parameter set by name.
+pub fn builtin(name: &str) -> Option<SimParams> {
+    let (_, text) = BUILTIN.iter().find(|(n, _)| *n == name)?;
+    Some(
+        evsc_config::from_toml_str(text, &format!("built-in parameter set {name}"))
+            .expect("built-in sets are valid"),
+    )
+}
+
+/// Loads the parameter file over the defaults, or the defaults when `path` is `None`. A path that
+/// names no file but a built-in set ([`BUILTIN`]) loads that set; a file of that name wins.
 pub fn load(path: Option<&std::path::Path>) -> Result<SimParams, evsc_config::ConfigError> {
     match path {
+        Some(p) if !p.exists() => match p.to_str().and_then(builtin) {
+            Some(set) => Ok(set),
+            None => evsc_config::from_toml_file(p),
+        },
         Some(p) => evsc_config::from_toml_file(p),
         None => Ok(SimParams::default()),
     }
@@ -170,6 +188,29 @@ mod tests {
         );
         s.control_period = 0.0;
         assert!(check_run(&s, &p).unwrap_err().to_string().starts_with("control_period = 0 is outside"));
+    }
+
+    #[test]
+    fn the_paper_set_switches_every_departure_back() {
+        let p = builtin("paper").unwrap();
+        assert_eq!(load(Some(std::path::Path::new("paper"))).unwrap(), p);
+        let d = SimParams::default();
+        assert!(d.upper.reference_understeer > 0.0 && d.upper.vy_reference);
+        assert_eq!((p.upper.reference_understeer, p.upper.vy_reference), (0.0, false));
+        assert_eq!(
+            (p.adaptive.beta_gate_low, p.adaptive.beta_gate_high, p.adaptive.beta_gate_floor),
+            (0.0, 0.0, 0.0)
+        );
+        assert!(p.adaptive.tighten_unloaded && !p.lower.slip_control);
+        assert_eq!((p.lower.vx_active, p.lower.vx_full, p.lower.gamma_t), (5.0, 5.0, 1.0));
+        // Everything else is the default.
+        let mut q = p;
+        q.upper = d.upper;
+        q.adaptive = d.adaptive;
+        q.lower = d.lower;
+        assert_eq!(q, d);
+        assert!(builtin("nonesuch").is_none());
+        assert!(load(Some(std::path::Path::new("nonesuch.toml"))).is_err());
     }
 
     #[test]

@@ -51,13 +51,14 @@ impl Controller for Recorder {
 
     fn step(&mut self, m: &Measurement) -> Output {
         let p = &self.p;
-        let bike = Bicycle::from_params(&p.vehicle, &p.tire, m.vx);
+        let bike =
+            Bicycle::from_params(&p.vehicle, &p.tire, m.vx).with_understeer(p.upper.reference_understeer);
         let gamma_ref = self.reference.step(&bike, m.vx, m.mu, m.delta_f);
         let xi =
             stability_index(&p.vehicle, &p.tire, &p.stability, m.vx, m.ax, m.delta_f, m.mu, m.vy, m.yaw_rate)
                 .map_or(-2.0, |i| i.xi);
-        let req = requirements(&p.adaptive, xi, m.ax, m.mu);
-        let ocp = Ocp::from_measurement(
+        let req = requirements(&p.adaptive, xi, m.ax, m.mu, m.vy.atan2(m.vx));
+        let mut ocp = Ocp::from_measurement(
             m,
             &p.upper,
             gamma_ref,
@@ -67,6 +68,9 @@ impl Controller for Recorder {
             self.u_prev,
             evsc_core::nmpc::driver_slip(p, m),
         );
+        if p.upper.vy_reference {
+            ocp.vy_ref = bike.steady_lateral_speed(gamma_ref, m.vx);
+        }
         self.solver.solve(&ocp, &p.vehicle, &p.tire, &|| 0.0);
         if let Some(u) = self.solver.inputs(ocp.horizon()).first() {
             self.u_prev = [u[0], u[1], u[2], u[3]];

@@ -22,6 +22,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 #[derive(clap::Args, Debug, Clone)]
 pub struct ParamsArg {
     /// TOML parameter file; keys left out keep their built-in defaults (see `evsc params show`).
+    /// `paper` names the built-in set of the paper's controller exactly (a file of that name wins).
     #[arg(long, value_name = "FILE")]
     pub params: Option<PathBuf>,
 }

@@ -135,6 +135,11 @@ impl QpSolver for DenseIpm {
         let (mut dx, mut ds, mut dz) = ([0.0; MAX_VARS], [0.0; MAX_CONS], [0.0; MAX_CONS]);
         let (mut rd, mut rp) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);
         let mut h = [[0.0; MAX_VARS]; MAX_VARS];
+        // The last iterate within NEAR_CONVERGED × tol in its residuals and within tol in
+        // complementarity: returned when the iterations stall just above the tolerance and then
+        // end or break down (the normal matrix loses definiteness as s∘z → 0).
+        // x_out and z_out hold it.
+        let mut near: Option<u32> = None;
         for it in 0..self.settings.max_iter {
             // Residuals: rd = Px + q + Aᵀz, rp = Ax + s − b.
             for i in 0..n {
@@ -150,13 +155,19 @@ impl QpSolver for DenseIpm {
             let res_d = rd[..n].iter().fold(0.0f64, |a, v| a.max(v.abs()));
             let res_p = rp[..m].iter().fold(0.0f64, |a, v| a.max(v.abs()));
             if !(res_d.is_finite() && res_p.is_finite() && mu.is_finite()) {
-                return Err(QpError::NotConverged);
+                return near.ok_or(QpError::NotConverged);
             }
             let tol = self.settings.tol;
             if res_d <= tol * scale_d && res_p <= tol * scale_p && mu <= tol {
                 x_out[..n].copy_from_slice(&x[..n]);
                 z_out[..m].copy_from_slice(&z[..m]);
                 return Ok(it);
+            }
+            let loose = NEAR_CONVERGED * tol;
+            if res_d <= loose * scale_d && res_p <= loose * scale_p && mu <= tol {
+                x_out[..n].copy_from_slice(&x[..n]);
+                z_out[..m].copy_from_slice(&z[..m]);
+                near = Some(it);
             }
             // Normal matrix H = P + Aᵀ diag(z/s) A, factored once for both directions.
             for i in 0..n {
@@ -172,7 +183,7 @@ impl QpSolver for DenseIpm {
                 }
             }
             if !cholesky(&mut h, n) {
-                return Err(QpError::NotConverged);
+                return near.ok_or(QpError::NotConverged);
             }
             // Newton direction towards s∘z = σμ − corr, with rc = s∘z + corr − σμ:
             // ds = −rp − A dx, dz = −(rc + Z ds)/S, H dx = −rd − Aᵀ (Z rp − rc)/S.
@@ -222,9 +233,12 @@ impl QpSolver for DenseIpm {
                 z[k] += alpha * dz[k];
             }
         }
-        Err(QpError::NotConverged)
+        near.ok_or(QpError::NotConverged)
     }
 }
+
+/// How far above the tolerance a stalled iterate's residuals may be for it to be returned.
+pub const NEAR_CONVERGED: f64 = 1e3;
 
 #[cfg(test)]
 mod tests {
