@@ -94,7 +94,7 @@ enum Bound {
     /// ±`torque_add_max`, widened to cancel the driver's torque
     /// ([`additional_torque_range`]): the ESC releases a locking or spinning wheel completely.
     Widened,
-    /// ±`torque_add_max`: the NMPC clips its torques to the limit.
+    /// ±`torque_add_max`: the NMPC without its slip loops clips its torques to the limit.
     Limit,
 }
 
@@ -147,10 +147,14 @@ proptest! {
     fn nmpc_step_is_finite_and_bounded(
         seq in proptest::collection::vec(measurement(), 1..=20),
         adaptive in any::<bool>(),
+        slip_control in any::<bool>(),
     ) {
-        let p = Params::default();
+        // With its slip loops (the default) the NMPC may release a wheel as far as the ESC does.
+        let mut p = Params::default();
+        p.lower.slip_control = slip_control;
+        let bound = if slip_control { Bound::Widened } else { Bound::Limit };
         let (mode, name) = if adaptive { (Mode::Adaptive, "adaptive") } else { (Mode::Fixed, "fixed") };
         let mut c = Nmpc::new(&p, mode, name, NewtonSolver::from_params(&p), DenseIpm::default(), clock);
-        check(&mut c, Bound::Limit, &seq, &p)?;
+        check(&mut c, bound, &seq, &p)?;
     }
 }
