@@ -5,12 +5,14 @@ use evsc_core::nmpc::{Mode, Nmpc};
 use evsc_core::upper::newton::NewtonSolver;
 use evsc_qp::Clarabel;
 use evsc_sim::params::SimParams;
-use evsc_sim::runner::{run, wall_clock};
+use evsc_sim::runner::run;
 use evsc_sim::scenario::Scenario;
 
+/// A controller on a clock that stands still: the upper layer's wall-clock cap never cuts a solve
+/// short, so what the tests see does not depend on the machine (or on a debug build's speed).
 fn controller(mode: Mode) -> Nmpc<NewtonSolver, Clarabel> {
     let p = SimParams::default().core();
-    Nmpc::new(&p, mode, "test", NewtonSolver::default(), Clarabel::default(), wall_clock)
+    Nmpc::new(&p, mode, "test", NewtonSolver::default(), Clarabel::default(), || 0.0)
 }
 
 fn cruise(vx: f64) -> Measurement {
@@ -28,7 +30,8 @@ fn cruise(vx: f64) -> Measurement {
 fn slow_or_invalid_input_gives_zero_torque_with_its_status() {
     for mode in [Mode::Fixed, Mode::Adaptive] {
         let mut c = controller(mode);
-        let o = c.step(&cruise(2.0));
+        // Below the speed where the low-speed fade reaches zero.
+        let o = c.step(&cruise(0.5 * SimParams::default().lower.vx_active));
         assert_eq!((o.torque_add, o.diag.status), ([0.0; 4], Status::Inactive));
         let mut m = cruise(20.0);
         m.yaw_rate = f64::NAN;
