@@ -269,11 +269,14 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
                 Err(_) => status = Status::Fallback,
             }
         }
+        // The NMPC's own torque fades out at low speed; the anti-lock / anti-spin loops on top of it
+        // keep working down to `esc`'s slip-control speed, as they do in `esc`.
+        let mut torque = torque.map(|x| fade * x);
         if p.lower.slip_control {
             let th = nmpc_slip_thresholds(&p, limits, m.vx);
-            torque = self.slip.apply(v, &p.esc, m, &measured, th, torque, 1.0, ts);
+            let slip_fade = ramp(m.vx, p.esc.vx_min, p.esc.vx_slip);
+            torque = self.slip.apply(v, &p.esc, m, &measured, th, torque, slip_fade, ts);
         }
-        let torque = torque.map(|x| fade * x);
         let t2 = (self.clock)();
         if status == Status::Fallback {
             self.fallbacks += 1;

@@ -49,7 +49,8 @@ the torque commanded at initialization.</p>
 <h2>Stepping</h2>
 <p>The inputs are held over a communication step, which is cut into equal RK4 steps no longer
 than <code>step</code>. Each wheel's motor is commanded <code>torque_driver</code> +
-<code>torque_add_*</code>, the additional torque clipped to &plusmn;<code>torque_add_max</code>.
+<code>torque_add_*</code>, the additional torque clipped to &plusmn;<code>torque_add_max</code>
+or as far as cancels <code>torque_driver</code> (an anti-lock release takes the whole brake torque off).
 A non-finite input makes <code>fmi2DoStep</code> return fmi2Error without taking the step.</p>
 "#;
 

@@ -1,0 +1,123 @@
+//! The controller FMU on a vehicle model that is not evsc's: CommonRoad's multi-body BMW 320i,
+//! driven through FMPy by `examples/independent_plant/run.py --quick` (docs/independent-plant.md).
+//! Needs Python 3 with `commonroad-vehicle-models` and `fmpy` (`.ci/run` installs them); without
+//! them the test fails and says so.
+
+mod common;
+
+use common::{evsc, TmpDir};
+use serde_json::Value;
+use std::path::Path;
+use std::process::Command;
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn num(v: &Value, what: &str) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("{what}: not a number: {v}"))
+}
+
+/// Python never writes `__pycache__` into the repository, and its temporary files go into the
+/// test's own folder.
+fn python(tmp: &Path) -> Command {
+    let mut c = Command::new("python3");
+    c.env("PYTHONDONTWRITEBYTECODE", "1").env("TMPDIR", tmp);
+    c
+}
+
+#[test]
+fn the_controller_fmu_runs_commonroads_multibody_car_through_fmpy() {
+    let d = TmpDir::new("evsc-independent-plant", "quick");
+    let probe = python(&d).args(["-c", "import fmpy, vehiclemodels.vehicle_dynamics_mb"]).output();
+    let why = match &probe {
+        Ok(o) if o.status.success() => String::new(),
+        Ok(o) => text(&o.stderr),
+        Err(e) => format!("python3 does not run: {e}"),
+    };
+    assert!(
+        why.is_empty(),
+        "this test needs Python 3 with FMPy and CommonRoad's vehicle models: python3 -m pip install \
+         'commonroad-vehicle-models==3.0.2' 'fmpy==0.3.32' (.ci/run installs them)\n{why}"
+    );
+
+    let fmu = d.join("evsc_controller.fmu");
+    let o = evsc(&["export-fmu", "--out", fmu.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let json = d.join("results.json");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/independent_plant/run.py");
+    let o = python(&d)
+        .arg(&script)
+        .args(["--quick", "--fmu", fmu.to_str().unwrap(), "--out", json.to_str().unwrap()])
+        .output()
+        .expect("python3 runs");
+    println!("{}", text(&o.stdout));
+    assert!(o.status.success(), "run.py failed:\n{}\n{}", text(&o.stdout), text(&o.stderr));
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+
+    // Plumbing: every run of every controller ended as a run (no plant or FMU error), the FMU's
+    // torques stayed finite and it never saw an invalid input (status 2: NaN or μ ≤ 0).
+    let mut runs: Vec<&Value> = r["fmvss126"]["runs"].as_array().unwrap().iter().collect();
+    for l in r["step_steer"]["levels"].as_array().unwrap() {
+        runs.extend(l["runs"].as_object().unwrap().values());
+    }
+    runs.extend(r["mu_split_braking"]["runs"].as_object().unwrap().values());
+    runs.extend(r["mu_split_accel"]["runs"].as_object().unwrap().values());
+    assert_eq!(runs.len(), 3 * 4 + 4 + 4 + 4, "{}", r["config"]);
+    for run in &runs {
+        let who = format!("{} {}", run["controller"], run.get("amplitude_deg").unwrap_or(&Value::Null));
+        assert!(run["failure"].is_null(), "{who}: {}", run["failure"]);
+        assert_eq!(run["finite_torques"], true, "{who}");
+        assert!(run["status_counts"].get("2").is_none(), "{who}: invalid inputs {}", run["status_counts"]);
+        // Within ±torque_add_max (600 N·m), or as much as cancels the driver's torque (ABS).
+        assert_eq!(run["periods_beyond_torque_range"], 0, "{who}: {}", run["max_abs_fmu_torque_nm"]);
+        if run["controller"] == "off" {
+            assert_eq!(num(&run["max_abs_fmu_torque_nm"], "off's torque"), 0.0, "{who}");
+        }
+    }
+    // The controllers act: the FMU's torque reaches the wheels.
+    for c in ["fixed", "adaptive", "esc"] {
+        let t = num(&r["mu_split_braking"]["runs"][c]["max_abs_torque_add_nm"], "ΔT");
+        assert!(t > 100.0, "{c}: at most {t} N·m in μ-split braking");
+    }
+    let by = |test: &str, c: &str| r[test]["runs"][c].clone();
+    let step = &r["step_steer"]["levels"][0]["runs"];
+
+    // Physics of the plant: off's steady yaw gain at 0.2 g is the linear bicycle's of CommonRoad's
+    // parameters within 15 % (axes, steering ratio and tire stiffness put together right).
+    let gain = num(&step["off"]["yaw_gain_per_s"], "off gain");
+    let bike = num(&r["plant"]["bicycle"]["yaw_gain_80kmh_per_s"], "bicycle gain");
+    assert!((gain / bike - 1.0).abs() <= 0.15, "off {gain}/s against the bicycle's {bike}/s");
+    assert!((num(&step["off"]["steady_ay_g"], "ay") - 0.2).abs() < 0.002, "{}", step["off"]);
+    // The controller reads the car in its own axes: its yaw-rate reference in the steady turn has
+    // the car's sign and size (within 25 %: the reference model is not this car).
+    let yr = num(&step["adaptive"]["steady_yaw_rate_ref_radps"], "yaw_rate_ref");
+    let y = num(&step["adaptive"]["steady_yaw_rate_radps"], "yaw rate");
+    assert!(y > 0.0 && (yr / y - 1.0).abs() < 0.25, "reference {yr} rad/s, car {y} rad/s");
+    // Off and adaptive finish: the step steer settles, adaptive brakes to standstill and
+    // accelerates to the target without a spin, and keeps the car in the lane.
+    for c in ["off", "adaptive"] {
+        assert_eq!(step[c]["completed"], true, "{c}: {}", step[c]);
+        assert_eq!(step[c]["settled"], true, "{c}: {}", step[c]);
+    }
+    for test in ["mu_split_braking", "mu_split_accel"] {
+        let a = by(test, "adaptive");
+        assert_eq!(a["completed"], true, "{test}: {a}");
+        assert_eq!(a["spun"], false, "{test}: {a}");
+        assert!(num(&a["max_abs_lateral_deviation_m"], "deviation") < 0.5, "{test}: {a}");
+    }
+    // FMVSS 126: adaptive does not spin where the uncontrolled car does (6.5 A).
+    let fm = r["fmvss126"]["runs"].as_array().unwrap();
+    let spun = |c: &str| -> Vec<bool> {
+        fm.iter().filter(|x| x["controller"] == c).map(|x| x["spun"] == true).collect()
+    };
+    assert!(spun("off").contains(&true), "the uncontrolled car did not spin: {}", r["fmvss126"]["summary"]);
+    assert!(!spun("adaptive").contains(&true), "{}", r["fmvss126"]["summary"]["adaptive"]);
+
+    // Wheels keep rolling: without control the μ-split braking locks the low-μ wheels (the test
+    // can fail); esc keeps every wheel within 0.2 slip but for ≤ 0.1 s at ≥ 15 km/h.
+    let lock = |c: &str| num(&by("mu_split_braking", c)["longest_slip_over_0_2_s"], "slip time");
+    assert!(lock("off") > 0.5, "off locked for only {} s", lock("off"));
+    assert!(lock("esc") <= 0.1 + 1e-9, "esc: a wheel beyond 0.2 slip for {} s", lock("esc"));
+    assert_eq!(by("mu_split_braking", "esc")["completed"], true, "{}", by("mu_split_braking", "esc"));
+}
