@@ -88,8 +88,9 @@ fn the_fade_at_low_speed_is_continuous_and_moves_the_car_by_nothing() {
                 assert!(jump < 0.25 * tmax, "{c}: wheel {i} jumps {jump} N·m at {} m/s", w[1].vx);
             }
         }
-        // Below the active speed the torque is zero.
-        assert!(band.iter().filter(|l| l.vx < lo - 0.05).all(|l| l.torque_add == [0.0; 4]));
+        // Below the active speed only the slip loops act, and below `esc`'s slip speed nothing.
+        assert!(lo > p.esc.vx_min);
+        assert!(band.iter().filter(|l| l.vx < p.esc.vx_min - 0.05).all(|l| l.torque_add == [0.0; 4]));
         // The hand-back swings the car by nothing: sideslip range below vx_full under 2°.
         let slow = out.log.iter().filter(|l| l.vx < hi && l.vx > 0.3);
         let (bmin, bmax) = slow.fold((f64::MAX, f64::MIN), |(a, b), l| (a.min(l.beta), b.max(l.beta)));

@@ -8,8 +8,9 @@
 //! (the PMP solvers allocate nothing). The step reads like the block diagram: reference and
 //! requirements (ξ, weights, limits), upper layer (desired slips), lower layer (torques), then the
 //! anti-lock / anti-spin loops (`lower.slip_control`) and the low-speed fade: full torque from
-//! `lower.vx_full`, fading linearly to zero at `lower.vx_active`, zero below (status inactive). A
-//! non-finite measurement gives zero torque (status invalid input).
+//! `lower.vx_full`, fading linearly to zero at `lower.vx_active`; below it the layers are
+//! inactive (status inactive) and only the slip loops act, fading out as `esc`'s do. A non-finite
+//! measurement gives zero torque (status invalid input).
 
 use crate::adaptive::requirements;
 use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
@@ -140,6 +141,24 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
     }
 }
 
+impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
+    /// Below `lower.vx_active`: the anti-lock / anti-spin loops on the driver's torque alone, faded
+    /// out as in `esc` (`esc.vx_slip` → `esc.vx_min`), so that a wheel released at speed is not
+    /// braked back into lock in one period when the layers hand back. Zero without
+    /// `lower.slip_control`.
+    fn slip_loops_alone(&mut self, m: &Measurement) -> [f64; 4] {
+        let (p, e) = (&self.p, &self.p.esc);
+        if !p.lower.slip_control || m.vx < e.vx_min {
+            self.slip.reset();
+            return [0.0; 4];
+        }
+        let slip = crate::slip_control::slip_ratios(&p.vehicle, m);
+        let th = nmpc_slip_thresholds(p, [p.adaptive.kappa_up; 2], m.vx);
+        let fade = ramp(m.vx, e.vx_min, e.vx_slip);
+        self.slip.apply(&p.vehicle, e, m, &slip, th, [0.0; 4], fade, p.upper.ts)
+    }
+}
+
 impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
     fn name(&self) -> &'static str {
         self.name
@@ -167,16 +186,18 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         let gamma_ref = self.reference.step(&bike, m.vx, m.mu, m.delta_f);
         let fade = low_speed_fade(&p, m.vx);
         if fade <= 0.0 {
+            // The layers hand back; the slip loops alone go on down to `esc`'s speed.
             self.upper.reset();
-            self.slip.reset();
             self.u_prev = [0.0; 4];
-            self.last_torque = [0.0; 4];
+            self.last_omega = None;
+            let torque = self.slip_loops_alone(m);
+            self.last_torque = torque;
             let diag = Diagnostics {
                 status: Status::Inactive,
                 yaw_rate_ref: Some(gamma_ref),
                 ..Diagnostics::default()
             };
-            return Output { torque_add: [0.0; 4], diag };
+            return Output { torque_add: torque, diag };
         }
         let xi = stability_index(v, t, &p.stability, m.vx, m.ax, m.delta_f, m.mu, m.vy, m.yaw_rate)
             .map_or(-2.0, |i| i.xi);

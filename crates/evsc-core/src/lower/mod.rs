@@ -19,8 +19,12 @@
 
 pub mod ipm;
 
-/// Longest lower-layer horizon.
+/// Longest lower-layer horizon. A build with `--cfg evsc_small_capacity` (the firmware's option,
+/// `docs/embedded.md`) holds only the default horizon, 5.
+#[cfg(not(evsc_small_capacity))]
 pub const MAX_LOWER_HORIZON: usize = 10;
+#[cfg(evsc_small_capacity)]
+pub const MAX_LOWER_HORIZON: usize = 5;
 /// Variables of one wheel's QP: v and ρ over the horizon.
 pub const MAX_VARS: usize = 2 * MAX_LOWER_HORIZON;
 /// Constraints of one wheel's QP.

@@ -36,8 +36,12 @@ use crate::vehicle::three_dof::{Context, Model};
 use nalgebra::{Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
-/// Longest horizon the fixed-size workspaces hold.
+/// Longest horizon the fixed-size workspaces hold. A build with `--cfg evsc_small_capacity` (the
+/// firmware's option, `docs/embedded.md`) holds only the default horizon, 10.
+#[cfg(not(evsc_small_capacity))]
 pub const MAX_HORIZON: usize = 50;
+#[cfg(evsc_small_capacity)]
+pub const MAX_HORIZON: usize = 10;
 
 /// Cost weights.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
