@@ -177,6 +177,8 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         let p = self.p;
         let (v, t) = (&p.vehicle, &p.tire);
         if m.first_non_finite().is_some() || m.mu <= 0.0 {
+            // Zero torque: the slip loops start afresh when the input is usable again.
+            self.slip.reset();
             return Output {
                 torque_add: [0.0; 4],
                 diag: Diagnostics { status: Status::InvalidInput, ..Diagnostics::default() },
