@@ -27,6 +27,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+pub mod precision;
+
 /// The maneuver the measurements come from.
 pub const SCENARIO: &str = "dlc-decel";
 /// The recorded window [s], both ends included.
@@ -324,10 +326,23 @@ impl Capacity {
 pub fn build_firmware(tools: &Tools, recording: &Path, capacity: Capacity) -> Result<PathBuf> {
     let dir = firmware_dir().canonicalize().context("firmware/ not found")?;
     let target_dir = dir.join(capacity.target_dir());
+    cargo_build_firmware(tools, &dir, &target_dir, recording, capacity, capacity.name())
+}
+
+/// `cargo build --release --locked` of the firmware package in `dir` into `target_dir`, with
+/// `recording` embedded and `capacity`'s cfg; `what` names the build in errors.
+pub(crate) fn cargo_build_firmware(
+    tools: &Tools,
+    dir: &Path,
+    target_dir: &Path,
+    recording: &Path,
+    capacity: Capacity,
+    what: &str,
+) -> Result<PathBuf> {
     let mut cmd = Command::new(&tools.cargo);
-    cmd.current_dir(&dir)
+    cmd.current_dir(dir)
         .args(["build", "--release", "--locked", "--target", TARGET, "--target-dir"])
-        .arg(&target_dir)
+        .arg(target_dir)
         .env(RECORDING_ENV, recording)
         .stdin(Stdio::null());
     if capacity == Capacity::Small {
@@ -348,11 +363,7 @@ pub fn build_firmware(tools: &Tools, recording: &Path, capacity: Capacity) -> Re
     }
     let o = cmd.output().context("running cargo build for the firmware")?;
     if !o.status.success() {
-        bail!(
-            "cargo build of the firmware ({}) failed:\n{}",
-            capacity.name(),
-            String::from_utf8_lossy(&o.stderr)
-        );
+        bail!("cargo build of the firmware ({what}) failed:\n{}", String::from_utf8_lossy(&o.stderr));
     }
     let elf = target_dir.join(TARGET).join("release/evsc-firmware");
     if !elf.is_file() {
@@ -409,6 +420,9 @@ pub struct FirmwareRun {
     pub stack_size: u64,
     /// After the profiling pass too.
     pub stack_high_water_all: u64,
+    /// QP solves that returned an error in the profiling pass (printed by the comparison builds'
+    /// harness only, see [`precision`]).
+    pub qp_failures: Option<u64>,
     /// QEMU's wall-clock time [s].
     pub wall_time: f64,
 }
@@ -465,6 +479,7 @@ pub fn parse_output(text: &str) -> Result<FirmwareRun> {
             Some("stack_high_water_build") => r.stack_high_water_build = num(1)?,
             Some("stack_high_water_steps") => r.stack_high_water_steps = num(1)?,
             Some("stack_high_water_all") => r.stack_high_water_all = num(1)?,
+            Some("qp_failures") => r.qp_failures = Some(num(1)?),
             Some("done") => done = true,
             Some("evsc-firmware") => {}
             _ => bail!("unexpected line from the firmware: `{line}`"),
@@ -757,6 +772,8 @@ pub struct Measured {
     pub host_nmpc_size: u64,
     /// Wall-clock time of recording and host replay [s].
     pub record_time: f64,
+    /// The comparison builds (f32, other IPM tolerances), in the order asked for.
+    pub comparisons: Vec<precision::VariantRun>,
 }
 
 /// A folder under the system's temporary directory, removed when dropped.
@@ -784,6 +801,11 @@ impl Drop for TempDir {
 /// Records, replays on the host, builds and runs the firmware with each of `capacities`,
 /// compares and measures.
 pub fn measure(capacities: &[Capacity]) -> Result<Measured> {
+    measure_with(capacities, &[])
+}
+
+/// [`measure`], then the comparison builds `variants` (see [`precision`]) on the same recording.
+pub fn measure_with(capacities: &[Capacity], variants: &[precision::Variant]) -> Result<Measured> {
     let tools = check_tools()?;
     let t0 = Instant::now();
     let measurements = record()?;
@@ -806,6 +828,10 @@ pub fn measure(capacities: &[Capacity]) -> Result<Measured> {
         }
         builds.push(analyse(capacity, &measurements, &host, firmware, sizes, build_time));
     }
+    let mut comparisons = Vec::new();
+    for &v in variants {
+        comparisons.push(precision::measure_variant(&tools, tmp.path(), &rec, &measurements, &host, v)?);
+    }
     drop(tmp);
     Ok(Measured {
         tools,
@@ -814,6 +840,7 @@ pub fn measure(capacities: &[Capacity]) -> Result<Measured> {
         builds,
         host_nmpc_size: core::mem::size_of::<ControllerA>() as u64,
         record_time,
+        comparisons,
     })
 }
 
@@ -872,7 +899,7 @@ fn kib(b: u64) -> String {
     format!("{:.1} KiB", b as f64 / 1024.0)
 }
 
-fn mark(ok: bool) -> &'static str {
+pub(crate) fn mark(ok: bool) -> &'static str {
     if ok {
         "**met**"
     } else {
@@ -1219,6 +1246,9 @@ pub fn report(m: &Measured) -> String {
         SOFT_FLOAT_HELPERS.join(", "),
         if found.is_empty() { "none found".to_string() } else { found.join("; ") }
     );
+    if !m.comparisons.is_empty() {
+        precision::report(w, m);
+    }
     o
 }
 

@@ -16,7 +16,8 @@ struct Args {
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    let m = evsc_embedded::measure(&evsc_embedded::Capacity::ALL)?;
+    let m =
+        evsc_embedded::measure_with(&evsc_embedded::Capacity::ALL, &evsc_embedded::precision::variants())?;
     let text = evsc_embedded::report(&m);
     match &args.write {
         Some(path) => {
