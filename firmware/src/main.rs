@@ -56,7 +56,7 @@ include!(concat!(env!("OUT_DIR"), "/recording.rs"));
 static EVSC_RECORDING: [u8; RECORDING_LEN] = *include_bytes!(concat!(env!("OUT_DIR"), "/recording.bin"));
 
 /// f64 fields of one measurement in the recording.
-const FIELDS: usize = 13;
+const FIELDS: usize = Measurement::FIELDS;
 
 /// Controller A as the host builds it (crates/evsc-campaign's `adaptive`).
 type ControllerA = Nmpc<NewtonSolver, DenseIpm>;
@@ -181,18 +181,7 @@ fn measurement(rec: &[u8], i: usize) -> Measurement {
         b.copy_from_slice(&rec[o..o + 8]);
         f64::from_le_bytes(b)
     };
-    Measurement {
-        t: f(0),
-        vx: f(1),
-        vy: f(2),
-        yaw_rate: f(3),
-        ax: f(4),
-        ay: f(5),
-        delta_f: f(6),
-        omega: [f(7), f(8), f(9), f(10)],
-        torque_driver: f(11),
-        mu: f(12),
-    }
+    Measurement::from_fields(&core::array::from_fn(f))
 }
 
 /// One line of output, written to the host in one semihosting call.

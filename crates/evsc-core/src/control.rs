@@ -30,6 +30,46 @@ pub struct Measurement {
 }
 
 impl Measurement {
+    /// Number of values in [`Measurement::to_fields`].
+    pub const FIELDS: usize = 13;
+
+    /// The measurement as a flat array in declaration order (t, vx, vy, yaw_rate, ax, ay, delta_f,
+    /// omega fl…rr, torque_driver, mu): the layout of recordings that cross to a target.
+    pub fn to_fields(&self) -> [f64; Self::FIELDS] {
+        let w = self.omega;
+        [
+            self.t,
+            self.vx,
+            self.vy,
+            self.yaw_rate,
+            self.ax,
+            self.ay,
+            self.delta_f,
+            w[0],
+            w[1],
+            w[2],
+            w[3],
+            self.torque_driver,
+            self.mu,
+        ]
+    }
+
+    /// The inverse of [`Measurement::to_fields`].
+    pub fn from_fields(f: &[f64; Self::FIELDS]) -> Self {
+        Measurement {
+            t: f[0],
+            vx: f[1],
+            vy: f[2],
+            yaw_rate: f[3],
+            ax: f[4],
+            ay: f[5],
+            delta_f: f[6],
+            omega: [f[7], f[8], f[9], f[10]],
+            torque_driver: f[11],
+            mu: f[12],
+        }
+    }
+
     /// Name of the first non-finite field, if any.
     pub fn first_non_finite(&self) -> Option<&'static str> {
         let scalars = [
@@ -139,6 +179,25 @@ impl Controller for Off {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fields_round_trip_in_declaration_order() {
+        let m = Measurement {
+            t: 1.0,
+            vx: 2.0,
+            vy: 3.0,
+            yaw_rate: 4.0,
+            ax: 5.0,
+            ay: 6.0,
+            delta_f: 7.0,
+            omega: [8.0, 9.0, 10.0, 11.0],
+            torque_driver: 12.0,
+            mu: 13.0,
+        };
+        let f = m.to_fields();
+        assert_eq!(f, core::array::from_fn(|i| (i + 1) as f64));
+        assert_eq!(Measurement::from_fields(&f), m);
+    }
 
     #[test]
     fn the_addition_can_always_cancel_the_driver() {

@@ -33,9 +33,9 @@ pub mod precision;
 pub const SCENARIO: &str = "dlc-decel";
 /// The recorded window [s], both ends included.
 pub const WINDOW: (f64, f64) = (4.0, 8.0);
-/// f64 fields of one [`Measurement`] in the recording: `t, vx, vy, yaw_rate, ax, ay, delta_f,
-/// omega[0..4], torque_driver, mu`, little-endian (`firmware/src/main.rs` reads the same).
-pub const FIELDS: usize = 13;
+/// f64 fields of one [`Measurement`] in the recording: [`Measurement::to_fields`], little-endian
+/// (`firmware/src/main.rs` reads them back with [`Measurement::from_fields`]).
+pub const FIELDS: usize = Measurement::FIELDS;
 /// The firmware's target.
 pub const TARGET: &str = "thumbv7em-none-eabihf";
 /// The environment variable that names the recording to the firmware's build script.
@@ -155,27 +155,9 @@ pub fn record() -> Result<Vec<Measurement>> {
     Ok(kept)
 }
 
-fn fields(m: &Measurement) -> [f64; FIELDS] {
-    [
-        m.t,
-        m.vx,
-        m.vy,
-        m.yaw_rate,
-        m.ax,
-        m.ay,
-        m.delta_f,
-        m.omega[0],
-        m.omega[1],
-        m.omega[2],
-        m.omega[3],
-        m.torque_driver,
-        m.mu,
-    ]
-}
-
 /// The recording's bytes: [`FIELDS`] little-endian f64 per measurement.
 pub fn encode(ms: &[Measurement]) -> Vec<u8> {
-    ms.iter().flat_map(fields).flat_map(f64::to_le_bytes).collect()
+    ms.iter().flat_map(Measurement::to_fields).flat_map(f64::to_le_bytes).collect()
 }
 
 /// The measurements of a recording.
@@ -187,18 +169,7 @@ pub fn decode(bytes: &[u8]) -> Result<Vec<Measurement>> {
         .chunks_exact(8 * FIELDS)
         .map(|c| {
             let f = |k: usize| f64::from_le_bytes(c[8 * k..8 * k + 8].try_into().unwrap());
-            Measurement {
-                t: f(0),
-                vx: f(1),
-                vy: f(2),
-                yaw_rate: f(3),
-                ax: f(4),
-                ay: f(5),
-                delta_f: f(6),
-                omega: [f(7), f(8), f(9), f(10)],
-                torque_driver: f(11),
-                mu: f(12),
-            }
+            Measurement::from_fields(&core::array::from_fn(f))
         })
         .collect())
 }
@@ -1274,7 +1245,7 @@ mod tests {
         assert_eq!(bytes.len(), 2 * 8 * FIELDS);
         let back = decode(&bytes).unwrap();
         assert_eq!(back.len(), 2);
-        assert_eq!(fields(&back[1]).map(f64::to_bits), fields(&m).map(f64::to_bits));
+        assert_eq!(back[1].to_fields().map(f64::to_bits), m.to_fields().map(f64::to_bits));
         assert!(decode(&bytes[1..]).is_err());
     }
 
