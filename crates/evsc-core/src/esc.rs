@@ -20,7 +20,7 @@
 use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
 use crate::params::{Esc as EscParams, Params, Tire, Vehicle};
 use crate::reference::{Bicycle, YawReference, REFERENCE_VX_MIN};
-pub use crate::slip_control::{slip_ratios, slip_threshold, SlipControl, SlipInput, SlipLoop};
+use crate::slip_control::{slip_fade, slip_ratios, slip_threshold, SlipControl, SlipLoop};
 
 /// Which axle carries the yaw moment.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -259,7 +259,7 @@ impl Controller for Esc {
 
         // 5. Slip control on every wheel, on top of (and overriding) the yaw torque; 6. limits.
         let slip = slip_ratios(v, m);
-        let fade = ramp(m.vx, e.vx_min, e.vx_slip);
+        let fade = slip_fade(e, m.vx);
         let torque = self.slip.apply(v, e, m, &slip, thresholds, yaw_torque, fade, ts);
         Output { torque_add: torque, diag }
     }
@@ -268,6 +268,7 @@ impl Controller for Esc {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::slip_control::SlipInput;
     use crate::vehicle::kinematics::wheel_speed_coeffs;
 
     const VX: f64 = 22.0;

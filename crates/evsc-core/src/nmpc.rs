@@ -18,7 +18,7 @@ use crate::esc::ramp;
 use crate::lower::{build_qp, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS};
 use crate::params::Params;
 use crate::reference::{Bicycle, YawReference};
-use crate::slip_control::{slip_threshold, SlipControl};
+use crate::slip_control::{slip_fade, slip_threshold, SlipControl};
 use crate::stability::stability_index;
 use crate::upper::{Ocp, UpperSolver};
 use crate::vehicle::kinematics::wheel_speed_coeffs;
@@ -112,11 +112,7 @@ pub const SLIP_THRESHOLD_MAX: f64 = 0.17;
 /// Share of the NMPC's torque applied at speed `vx` [m/s]: 0 below `vx_active`, 1 from `vx_full`,
 /// linear between (a step at `vx_active` when the two are equal, as in the paper).
 pub fn low_speed_fade(p: &Params, vx: f64) -> f64 {
-    if vx < p.lower.vx_active {
-        0.0
-    } else {
-        ramp(vx, p.lower.vx_active, p.lower.vx_full)
-    }
+    ramp(vx, p.lower.vx_active, p.lower.vx_full)
 }
 
 impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
@@ -154,7 +150,7 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
         }
         let slip = crate::slip_control::slip_ratios(&p.vehicle, m);
         let th = nmpc_slip_thresholds(p, [p.adaptive.kappa_up; 2], m.vx);
-        let fade = ramp(m.vx, e.vx_min, e.vx_slip);
+        let fade = slip_fade(e, m.vx);
         self.slip.apply(&p.vehicle, e, m, &slip, th, [0.0; 4], fade, p.upper.ts)
     }
 }
@@ -297,8 +293,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         let mut torque = torque.map(|x| fade * x);
         if p.lower.slip_control {
             let th = nmpc_slip_thresholds(&p, limits, m.vx);
-            let slip_fade = ramp(m.vx, p.esc.vx_min, p.esc.vx_slip);
-            torque = self.slip.apply(v, &p.esc, m, &measured, th, torque, slip_fade, ts);
+            torque = self.slip.apply(v, &p.esc, m, &measured, th, torque, slip_fade(&p.esc, m.vx), ts);
         }
         let t2 = (self.clock)();
         if status == Status::Fallback {
