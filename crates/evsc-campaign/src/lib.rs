@@ -6,6 +6,7 @@
 //! (`scorecard.json`, `scorecard.png`/`.svg`), the self-contained `report.html` and every run's own
 //! folder. The CLI's `evsc campaign` and the Python package call [`run`].
 
+pub mod batch;
 pub mod battery;
 pub mod controllers;
 mod figures;

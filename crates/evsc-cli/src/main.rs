@@ -31,6 +31,8 @@ enum Command {
     Scenarios(cmd::scenarios::Args),
     /// One scenario over a range of road friction, for several controllers, in parallel.
     Sweep(cmd::sweep::Args),
+    /// A list of run specifications (JSON lines) in parallel: one result line per run.
+    Batch(cmd::batch::Args),
     /// The stability space of the paper's Fig. 2: slices, 3-D view, CSV and JSON.
     StabilitySpace(cmd::stability_space::Args),
     /// The standard ESC test battery for several controllers: scorecard, its picture, HTML report.
@@ -55,6 +57,7 @@ fn main() -> ExitCode {
         Command::Compare(a) => cmd::compare::run(a),
         Command::Scenarios(a) => cmd::scenarios::run(a),
         Command::Sweep(a) => cmd::sweep::run(a),
+        Command::Batch(a) => cmd::batch::run(a),
         Command::StabilitySpace(a) => cmd::stability_space::run(a),
         Command::Campaign(a) => cmd::campaign::run(a),
         Command::ExportFmu(a) => cmd::export_fmu::run(a),

@@ -613,3 +613,49 @@ fn a_short_legal_relaxation_length_runs_to_the_end() {
     let failure = v["failure"].as_str().unwrap_or("");
     assert!(!failure.contains("non-finite"), "{failure}");
 }
+
+#[test]
+fn batch_runs_each_specification_and_keeps_the_failing_ones_as_lines() {
+    let d = tmp_dir("batch");
+    let f = d.join("runs.jsonl");
+    std::fs::write(
+        &f,
+        concat!(
+            "# step steers\n",
+            r#"{"scenario": "step-steer", "controller": "off", "mu": 0.9}"#,
+            "\n",
+            r#"{"scenario": "step-steer", "controller": "esc", "mu": 0.9, "overrides": {"vehicle.mass": 1800}, "id": "heavy"}"#,
+            "\n",
+            r#"{"scenario": "step-steer", "controller": "pid"}"#,
+            "\n"
+        ),
+    )
+    .unwrap();
+    let out = d.join("out");
+    let o = evsc(&["batch", f.to_str().unwrap(), "--threads", "2", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stdout(&o).starts_with("3 runs in "), "{}", stdout(&o));
+    assert!(stderr(&o).contains("unknown controller `pid`"), "{}", stderr(&o));
+    let text = std::fs::read_to_string(out.join("batch-runs-001/results.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 3);
+    assert!(lines[0]["error"].is_null() && lines[0]["summary"]["controller"] == "off");
+    assert_eq!(lines[1]["id"], "heavy");
+    assert_eq!(lines[1]["spec"]["overrides"]["vehicle.mass"], 1800);
+    assert!(lines[1]["summary"]["completed"].as_bool().unwrap());
+    assert!(lines[2]["summary"].is_null() && lines[2]["error"].as_str().unwrap().contains("pid"));
+    // The same run as `evsc simulate` gives the same summary.
+    let s = evsc(&["simulate", "step-steer", "--mu", "0.9", "--json", "--out", out.to_str().unwrap()]);
+    let single: serde_json::Value = serde_json::from_str(&stdout(&s)).unwrap();
+    assert_eq!(single["indices"], lines[0]["summary"]["indices"]);
+    assert_eq!(single["maneuver"], lines[0]["summary"]["maneuver"]);
+
+    // A malformed file is refused before anything runs, naming the file and line.
+    std::fs::write(&f, "{\"scenario\": \"step-steer\"}\n{\"scenario\": \"step-steer\", \"contoller\": \"off\"}\n")
+        .unwrap();
+    let o = evsc(&["batch", f.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    one_error_line(&o, "runs.jsonl:2: unknown field `contoller`");
+    let o = evsc(&["batch", d.join("missing.jsonl").to_str().unwrap()]);
+    one_error_line(&o, "cannot read");
+    assert!(!out.join("batch-runs-002").exists());
+}

@@ -21,6 +21,10 @@ pub enum ConfigError {
     Syntax { origin: String, line: usize, column: usize, message: String },
     #[error("{origin}: {}", shorten_numbers(&error.to_string()))]
     Invalid { origin: String, error: ParamError },
+    /// An edit of one key ([`with_edits`]) that a file could not hold either: an unknown key, a
+    /// value of the wrong kind.
+    #[error("{origin}: {message}")]
+    Edit { origin: String, message: String },
 }
 
 /// A parameter struct that can check its own values.
@@ -139,6 +143,83 @@ pub fn load_params(path: Option<&Path>) -> Result<Params, ConfigError> {
 pub fn to_toml<T: Serialize>(value: &T) -> String {
     // Serializing plain structs of numbers cannot fail.
     toml::to_string(value).unwrap_or_default()
+}
+
+/// `base` with `edits` applied: each a dotted key (`vehicle.mass`) and the value a file would
+/// give it. Each edit is first read on its own, as a one-line file would be, so that an unknown
+/// key or a value of the wrong kind is refused with the message a file gets (naming the key
+/// rather than a line); then the edited set is validated as a whole. `origin` names the edits in
+/// messages (`parameter overrides`).
+pub fn with_edits<T>(base: &T, edits: &[(String, toml::Value)], origin: &str) -> Result<T, ConfigError>
+where
+    T: Serialize + DeserializeOwned + Validate,
+{
+    let edit = |message: String| ConfigError::Edit { origin: origin.to_string(), message };
+    let mut table = toml::Table::try_from(base).map_err(|e| edit(e.to_string()))?;
+    for (key, value) in edits {
+        let parts: Vec<&str> = key.split('.').collect();
+        if parts.iter().any(|p| p.is_empty()) {
+            return Err(edit(format!(
+                "`{}` is not a dotted key such as `vehicle.mass`",
+                shorten(key, MAX_ECHO)
+            )));
+        }
+        // The key alone, as a file holding only it.
+        let mut alone = value.clone();
+        for p in parts.iter().rev() {
+            alone = toml::Value::Table(toml::Table::from_iter([(p.to_string(), alone)]));
+        }
+        let text = toml::to_string(&alone).map_err(|e| edit(format!("{key}: {e}")))?;
+        if let Err(e) = toml::from_str::<T>(&text) {
+            let mut message = shorten_quoted(&one_line(e.message()));
+            if let Some(m) = wrong_kind(&message, &text, e.span().map_or(0, |s| s.start)) {
+                message = m;
+            }
+            if !names(&message, key) {
+                message = format!("{}: {message}", shorten(key, MAX_ECHO));
+            }
+            return Err(edit(message));
+        }
+        // Into the whole set.
+        let mut at = &mut table;
+        for p in &parts[..parts.len() - 1] {
+            let entry = at.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            at = match entry {
+                toml::Value::Table(t) => t,
+                _ => return Err(edit(format!("{key}: `{p}` holds a value, not a table"))),
+            };
+        }
+        at.insert(parts[parts.len() - 1].to_string(), value.clone());
+    }
+    let text = toml::to_string(&table).map_err(|e| edit(e.to_string()))?;
+    from_toml_str(&text, origin)
+}
+
+/// The value of a dotted key (`vehicle.mass`) in `value` as TOML holds it, if there is one.
+pub fn get_key<T: Serialize>(value: &T, key: &str) -> Option<toml::Value> {
+    let mut v = toml::Value::try_from(value).ok()?;
+    for p in key.split('.') {
+        v = v.as_table_mut()?.remove(p)?;
+    }
+    Some(v)
+}
+
+/// Every dotted key of `value` that holds a value rather than a table, sorted.
+pub fn keys<T: Serialize>(value: &T) -> Vec<String> {
+    fn walk(prefix: &str, t: &toml::Table, out: &mut Vec<String>) {
+        for (k, v) in t {
+            let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+            match v {
+                toml::Value::Table(inner) => walk(&key, inner, out),
+                _ => out.push(key),
+            }
+        }
+    }
+    let mut out = Vec::new();
+    if let Ok(t) = toml::Table::try_from(value) {
+        walk("", &t, &mut out);
+    }
+    out
 }
 
 fn line_col(text: &str, offset: usize) -> (usize, usize) {
@@ -575,5 +656,40 @@ mod tests {
         let total: usize =
             table.values().map(|s| s.as_table().unwrap().values().filter(|v| !v.is_bool()).count()).sum();
         assert_eq!(n, total, "every numeric TOML key needs a range");
+    }
+
+    #[test]
+    fn edits_apply_one_key_and_are_refused_as_a_file_would_be() {
+        let d = Params::default();
+        let edits = |list: &[(&str, toml::Value)]| -> Vec<(String, toml::Value)> {
+            list.iter().map(|(k, v)| (k.to_string(), v.clone())).collect()
+        };
+        // An integer where a number belongs is a number, as in a file.
+        let p =
+            with_edits(&d, &edits(&[("vehicle.mass", 1500.into()), ("road.mu", 0.4.into())]), "o").unwrap();
+        assert_eq!((p.vehicle.mass, p.road.mu), (1500.0, 0.4));
+        assert_eq!(p.vehicle.lf, d.vehicle.lf);
+        assert_eq!(get_key(&p, "vehicle.mass"), Some(toml::Value::Float(1500.0)));
+        assert!(get_key(&p, "vehicle.mas").is_none());
+        assert!(keys(&p).iter().any(|k| k == "vehicle.mass"));
+        assert!(keys(&p).iter().all(|k| get_key(&p, k).is_some_and(|v| !v.is_table())));
+
+        let err =
+            |list: &[(&str, toml::Value)]| with_edits(&d, &edits(list), "overrides").unwrap_err().to_string();
+        // The same words as a file with that key gets.
+        let file = from_toml_str::<Params>("[vehicle]\nmas = 1500\n", "f.toml").unwrap_err().to_string();
+        let e = err(&[("vehicle.mas", 1500.into())]);
+        assert_eq!(e.strip_prefix("overrides: "), file.strip_prefix("f.toml:2:1: "), "{e} / {file}");
+        assert!(e.contains("unknown field `mas`") && e.contains("`mass`"), "{e}");
+        assert!(err(&[("vehicl.mass", 1.into())]).contains("unknown field `vehicl`"));
+        assert_eq!(
+            err(&[("vehicle.mass", "heavy".into())]),
+            "overrides: vehicle.mass: invalid type: string \"heavy\", expected a number"
+        );
+        let e = err(&[("vehicle.mass", (-5.0).into())]);
+        assert!(e.starts_with("overrides: vehicle.mass = -5 is outside the allowed range"), "{e}");
+        assert!(err(&[("vehicle.mass", f64::NAN.into())]).contains("vehicle.mass"));
+        assert!(err(&[("vehicle..mass", 1.into())]).contains("not a dotted key"));
+        assert!(err(&[("vehicle", 1.into())]).contains("vehicle"));
     }
 }

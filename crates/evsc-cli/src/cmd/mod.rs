@@ -1,5 +1,6 @@
 //! One module per subcommand, plus the arguments they share.
 
+pub mod batch;
 pub mod bench;
 pub mod campaign;
 pub mod compare;
@@ -56,12 +57,7 @@ impl ParamsArg {
 
 /// Checks a friction coefficient given on the command line.
 pub fn check_mu(option: &str, mu: f64) -> Result<()> {
-    let (lo, hi) = evsc_core::params::MU_RANGE;
-    anyhow::ensure!(
-        mu.is_finite() && (lo..=hi).contains(&mu),
-        "{option} {mu} is outside the allowed range [{lo}, {hi}]"
-    );
-    Ok(())
+    evsc_campaign::batch::check_mu(option, mu)
 }
 
 /// A controller by name (see [`evsc_campaign::controllers::make`]).
@@ -92,21 +88,8 @@ impl RunArgs {
     /// The scenario with the command-line overrides applied, and the parameters.
     pub fn resolve(&self, scenario: &str) -> Result<(Scenario, SimParams)> {
         let params = self.params.load()?;
-        let mut s = Scenario::resolve(scenario)?;
-        if let Some(mu) = self.mu {
-            check_mu("--mu", mu)?;
-            s.road = s.road.with_mu(mu);
-            s.description = format!("{} [--mu {mu}: uniform road]", s.description);
-        }
-        if let Some(v) = self.speed {
-            anyhow::ensure!(
-                v.is_finite() && (1.0..=250.0).contains(&v),
-                "--speed {v} is outside the allowed range [1, 250] km/h"
-            );
-            s.speed.initial_kmh = v;
-            s.description = format!("{} [--speed {v} km/h]", s.description);
-        }
-        evsc_sim::params::check_run(&s, &params)?;
+        let names = evsc_campaign::batch::OptionNames { mu: "--mu", speed: "--speed" };
+        let s = evsc_campaign::batch::setup(scenario, self.mu, self.speed, &params, names)?;
         Ok((s, params))
     }
 }

@@ -1,0 +1,163 @@
+"""evsc.dist: the same runs as simulate, stored once each, resumed, bad runs as rows, and a Ray
+campaign that survives a killed worker."""
+
+import json
+import os
+import signal
+import time
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+import evsc
+from evsc import dist
+
+
+def specs_small():
+    return [dist.spec("step-steer", c, mu=m) for m in (0.5, 0.9) for c in ("off", "esc")]
+
+
+def test_rows_equal_simulate_and_keep_the_list_order(tmp_path):
+    specs = specs_small() + [dist.spec("step-steer", "off", mu=0.9, overrides={"vehicle.mass": 1500}, seed=3)]
+    df = dist.run(specs, out=tmp_path / "r.parquet", threads=2)
+    assert [c for c, _ in dist.COLUMNS] == list(df.columns)
+    assert list(df.controller) == [s["controller"] for s in specs] and df.error.isna().all()
+    for s, (_, row) in zip(specs, df.iterrows()):
+        r = evsc.simulate(s["scenario"], s["controller"], mu=s["mu"],
+                          params=evsc.Params().replace(s.get("overrides", {})) if "overrides" in s else None)
+        summary = json.loads(row.summary)
+        for k in ("completed", "spun", "indices", "max_abs_beta_deg", "cone_hits", "maneuver"):
+            assert summary[k] == r.summary[k], k
+        assert row.p_gamma == r.summary["indices"]["p_gamma"]
+    assert json.loads(df.overrides.iloc[-1]) == {"vehicle.mass": 1500} and df.seed.iloc[-1] == 3
+    on_disk = pq.read_table(tmp_path / "r.parquet").to_pandas()
+    assert sorted(on_disk.id) == sorted(df.id)
+    assert os.listdir(tmp_path) == ["r.parquet"], "no part files or temporaries left"
+
+
+def test_a_failing_run_is_a_row_with_its_error_and_the_rest_goes_on(tmp_path):
+    specs = [
+        dist.spec("step-steer", "pid", mu=0.9),
+        dist.spec("step-steer", "off", mu=0.9, overrides={"vehicle.mas": 1}),
+        dist.spec("step-steer", "off", mu=7.0),
+        dist.spec("nowhere.toml", "off"),
+        dist.spec("step-steer", "off", mu=0.9),
+    ]
+    df = dist.run(specs, out=tmp_path / "r.parquet")
+    assert len(df) == 5
+    assert "unknown controller `pid`" in df.error[0]
+    assert df.error[1].startswith("parameter overrides: unknown field `mas`")
+    assert df.error[2].startswith("mu 7 is outside the allowed range")
+    assert "nowhere.toml" in df.error[3]
+    assert pd.isna(df.error[4]) and df.completed[4] and df.summary[:4].isna().all()
+    # A malformed specification is refused before anything runs.
+    with pytest.raises(evsc.EvscError, match="run 1: run specification: unknown field `contoller`"):
+        dist.run([dist.spec("step-steer"), {"scenario": "step-steer", "contoller": "off"}])
+    with pytest.raises(TypeError, match="run 0"):
+        dist.run(["step-steer"])
+    with pytest.raises(evsc.EvscError, match="backend"):
+        dist.run([dist.spec("step-steer")], backend="spark")
+
+
+def test_resumed_with_the_same_output_it_skips_what_is_stored(tmp_path):
+    out = tmp_path / "r.parquet"
+    specs = [dist.spec("step-steer", "off", mu=m) for m in np.round(np.linspace(0.3, 0.9, 7), 2)]
+
+    class Stop(Exception):
+        pass
+
+    def stop_after_first(done, total):
+        raise Stop
+
+    # Interrupted after its first stored batch (of 2 threads × 32 runs: all 7): start over with
+    # batches of one at a time by giving a generator through the local backend's chunks.
+    with pytest.raises(Stop):
+        dist.run((s for s in specs[:3]), out=out, threads=1, progress=stop_after_first)
+    assert dist.read(out).shape[0] == 3, "the finished batch is kept in its part file"
+    calls = []
+    df = dist.run(specs, out=out, progress=lambda d, t: calls.append((d, t)))
+    assert sorted(df.id) == sorted(dist._normalize(s, 0)["id"] for s in specs)
+    assert df.id.is_unique and len(df) == 7
+    assert calls == [(7, 7)], "one batch of the 4 runs not yet stored, counted with the 3 skipped"
+    again = []
+    df2 = dist.run(specs, out=out, progress=lambda d, t: again.append(d))
+    assert again == [] and df2.equals(df)
+
+
+def test_montecarlo_is_seeded_and_pairs_the_controllers(tmp_path):
+    disp = {"vehicle.mass": dist.Relative(0.05), "vehicle.cg_height": dist.Uniform(0.5, 0.6)}
+    a = dist.montecarlo("step-steer", 3, disp, controllers=("off", "esc"), mu=[0.5, 0.9], seed=4)
+    assert len(a) == 3 * 2 * 2 and set(a.columns) >= {"sample", "vehicle.mass", "vehicle.cg_height", "failed"}
+    assert a.error.isna().all()
+    assert ((a["vehicle.cg_height"] >= 0.5) & (a["vehicle.cg_height"] <= 0.6)).all()
+    m = evsc.Params()["vehicle.mass"]
+    assert (abs(a["vehicle.mass"] / m - 1) <= 0.15).all() and a["vehicle.mass"].nunique() == 3
+    # Both controllers and both μ of a sample see the same car.
+    assert (a.groupby("sample")["vehicle.mass"].nunique() == 1).all()
+    b = dist.montecarlo("step-steer", 4, disp, controllers=("off", "esc"), mu=[0.5, 0.9], seed=4)
+    first = b[b["sample"] < 3].reset_index(drop=True)
+    assert np.array_equal(first["vehicle.mass"], a["vehicle.mass"]), "a sample does not change when n grows"
+    c = dist.montecarlo("step-steer", 3, disp, controllers=("off",), mu=0.9, seed=5)
+    assert not np.isin(c["vehicle.mass"], a["vehicle.mass"]).any()
+    with pytest.raises(evsc.EvscError, match="vehicle.mas"):
+        dist.montecarlo("step-steer", 2, {"vehicle.mas": dist.Uniform(1, 2)})
+    assert list(dist.failed(pd.DataFrame({"error": [None, "x", None], "spun": [False, False, True],
+                                          "completed": [True, True, True], "cone_hits": [0, 0, 0]}))) == \
+        [False, True, True]
+
+
+def ray_workers_running(name="_ray_batch"):
+    """PIDs of Ray worker processes executing a task of that name (Ray sets the process title)."""
+    pids = []
+    for pid in os.listdir("/proc"):
+        if pid.isdigit():
+            try:
+                with open(f"/proc/{pid}/cmdline", "rb") as f:
+                    if f"ray::{name}".encode() in f.read():
+                        pids.append(int(pid))
+            except OSError:
+                pass
+    return pids
+
+
+def test_a_ray_campaign_survives_a_killed_worker(tmp_path):
+    import ray
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        # upper.max_time = 1: the NMPC's results do not depend on how busy the machine is.
+        steady = {"upper.max_time": 1.0}
+        specs = [dist.spec("step-steer", c, mu=m, speed=v, overrides=steady) for m in (0.5, 0.7, 0.9)
+                 for v in (60.0, 80.0) for c in ("off", "esc", "adaptive")]
+        killed = []
+
+        def kill_one(done, total):
+            # After the first stored batch, a worker in the middle of its batch.
+            for _ in range(100):
+                if killed:
+                    return
+                pids = ray_workers_running()
+                if pids:
+                    os.kill(pids[0], signal.SIGKILL)
+                    killed.append(pids[0])
+                    return
+                time.sleep(0.05)
+
+        out = tmp_path / "r.parquet"
+        df = dist.run(specs, out=out, backend="ray", batch_size=2, progress=kill_one)
+        assert killed, "a worker was killed mid-campaign"
+        ids = {dist._normalize(s, 0)["id"] for s in specs}
+        stored = pq.read_table(out).to_pandas()
+        assert len(stored) == len(specs) and stored.id.is_unique and set(stored.id) == ids
+        assert stored.error.isna().all(), "the killed batch was retried, not lost"
+        assert len(df) == len(specs)
+        # The retried runs give what a run in this process gives.
+        local = dist.run(specs, threads=2)
+        key = ["id", "completed", "spun", "p_gamma", "p_vy", "max_abs_beta_deg"]
+        a = stored[key].sort_values("id").reset_index(drop=True)
+        b = local[key].sort_values("id").reset_index(drop=True)
+        assert a.equals(b)
+    finally:
+        ray.shutdown()
