@@ -651,8 +651,11 @@ fn batch_runs_each_specification_and_keeps_the_failing_ones_as_lines() {
     assert_eq!(single["maneuver"], lines[0]["summary"]["maneuver"]);
 
     // A malformed file is refused before anything runs, naming the file and line.
-    std::fs::write(&f, "{\"scenario\": \"step-steer\"}\n{\"scenario\": \"step-steer\", \"contoller\": \"off\"}\n")
-        .unwrap();
+    std::fs::write(
+        &f,
+        "{\"scenario\": \"step-steer\"}\n{\"scenario\": \"step-steer\", \"contoller\": \"off\"}\n",
+    )
+    .unwrap();
     let o = evsc(&["batch", f.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     one_error_line(&o, "runs.jsonl:2: unknown field `contoller`");
     let o = evsc(&["batch", d.join("missing.jsonl").to_str().unwrap()]);
