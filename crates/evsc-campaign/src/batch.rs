@@ -45,6 +45,16 @@ pub struct RunSpec {
     pub seed: Option<u64>,
 }
 
+/// The file a scenario or parameter-set name refers to, if it is one: a built-in scenario's name
+/// is the built-in one ([`Scenario::resolve`]), while a file of a built-in parameter set's name
+/// wins over the set ([`evsc_sim::params::load`]).
+fn named_file(name: &str, scenario: bool) -> Option<&std::path::Path> {
+    if scenario && Scenario::builtin(name).is_some() {
+        return None;
+    }
+    Some(std::path::Path::new(name)).filter(|p| p.is_file())
+}
+
 fn default_controller() -> String {
     "adaptive".to_string()
 }
@@ -131,18 +141,47 @@ pub fn toml_value(key: &str, v: &serde_json::Value) -> Result<toml::Value> {
 
 impl RunSpec {
     /// The run's name: `id` when given, else 16 hex digits hashing the rest of the specification
-    /// (FNV-1a of its JSON), so that the same run gets the same name in every session.
+    /// (FNV-1a of its JSON) and the contents of the scenario and parameter files it names, so
+    /// that the same run gets the same name in every session and an edited file a new one.
     pub fn key(&self) -> String {
         if let Some(id) = &self.id {
             return id.clone();
         }
         let text = serde_json::to_string(&RunSpec { id: None, ..self.clone() }).unwrap_or_default();
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        for b in text.bytes() {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0100_0000_01b3);
+        let mut eat = |bytes: &[u8]| {
+            for &b in bytes {
+                h ^= b as u64;
+                h = h.wrapping_mul(0x0100_0000_01b3);
+            }
+        };
+        eat(text.as_bytes());
+        let files =
+            [named_file(&self.scenario, true), self.params.as_deref().and_then(|p| named_file(p, false))];
+        for file in files.into_iter().flatten() {
+            if let Ok(bytes) = std::fs::read(file) {
+                eat(&bytes);
+            }
         }
         format!("{h:016x}")
+    }
+
+    /// The same run with the files it names as absolute paths (a worker on another directory, or
+    /// a Ray worker in its own, finds them), its `id` set to [`RunSpec::key`].
+    pub fn normalized(&self) -> RunSpec {
+        let absolute = |name: &String, scenario: bool| match named_file(name, scenario)
+            .and_then(|p| std::fs::canonicalize(p).ok())
+        {
+            Some(p) => p.display().to_string(),
+            None => name.clone(),
+        };
+        let mut s = RunSpec {
+            scenario: absolute(&self.scenario, true),
+            params: self.params.as_ref().map(|p| absolute(p, false)),
+            ..self.clone()
+        };
+        s.id = Some(s.key());
+        s
     }
 
     /// The parameter set: `params` (file or built-in set), then `overrides`, then `seed`.
@@ -265,11 +304,14 @@ pub fn run_all(
 }
 
 /// Reads run specifications: a JSON array of them, or one JSON object per line (blank lines and
-/// lines starting with `#` skipped). `origin` names the text in messages.
+/// lines starting with `#` skipped), each [`RunSpec::normalized`]. `origin` names the text in
+/// messages.
 pub fn parse_specs(text: &str, origin: &str) -> Result<Vec<RunSpec>> {
     let shorten = |e: serde_json::Error| evsc_config::shorten_quoted(&e.to_string());
     if text.trim_start().starts_with('[') {
-        return serde_json::from_str(text).map_err(|e| anyhow::anyhow!("{origin}: {}", shorten(e)));
+        let specs: Vec<RunSpec> =
+            serde_json::from_str(text).map_err(|e| anyhow::anyhow!("{origin}: {}", shorten(e)))?;
+        return Ok(specs.iter().map(RunSpec::normalized).collect());
     }
     let mut specs = Vec::new();
     for (n, line) in text.lines().enumerate() {
@@ -279,7 +321,7 @@ pub fn parse_specs(text: &str, origin: &str) -> Result<Vec<RunSpec>> {
         }
         let spec: RunSpec =
             serde_json::from_str(line).map_err(|e| anyhow::anyhow!("{origin}:{}: {}", n + 1, shorten(e)))?;
-        specs.push(spec);
+        specs.push(spec.normalized());
     }
     Ok(specs)
 }
@@ -305,6 +347,21 @@ mod tests {
         );
         assert_ne!(a.key(), c.key());
         assert_eq!(spec(r#"{"id":"mine","scenario":"x"}"#).key(), "mine");
+    }
+
+    #[test]
+    fn a_named_file_is_found_from_anywhere_and_its_edits_change_the_key() {
+        let dir = std::env::temp_dir().join(format!("evsc-batch-key-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("p.toml");
+        std::fs::write(&file, "[vehicle]\nmass = 1500\n").unwrap();
+        let s = RunSpec { params: Some(file.display().to_string()), ..spec(r#"{"scenario":"dlc-decel"}"#) };
+        let (k1, n) = (s.key(), s.normalized());
+        assert!(std::path::Path::new(n.params.as_ref().unwrap()).is_absolute());
+        assert_eq!(n.id.as_deref(), Some(k1.as_str()));
+        std::fs::write(&file, "[vehicle]\nmass = 1600\n").unwrap();
+        assert_ne!(s.key(), k1, "an edited parameter file is another run");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

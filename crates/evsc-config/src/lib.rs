@@ -164,6 +164,10 @@ where
                 shorten(key, MAX_ECHO)
             )));
         }
+        // A whole section would be replaced by its defaults but for the keys given: refused.
+        if get_value(&table, &parts).is_some_and(toml::Value::is_table) {
+            return Err(edit(format!("{key} is a section; set its keys one by one ({key}.…)")));
+        }
         // The key alone, as a file holding only it.
         let mut alone = value.clone();
         for p in parts.iter().rev() {
@@ -193,6 +197,15 @@ where
     }
     let text = toml::to_string(&table).map_err(|e| edit(e.to_string()))?;
     from_toml_str(&text, origin)
+}
+
+fn get_value<'a>(table: &'a toml::Table, parts: &[&str]) -> Option<&'a toml::Value> {
+    let (last, path) = parts.split_last()?;
+    let mut t = table;
+    for p in path {
+        t = t.get(*p)?.as_table()?;
+    }
+    t.get(*last)
 }
 
 /// The value of a dotted key (`vehicle.mass`) in `value` as TOML holds it, if there is one.
@@ -690,6 +703,8 @@ mod tests {
         assert!(e.starts_with("overrides: vehicle.mass = -5 is outside the allowed range"), "{e}");
         assert!(err(&[("vehicle.mass", f64::NAN.into())]).contains("vehicle.mass"));
         assert!(err(&[("vehicle..mass", 1.into())]).contains("not a dotted key"));
-        assert!(err(&[("vehicle", 1.into())]).contains("vehicle"));
+        assert!(err(&[("vehicle", 1.into())]).contains("vehicle is a section"));
+        let section = toml::Value::Table(toml::Table::from_iter([("mass".to_string(), 1500.into())]));
+        assert!(err(&[("vehicle", section)]).contains("set its keys one by one"));
     }
 }

@@ -11,7 +11,7 @@ use pyo3::exceptions::{PyKeyError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Mutex;
 
 pyo3::create_exception!(
@@ -318,14 +318,28 @@ fn campaign(
 }
 
 /// Runs the specifications (a JSON array) on `threads` threads (0: one per core): a JSON array
-/// of records `{"id", "spec", "summary", "error"}` in the same order.
+/// of records `{"id", "spec", "summary", "error"}` in the same order, and whether an interrupt
+/// (Ctrl-C) stopped it — then the runs under way and those not begun are records with the error
+/// `cancelled`, the finished ones are complete.
 #[pyfunction]
 #[pyo3(signature = (specs, threads = 0))]
-fn run_batch(py: Python<'_>, specs: &str, threads: usize) -> PyResult<String> {
+fn run_batch(py: Python<'_>, specs: &str, threads: usize) -> PyResult<(String, bool)> {
     let specs = batch::parse_specs(specs, "run specifications").map_err(err)?;
     let cancel = AtomicBool::new(false);
-    let records = py.detach(|| batch::run_all(&specs, threads, &|_| {}, &cancel));
-    serde_json::to_string(&records).map_err(err)
+    let records = py.detach(|| {
+        std::thread::scope(|scope| {
+            let worker = scope.spawn(|| batch::run_all(&specs, threads, &|_| {}, &cancel));
+            while !worker.is_finished() {
+                std::thread::sleep(std::time::Duration::from_millis(50));
+                // Python runs its signal handlers on this thread only when asked.
+                if Python::attach(|py| py.check_signals()).is_err() {
+                    cancel.store(true, Ordering::SeqCst);
+                }
+            }
+            worker.join().map_err(|_| EvscError::new_err("internal error: a batch's thread panicked"))
+        })
+    })?;
+    Ok((serde_json::to_string(&records).map_err(err)?, cancel.load(Ordering::SeqCst)))
 }
 
 /// The specification (JSON) read strictly and given back normalized, with its `id`
@@ -335,8 +349,7 @@ fn normalize_spec(spec: &str) -> PyResult<String> {
     let s: RunSpec = serde_json::from_str(spec).map_err(|e| {
         EvscError::new_err(format!("run specification: {}", evsc_config::shorten_quoted(&e.to_string())))
     })?;
-    let id = s.key();
-    serde_json::to_string(&RunSpec { id: Some(id), ..s }).map_err(err)
+    serde_json::to_string(&s.normalized()).map_err(err)
 }
 
 /// The controllers this build offers.

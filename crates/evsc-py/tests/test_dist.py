@@ -20,18 +20,22 @@ def specs_small():
 
 
 def test_rows_equal_simulate_and_keep_the_list_order(tmp_path):
-    specs = specs_small() + [dist.spec("step-steer", "off", mu=0.9, overrides={"vehicle.mass": 1500}, seed=3)]
+    sensed = {"vehicle.mass": 1500, "sensors.enabled": True}
+    specs = specs_small() + [dist.spec("step-steer", "esc", mu=0.9, overrides=sensed, seed=3)]
     df = dist.run(specs, out=tmp_path / "r.parquet", threads=2)
     assert [c for c, _ in dist.COLUMNS] == list(df.columns)
     assert list(df.controller) == [s["controller"] for s in specs] and df.error.isna().all()
     for s, (_, row) in zip(specs, df.iterrows()):
-        r = evsc.simulate(s["scenario"], s["controller"], mu=s["mu"],
-                          params=evsc.Params().replace(s.get("overrides", {})) if "overrides" in s else None)
+        p = evsc.Params().replace({**s.get("overrides", {}), **({"sensors.seed": s["seed"]} if "seed" in s else {})})
+        r = evsc.simulate(s["scenario"], s["controller"], mu=s["mu"], params=p)
         summary = json.loads(row.summary)
         for k in ("completed", "spun", "indices", "max_abs_beta_deg", "cone_hits", "maneuver"):
             assert summary[k] == r.summary[k], k
         assert row.p_gamma == r.summary["indices"]["p_gamma"]
-    assert json.loads(df.overrides.iloc[-1]) == {"vehicle.mass": 1500} and df.seed.iloc[-1] == 3
+    assert json.loads(df.overrides.iloc[-1]) == sensed and df.seed.iloc[-1] == 3
+    # The seed reaches the sensor models: another seed, other noise, other torques of the ESC.
+    other = dist.run([dict(specs[-1], seed=4)])
+    assert other.p_t[0] != df.p_t.iloc[-1] and df.p_t.iloc[-1] > 0
     on_disk = pq.read_table(tmp_path / "r.parquet").to_pandas()
     assert sorted(on_disk.id) == sorted(df.id)
     assert os.listdir(tmp_path) == ["r.parquet"], "no part files or temporaries left"
@@ -71,8 +75,7 @@ def test_resumed_with_the_same_output_it_skips_what_is_stored(tmp_path):
     def stop_after_first(done, total):
         raise Stop
 
-    # Interrupted after its first stored batch (of 2 threads × 32 runs: all 7): start over with
-    # batches of one at a time by giving a generator through the local backend's chunks.
+    # The first 3 runs, interrupted (by the progress callback) once they are done.
     with pytest.raises(Stop):
         dist.run((s for s in specs[:3]), out=out, threads=1, progress=stop_after_first)
     assert dist.read(out).shape[0] == 3, "the finished batch is kept in its part file"
@@ -83,7 +86,31 @@ def test_resumed_with_the_same_output_it_skips_what_is_stored(tmp_path):
     assert calls == [(7, 7)], "one batch of the 4 runs not yet stored, counted with the 3 skipped"
     again = []
     df2 = dist.run(specs, out=out, progress=lambda d, t: again.append(d))
-    assert again == [] and df2.equals(df)
+    assert again == [7] and df2.equals(df)
+    # An edited parameter file is another run; the rows of the old one stay, after the list's.
+    f = tmp_path / "p.toml"
+    f.write_text("[vehicle]\nmass = 1500\n")
+    one = [dist.spec("step-steer", "off", mu=0.9, params=str(f))]
+    first = dist.run(one, out=out)
+    f.write_text("[vehicle]\nmass = 1700\n")
+    second = dist.run(one, out=out)
+    assert len(first) == 8 and len(second) == 9 and second.id[0] != first.id[0]
+    assert second.id[0] not in set(first.id) and second.params[0] == str(f.resolve())
+
+
+def test_non_finite_and_malformed_specs_name_what_is_wrong():
+    with pytest.raises(evsc.EvscError, match="run 1: mu is not a finite number"):
+        dist.run([dist.spec("step-steer"), dist.spec("step-steer", mu=float("nan"))])
+    with pytest.raises(evsc.EvscError, match="run 0: overrides.vehicle.mass is not a finite number"):
+        dist.run([dist.spec("step-steer", overrides={"vehicle.mass": float("inf")})])
+    with pytest.raises(TypeError, match="controllers must be a list"):
+        dist.montecarlo("step-steer", 2, controllers="adaptive")
+    with pytest.raises(evsc.EvscError, match="mu = \\[\\]"):
+        dist.montecarlo("step-steer", 2, controllers=["off"], mu=[])
+    with pytest.raises(evsc.EvscError, match="unknown controller `pid`"):
+        dist.montecarlo("step-steer", 2, controllers=["pid"])
+    with pytest.raises(evsc.EvscError, match="clip"):
+        dist.Relative(0.1, clip=1.5)
 
 
 def test_montecarlo_is_seeded_and_pairs_the_controllers(tmp_path):
@@ -122,7 +149,7 @@ def ray_workers_running(name="_ray_batch"):
     return pids
 
 
-def test_a_ray_campaign_survives_a_killed_worker(tmp_path):
+def test_a_ray_campaign_survives_a_killed_worker(tmp_path, capfd):
     import ray
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
@@ -146,13 +173,18 @@ def test_a_ray_campaign_survives_a_killed_worker(tmp_path):
                 time.sleep(0.05)
 
         out = tmp_path / "r.parquet"
-        df = dist.run(specs, out=out, backend="ray", batch_size=2, progress=kill_one)
+        counts = []
+        df = dist.run(specs, out=out, backend="ray", batch_size=2,
+                      progress=lambda done, total: (counts.append(done), kill_one(done, total)))
         assert killed, "a worker was killed mid-campaign"
+        # Ray saw the worker die in its task and retried the task.
+        assert "will be retried" in capfd.readouterr().out
         ids = {dist._normalize(s, 0)["id"] for s in specs}
         stored = pq.read_table(out).to_pandas()
-        assert len(stored) == len(specs) and stored.id.is_unique and set(stored.id) == ids
+        assert len(stored) == len(specs) and set(stored.id) == ids
         assert stored.error.isna().all(), "the killed batch was retried, not lost"
-        assert len(df) == len(specs)
+        # Each batch was stored once: the rows counted as they came add up to the runs.
+        assert counts[-1] == len(specs) and len(df) == len(specs)
         # The retried runs give what a run in this process gives.
         local = dist.run(specs, threads=2)
         key = ["id", "completed", "spun", "p_gamma", "p_vy", "max_abs_beta_deg"]
@@ -161,3 +193,27 @@ def test_a_ray_campaign_survives_a_killed_worker(tmp_path):
         assert a.equals(b)
     finally:
         ray.shutdown()
+
+
+def test_ctrl_c_keeps_the_finished_runs_and_the_rest_resumes(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "r.parquet"
+    code = (
+        "from evsc import dist\n"
+        f"runs = [dist.spec('step-steer', 'adaptive', mu=0.3 + 0.02 * k) for k in range(30)]\n"
+        f"dist.run(runs, out={str(out)!r}, threads=1)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode != 0 and "KeyboardInterrupt" in err, err
+    kept = dist.read(out)
+    assert 0 < len(kept) < 30 and kept.error.isna().all(), len(kept)
+    assert not out.exists(), "the merged file is written only by a call that finishes"
+    runs = [dist.spec("step-steer", "adaptive", mu=0.3 + 0.02 * k) for k in range(30)]
+    calls = []
+    df = dist.run(runs, out=out, threads=2, progress=lambda d, t: calls.append(d))
+    assert len(df) == 30 and calls[-1] == 30 and df.error.isna().all()

@@ -45,13 +45,22 @@ def test_bad_keys_and_values_are_refused_in_the_cli_words(key, value, words, evs
     assert p == evsc.Params(), "a refused edit changes nothing"
     # The same key in a file: the package and the CLI say the same.
     section, name = key.split(".")
-    text = f"[{section}]\n{name} = {value!r}\n".replace("'", '"').replace("nan", "nan")
+    text = f"[{section}]\n{name} = {value!r}\n".replace("'", '"')
     f = tmp_path / "bad.toml"
     f.write_text(text)
     with pytest.raises(evsc.EvscError) as e:
         evsc.Params(f)
     code, _, err = cli(evsc_bin, "params", "show", "--params", f)
     assert code == 2 and err.strip() == f"error: {e.value}"
+
+
+def test_a_whole_section_is_not_a_value():
+    p = evsc.Params()
+    with pytest.raises(evsc.EvscError, match="vehicle is a section; set its keys one by one"):
+        p["vehicle"] = {"mass": 1500}
+    with pytest.raises(evsc.EvscError, match="is a section"):
+        p.replace({"vehicle": {"mass": 1500}})
+    assert p == evsc.Params()
 
 
 def test_wrong_types_and_missing_files(tmp_path):

@@ -188,7 +188,8 @@ class CampaignResult:
 
     @property
     def passed(self) -> Dict[str, str]:
-        """Controller → "passed of judged"."""
+        """Controller → "passed/judged" (judged: every cell with a verdict, errors and cells not
+        run included, as the CLI's scorecard counts them)."""
         return {t["controller"]: f"{t['pass']}/{t['pass'] + t['fail'] + t['error'] + t['not_run']}" for t in self.summary["totals"]}
 
     def table(self):

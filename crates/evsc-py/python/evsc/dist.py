@@ -39,7 +39,7 @@ COLUMNS = [
     ("mu", "float64"),
     ("speed", "float64"),
     ("params", "string"),
-    ("seed", "int64"),
+    ("seed", "uint64"),
     ("overrides", "string"),
     ("error", "string"),
     ("completed", "bool"),
@@ -81,11 +81,31 @@ def spec(
     return {k: v for k, v in d.items() if v is not None and v != {}}
 
 
+def _non_finite(v, where=""):
+    """The first key path holding a NaN or an infinity, if any."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return where or "value"
+    if isinstance(v, Mapping):
+        for k, x in v.items():
+            w = _non_finite(x, f"{where}.{k}" if where else str(k))
+            if w:
+                return w
+    if isinstance(v, (list, tuple)):
+        for x in v:
+            w = _non_finite(x, where)
+            if w:
+                return w
+    return None
+
+
 def _normalize(s: Mapping[str, Any], index: int) -> Dict[str, Any]:
     if not isinstance(s, Mapping):
         raise TypeError(f"run {index}: a run specification is a dict, not a {type(s).__name__}")
     try:
-        text = json.dumps(dict(s), allow_nan=True, default=_json_default)
+        text = json.dumps(dict(s), allow_nan=False, default=_json_default)
+    except ValueError:
+        raise EvscError(f"run {index}: {_non_finite(json.loads(json.dumps(dict(s), default=_json_default)))} "
+                        "is not a finite number") from None
     except TypeError as e:
         raise TypeError(f"run {index}: {e}") from None
     try:
@@ -134,7 +154,8 @@ def _row(rec: Dict[str, Any]) -> Dict[str, Any]:
 def _schema():
     import pyarrow as pa
 
-    kinds = {"string": pa.string(), "float64": pa.float64(), "int64": pa.int64(), "bool": pa.bool_()}
+    kinds = {"string": pa.string(), "float64": pa.float64(), "int64": pa.int64(), "uint64": pa.uint64(),
+             "bool": pa.bool_()}
     return pa.schema([(n, kinds[k]) for n, k in COLUMNS])
 
 
@@ -233,15 +254,20 @@ def read(out: Union[str, "os.PathLike[str]"]):
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    store = _Store(out)
-    files = store._files()
+    out = os.fspath(out)
+    d, name = os.path.split(os.path.abspath(out))
+    parts = os.path.join(d, f".{name}.parts")
+    files = [out] if os.path.exists(out) else []
+    if os.path.isdir(parts):
+        files += sorted(os.path.join(parts, f) for f in os.listdir(parts) if f.endswith(".parquet"))
     if not files:
-        raise EvscError(f"{os.fspath(out)}: no results stored there")
+        raise EvscError(f"{out}: no results stored there (nor in {parts})")
     return _dedupe(pa.concat_tables([pq.read_table(f, schema=_schema()) for f in files])).to_pandas()
 
 
-def _ray_batch(specs_json: str) -> str:
-    """A Ray task: a batch of runs in one worker, one thread (Ray places one task per CPU)."""
+def _ray_batch(specs_json: str):
+    """A Ray task: a batch of runs in one worker, one thread (Ray places one task per CPU);
+    returns ``_native.run_batch``'s (records JSON, interrupted)."""
     return _native.run_batch(specs_json, 1)
 
 
@@ -257,19 +283,24 @@ def run(
     progress: Optional[Callable[[int, Optional[int]], None]] = None,
 ):
     """Runs every specification; returns one row per run (a pandas DataFrame; a pyarrow Table
-    when pandas is not installed): for a list in its order, for a generator in the order the
-    runs completed; with ``out``, also the rows stored there before for other runs.
+    when pandas is not installed; pyarrow is needed): for a list in its order, for a generator in
+    the order the runs completed; with ``out``, also the rows stored there before for other runs,
+    after them.
 
     ``backend="local"`` runs them in this process on ``threads`` threads (0: one per core);
     ``backend="ray"`` as Ray tasks of ``batch_size`` runs each, at most ``max_in_flight``
     (by default twice the cluster's CPUs) submitted at a time, on the cluster at ``address`` (a
     local one when none is running and no address is given; ``ray.init`` beforehand for any
-    other set-up). A task whose worker dies is retried up to ``max_retries`` times; after that
-    its runs are rows with the error. With ``out`` (a ``.parquet`` path) the completed batches are
+    other set-up). A task whose worker dies is retried up to ``max_retries`` times; runs the
+    cluster could not carry out (retries spent, a node lost, evsc missing on a worker) are not
+    stored: the call ends with an EvscError naming them after storing the rest, and a call with
+    the same ``out`` runs them. With ``out`` (a ``.parquet`` path) the completed batches are
     stored within a second (and at once when the run is interrupted) and, run again, the runs already stored are skipped (a stored error too:
     remove its row to retry it). ``progress(done, total)`` is called after each batch (``total``
     is ``None`` for a generator).
     """
+    import pyarrow  # noqa: F401  (the rows are a pyarrow table before anything else)
+
     if backend not in ("local", "ray"):
         raise EvscError(f"backend {backend!r}: 'local' or 'ray'")
     if not isinstance(batch_size, int) or batch_size < 1:
@@ -293,14 +324,19 @@ def run(
             seen.add(s["id"])
             yield s
 
-    counter = {"done": 0}
+    counter = {"done": 0, "reported": None}
+
+    def report():
+        if progress is not None and counter["reported"] != counter["done"] + skipped[0]:
+            counter["reported"] = counter["done"] + skipped[0]
+            progress(counter["reported"], total)
 
     def store_batch(records):
         store.add([_row(r) for r in records])
         counter["done"] += len(records)
-        if progress is not None:
-            progress(counter["done"] + skipped[0], total)
+        report()
 
+    not_run: List[str] = []
     try:
         if backend == "local":
             chunk = 32 * (threads or os.cpu_count() or 1)
@@ -309,19 +345,30 @@ def run(
                 batch = list(itertools.islice(it, chunk))
                 if not batch:
                     break
-                store_batch(json.loads(_native.run_batch(json.dumps(batch), threads)))
+                text, interrupted = _native.run_batch(json.dumps(batch), threads)
+                records = json.loads(text)
+                if interrupted:
+                    store_batch([r for r in records if r["error"] != "cancelled"])
+                    raise KeyboardInterrupt
+                store_batch(records)
         else:
-            _run_ray(todo(), batch_size, address, max_in_flight, max_retries, store_batch)
+            _run_ray(todo(), batch_size, address, max_in_flight, max_retries, store_batch, store, not_run)
+        report()
     finally:
         # Interrupted (Ctrl-C, an error, a progress callback that raises): what finished is kept.
         store.flush()
     table = store.finish()
+    if not_run:
+        raise EvscError(
+            f"{len(not_run)} runs were not run: {not_run[0]}; the others are stored"
+            + (f" in {store.out}: call again with the same out to run these" if store.out else "")
+        )
     if total is not None:
         # A list's runs in its order; rows stored before for other runs after them.
         order = {s["id"]: k for k, s in enumerate(runs)}
         import pyarrow as pa
 
-        keys = [order.get(i, len(order) + k) for k, i in enumerate(table.column("id").to_pylist())]
+        keys = [order.get(i, len(runs) + k) for k, i in enumerate(table.column("id").to_pylist())]
         table = table.take(pa.array(sorted(range(len(keys)), key=keys.__getitem__), type=pa.int64()))
     try:
         return table.to_pandas()
@@ -329,7 +376,8 @@ def run(
         return table
 
 
-def _run_ray(specs: Iterator[Dict[str, Any]], batch_size, address, max_in_flight, max_retries, store_batch):
+def _run_ray(specs: Iterator[Dict[str, Any]], batch_size, address, max_in_flight, max_retries, store_batch,
+             store, not_run):
     import ray
 
     if not ray.is_initialized():
@@ -348,16 +396,22 @@ def _run_ray(specs: Iterator[Dict[str, Any]], batch_size, address, max_in_flight
             in_flight[task.remote(json.dumps(batch))] = batch
         if not in_flight:
             return
-        ready, _ = ray.wait(list(in_flight), num_returns=1)
+        # At most a second between stores, however long a batch takes.
+        ready, _ = ray.wait(list(in_flight), num_returns=1, timeout=store.flush_s)
+        if not ready:
+            store.add([])
         for ref in ready:
             batch = in_flight.pop(ref)
             try:
-                records = json.loads(ray.get(ref))
+                text, _ = ray.get(ref)
             except ray.exceptions.RayError as e:
-                # The retries are spent (a worker died every time): each run becomes a row with why.
-                why = f"the Ray task failed after {max_retries} retries: {type(e).__name__}: {str(e).splitlines()[0]}"
-                records = [{"id": s["id"], "spec": s, "summary": None, "error": why} for s in batch]
-            store_batch(records)
+                # Not a run's failure (those are records) but the cluster's: a worker that died
+                # more than max_retries times, a node lost, evsc missing on a node. Not stored,
+                # so that a call with the same out runs them.
+                first = (str(e).strip().splitlines() or [""])[0]
+                not_run.extend(f"{s['id']} ({type(e).__name__}: {first})" for s in batch)
+                continue
+            store_batch(json.loads(text))
 
 
 # Parameter dispersions for montecarlo: each draws one value from a NumPy Generator.
@@ -399,19 +453,25 @@ class Uniform:
 
 class Relative:
     """The parameter's nominal value (of the run's parameter set) times 1 + Normal(0, sd), the
-    factor redrawn outside [1 - clip, 1 + clip] (clip = 3 sd by default)."""
+    factor redrawn outside [1 - clip, 1 + clip] (clip = min(3 sd, 0.9) by default, below 1 so
+    that the factor stays positive)."""
 
     def __init__(self, sd: float, clip: Optional[float] = None):
-        if not sd >= 0:
-            raise EvscError(f"Relative({sd}): sd ≥ 0")
-        self.sd = sd
-        self.clip = 3 * sd if clip is None else clip
+        clip = min(3 * sd, 0.9) if clip is None else clip
+        if not (sd >= 0 and 0 <= clip < 1):
+            raise EvscError(f"Relative({sd}, clip={clip}): sd ≥ 0 and 0 ≤ clip < 1")
+        self.sd, self.clip = sd, clip
 
     def draw(self, rng, nominal):
-        if nominal is None:
-            raise EvscError("Relative needs a parameter key with a numeric value")
-        f = Normal(1.0, self.sd, 1 - self.clip, 1 + self.clip).draw(rng, None) if self.sd > 0 else 1.0
-        return float(nominal * f)
+        if not isinstance(nominal, (int, float)) or isinstance(nominal, bool):
+            raise EvscError(f"Relative({self.sd}) needs a numeric parameter, not {nominal!r}")
+        if self.sd == 0 or self.clip == 0:
+            return float(nominal)
+        for _ in range(1000):
+            f = 1.0 + self.sd * rng.standard_normal()
+            if abs(f - 1.0) <= self.clip:
+                return float(nominal * f)
+        raise EvscError(f"{self!r}: no draw inside 1 ± {self.clip} in 1000 tries")
 
     def __repr__(self):
         return f"Relative({self.sd}, clip={self.clip})"
@@ -467,6 +527,14 @@ def montecarlo(
 
     if not isinstance(n, int) or n < 1:
         raise EvscError(f"n = {n!r}: a positive integer")
+    if isinstance(controllers, str):
+        raise TypeError("controllers must be a list of names, e.g. ['off', 'adaptive']")
+    controllers = list(dict.fromkeys(controllers))
+    if not controllers:
+        raise EvscError("controllers: at least one")
+    for c in controllers:  # a bad name is refused before anything runs
+        _native.Controller(c)
+    _native.Scenario(scenario)
     dispersions = dict(dispersions or {})
     base = _native.Params(params) if params is not None else _native.Params()
     for k, d in dispersions.items():
@@ -474,13 +542,19 @@ def montecarlo(
             raise TypeError(f"dispersion of {k}: a Normal, Uniform, Relative or Choice, not {d!r}")
         if k not in base:
             raise EvscError(f"dispersion of `{k}`: no such parameter; evsc.Params().keys() lists them")
-    grid = lambda v: list(v) if isinstance(v, (list, tuple, np.ndarray)) else None  # noqa: E731
+    def grid(name, v):
+        if not isinstance(v, (list, tuple, np.ndarray)):
+            return None
+        if len(v) == 0:
+            raise EvscError(f"{name} = []: at least one value")
+        return list(v)
+
     specs, samples = [], []
     for i in range(n):
         rng = np.random.default_rng((seed, i))
         draws = {k: dispersions[k].draw(rng, base[k]) for k in sorted(dispersions)}
-        mus = grid(mu) or [mu.draw(rng, None) if hasattr(mu, "draw") else mu]
-        speeds = grid(speed) or [speed.draw(rng, None) if hasattr(speed, "draw") else speed]
+        mus = grid("mu", mu) or [mu.draw(rng, None) if hasattr(mu, "draw") else mu]
+        speeds = grid("speed", speed) or [speed.draw(rng, None) if hasattr(speed, "draw") else speed]
         sensor_seed = int(rng.integers(2**63 - 1))
         for m, v, c in itertools.product(mus, speeds, controllers):
             s = _normalize(spec(scenario, c, mu=m, speed=v, params=params, overrides=draws, seed=sensor_seed), len(specs))
