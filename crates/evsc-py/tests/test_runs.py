@@ -64,7 +64,11 @@ def test_parameter_sets_by_name_and_bad_runs(evsc_bin):
         code, _, err = cli(evsc_bin, "simulate", "dlc-decel", *option, "--out", "/nonexistent")
         assert code == 2 and words in str(e.value) and words in err
         if "controller" in kwargs:
-            assert err.strip() == f"error: {e.value}"
+            # The same words; each build lists its own controllers (the CLI's tests are built
+            # with IPOPT, the wheel without).
+            head = lambda m: m.split("; available: ")[0]  # noqa: E731
+            assert head(err.strip()) == head(f"error: {e.value}")
+            assert str(e.value).endswith("available: " + ", ".join(evsc.controllers()))
     with pytest.raises(TypeError):
         evsc.simulate("dlc-decel", mu="high")
 
