@@ -5,7 +5,8 @@ use evsc_core::control::{Controller, Off};
 use evsc_sim::params::SimParams;
 
 /// Names of the controllers every build has.
-pub const CONTROLLERS: [&str; 6] = ["off", "fixed", "adaptive", "esc", "fixed-clarabel", "adaptive-clarabel"];
+pub const CONTROLLERS: [&str; 8] =
+    ["off", "fixed", "adaptive", "esc", "fixed-clarabel", "adaptive-clarabel", "fixed-ipm", "adaptive-ipm"];
 
 /// A name that is not a controller of this build.
 #[derive(Debug, thiserror::Error)]
@@ -21,8 +22,10 @@ pub enum UnknownController {
 }
 
 /// A controller by name: `off`; `esc`, the production-style ESC baseline (`docs/esc.md`);
-/// `fixed` (the paper's controller B) or `adaptive` (controller A), the two-layer NMPC with the Newton–Riccati PMP upper layer and the dense interior-point lower
-/// layer; `fixed-clarabel` / `adaptive-clarabel` solve the lower layer's QPs with Clarabel instead;
+/// `fixed` (the paper's controller B) or `adaptive` (controller A), the two-layer NMPC with the
+/// Newton–Riccati PMP upper layer and the structured lower layer ([`HingeNewton`]);
+/// `fixed-clarabel` / `adaptive-clarabel` solve the lower layer's dense QPs with Clarabel instead,
+/// `fixed-ipm` / `adaptive-ipm` with the dense interior-point solver (what the firmware runs);
 /// in a build with the `ipopt` feature `adaptive-ipopt` is A with IPOPT as the upper layer.
 ///
 /// With `estimation.enabled` every controller but `off` runs behind the estimator
@@ -53,35 +56,47 @@ impl Controller for Dyn {
     }
 }
 
+/// The lower layer's solver.
+enum Lower {
+    Hinge,
+    Clarabel,
+    Ipm,
+}
+
 /// The controller by name on the measurement's states.
 fn make_on_states(name: &str, p: &SimParams) -> Result<Box<dyn Controller + Send>, UnknownController> {
+    use evsc_core::lower::hinge::HingeNewton;
     use evsc_core::lower::ipm::DenseIpm;
     use evsc_core::nmpc::{Mode, Nmpc};
     use evsc_core::upper::newton::NewtonSolver;
     let core = p.core();
     let upper = || NewtonSolver::from_params(&core);
     let clock = evsc_sim::runner::wall_clock;
-    let nmpc = |mode, name: &'static str, qp_clarabel: bool| -> Box<dyn Controller + Send> {
-        if qp_clarabel {
-            Box::new(Nmpc::new(&core, mode, name, upper(), evsc_qp::Clarabel::default(), clock))
-        } else {
-            Box::new(Nmpc::new(&core, mode, name, upper(), DenseIpm::default(), clock))
+    let nmpc = |mode, name: &'static str, lower: Lower| -> Box<dyn Controller + Send> {
+        match lower {
+            Lower::Hinge => Box::new(Nmpc::new(&core, mode, name, upper(), HingeNewton::default(), clock)),
+            Lower::Clarabel => {
+                Box::new(Nmpc::new(&core, mode, name, upper(), evsc_qp::Clarabel::default(), clock))
+            }
+            Lower::Ipm => Box::new(Nmpc::new(&core, mode, name, upper(), DenseIpm::default(), clock)),
         }
     };
     match name {
         "off" => Ok(Box::new(Off)),
         "esc" => Ok(Box::new(evsc_core::esc::Esc::new(&core))),
-        "fixed" => Ok(nmpc(Mode::Fixed, "fixed", false)),
-        "adaptive" => Ok(nmpc(Mode::Adaptive, "adaptive", false)),
-        "fixed-clarabel" => Ok(nmpc(Mode::Fixed, "fixed-clarabel", true)),
-        "adaptive-clarabel" => Ok(nmpc(Mode::Adaptive, "adaptive-clarabel", true)),
+        "fixed" => Ok(nmpc(Mode::Fixed, "fixed", Lower::Hinge)),
+        "adaptive" => Ok(nmpc(Mode::Adaptive, "adaptive", Lower::Hinge)),
+        "fixed-clarabel" => Ok(nmpc(Mode::Fixed, "fixed-clarabel", Lower::Clarabel)),
+        "adaptive-clarabel" => Ok(nmpc(Mode::Adaptive, "adaptive-clarabel", Lower::Clarabel)),
+        "fixed-ipm" => Ok(nmpc(Mode::Fixed, "fixed-ipm", Lower::Ipm)),
+        "adaptive-ipm" => Ok(nmpc(Mode::Adaptive, "adaptive-ipm", Lower::Ipm)),
         #[cfg(feature = "ipopt")]
         "adaptive-ipopt" => Ok(Box::new(Nmpc::new(
             &core,
             Mode::Adaptive,
             "adaptive-ipopt",
             evsc_ipopt::IpoptSolver::default(),
-            DenseIpm::default(),
+            HingeNewton::default(),
             clock,
         ))),
         #[cfg(not(feature = "ipopt"))]

@@ -16,7 +16,7 @@ use crate::adaptive::requirements;
 use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
 use crate::esc::ramp;
 use crate::estimation::spin_balance_force;
-use crate::lower::{build_qp, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS};
+use crate::lower::{condense, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS};
 use crate::params::Params;
 use crate::reference::{Bicycle, YawReference};
 use crate::slip_control::{slip_fade, slip_threshold, SlipControl};
@@ -268,7 +268,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         let settings = LowerSettings::from_params(&p);
         let mut torque = [0.0; 4];
         let mut status = if st.converged { Status::Ok } else { Status::Fallback };
-        for i in 0..4 {
+        let wheels = core::array::from_fn(|i| {
             let w = WheelProblem {
                 omega: m.omega[i],
                 vx_wheel: vxw[i],
@@ -278,9 +278,9 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
                 slip_ref: slip_ref[i],
                 slip_limit: limits[i / 2],
             };
-            build_qp(&settings, &w, &mut self.bufs[i]);
-        }
-        let results = self.qp.solve_wheels(&self.bufs, &mut self.xs);
+            condense(&settings, &w)
+        });
+        let results = self.qp.solve_wheel_qps(&wheels, &mut self.bufs, &mut self.xs);
         for (i, r) in results.iter().enumerate() {
             match r {
                 Ok(_) => {

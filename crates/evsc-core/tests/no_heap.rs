@@ -62,17 +62,26 @@ fn solve_does_not_allocate() {
 }
 
 #[test]
-fn a_whole_controller_step_with_the_dense_lower_layer_does_not_allocate() {
-    use evsc_core::control::{Controller, Measurement};
+fn a_whole_controller_step_with_either_lower_layer_does_not_allocate() {
+    use evsc_core::lower::hinge::HingeNewton;
     use evsc_core::lower::ipm::DenseIpm;
-    use evsc_core::nmpc::{Mode, Nmpc};
+    use evsc_core::nmpc::Mode;
+    for mode in [Mode::Fixed, Mode::Adaptive] {
+        steps_do_not_allocate(mode, DenseIpm::default());
+        steps_do_not_allocate(mode, HingeNewton::default());
+    }
+}
+
+fn steps_do_not_allocate<Q: evsc_core::lower::QpSolver>(mode: evsc_core::nmpc::Mode, lower: Q) {
+    use evsc_core::control::{Controller, Measurement};
+    use evsc_core::nmpc::Nmpc;
     // The counter sees this thread's allocations.
     let probe = allocations();
     drop(std::hint::black_box(vec![0u8; 16]));
     assert_eq!(allocations(), probe + 1);
     let p = Params::default();
-    for mode in [Mode::Fixed, Mode::Adaptive] {
-        let mut c = Nmpc::new(&p, mode, "test", NewtonSolver::default(), DenseIpm::default(), || 0.0);
+    {
+        let mut c = Nmpc::new(&p, mode, "test", NewtonSolver::default(), lower, || 0.0);
         let before = allocations();
         for k in 0..50 {
             // A braking lane change: steering, yaw and sideslip growing, wheels slipping a little.

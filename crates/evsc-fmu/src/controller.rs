@@ -13,7 +13,7 @@ use crate::{Kind, Model};
 use evsc_core::control::{Controller, Measurement, Off, Status};
 use evsc_core::esc::Esc;
 use evsc_core::estimation::{Estimated, Observer};
-use evsc_core::lower::ipm::DenseIpm;
+use evsc_core::lower::hinge::HingeNewton;
 use evsc_core::nmpc::{Mode, Nmpc};
 use evsc_core::params::Params;
 use evsc_core::reference::{Bicycle, YawReference};
@@ -404,7 +404,7 @@ impl Model for ControllerFmu {
             on(
                 &p,
                 measured,
-                Nmpc::new(&p, mode, name, upper, DenseIpm::default(), evsc_sim::runner::wall_clock),
+                Nmpc::new(&p, mode, name, upper, HingeNewton::default(), evsc_sim::runner::wall_clock),
             )
         };
         self.controller = match self.mode {

@@ -1,11 +1,13 @@
 //! One step of controller A (ξ, reference, upper PMP-Newton, lower LMPC) on states of a dlc-decel
-//! run, replayed in order as in closed loop, with the dense interior-point lower layer (the default)
-//! and with Clarabel side by side; and the four wheels' QPs of one step alone with each backend.
+//! run, replayed in order as in closed loop, with the structured lower layer (`HingeNewton`, the
+//! default), the dense interior-point solver and Clarabel side by side; and the four wheels' QPs of
+//! one step alone with each backend (cold-started), and with the wheel model's condensing.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use evsc_core::control::{Controller, Measurement};
+use evsc_core::lower::hinge::HingeNewton;
 use evsc_core::lower::ipm::DenseIpm;
-use evsc_core::lower::{build_qp, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_VARS};
+use evsc_core::lower::{build_qp, condense, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_VARS};
 use evsc_core::nmpc::{Mode, Nmpc};
 use evsc_core::upper::newton::NewtonSolver;
 use evsc_qp::Clarabel;
@@ -59,6 +61,7 @@ fn step<Q: QpSolver>(c: &mut Criterion, name: &str, p: &SimParams, ms: &[Measure
 fn bench(c: &mut Criterion) {
     let p = SimParams::default();
     let ms = lane_change_measurements(&p);
+    step(c, "controller_step_adaptive_hinge", &p, &ms, HingeNewton::default());
     step(c, "controller_step_adaptive_dense_ipm", &p, &ms, DenseIpm::default());
     step(c, "controller_step_adaptive_clarabel", &p, &ms, Clarabel::default());
 
@@ -69,6 +72,24 @@ fn bench(c: &mut Criterion) {
         build_qp(&s, wp, qp);
     }
     let mut xs = [[0.0; MAX_VARS]; 4];
+    let wheels = WheelProblem::examples().map(|w| condense(&s, &w));
+    let mut hinge = HingeNewton::default();
+    c.bench_function("lower_qps_hinge", |b| {
+        b.iter(|| {
+            xs = [[0.0; MAX_VARS]; 4];
+            black_box(hinge.solve_wheel_qps(black_box(&wheels), &mut qps, &mut xs))
+        })
+    });
+    c.bench_function("lower_condense_and_qps_hinge", |b| {
+        b.iter(|| {
+            xs = [[0.0; MAX_VARS]; 4];
+            let w = WheelProblem::examples().map(|w| condense(&s, black_box(&w)));
+            black_box(hinge.solve_wheel_qps(&w, &mut qps, &mut xs))
+        })
+    });
+    for (wp, qp) in WheelProblem::examples().iter().zip(qps.iter_mut()) {
+        build_qp(&s, wp, qp);
+    }
     let mut dense = DenseIpm::default();
     c.bench_function("lower_qps_dense_ipm", |b| {
         b.iter(|| black_box(dense.solve_wheels(black_box(&qps), &mut xs)))

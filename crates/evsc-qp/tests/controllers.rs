@@ -92,3 +92,63 @@ fn the_dense_and_the_clarabel_lower_layers_drive_the_same_closed_loop() {
     // Both solve the same QPs to 1e-7; over 7 s of closed loop the torques stay within 1 N·m.
     assert!(worst < 1.0, "largest torque difference {worst} N·m");
 }
+
+/// Two controllers stepped with the same measurements; the first one's torques drive the car.
+struct Both<A, B> {
+    a: A,
+    b: B,
+    worst: f64,
+    compared: usize,
+}
+
+impl<A: Controller, B: Controller> Controller for Both<A, B> {
+    fn name(&self) -> &'static str {
+        self.a.name()
+    }
+    fn reset(&mut self) {
+        self.a.reset();
+        self.b.reset();
+    }
+    fn step(&mut self, m: &evsc_core::control::Measurement) -> evsc_core::control::Output {
+        let (oa, ob) = (self.a.step(m), self.b.step(m));
+        use evsc_core::control::Status;
+        if oa.diag.status == Status::Ok && ob.diag.status == Status::Ok {
+            for (x, y) in oa.torque_add.iter().zip(&ob.torque_add) {
+                self.worst = self.worst.max((x - y).abs());
+            }
+            self.compared += 1;
+        }
+        oa
+    }
+}
+
+#[test]
+fn the_structured_lower_layer_gives_the_dense_qps_torques_step_by_step() {
+    use evsc_core::lower::hinge::HingeNewton;
+    use evsc_core::lower::ipm::{DenseIpm, IpmSettings};
+    for name in ["dlc-decel", "mu-split-braking"] {
+        let s = Scenario::builtin(name).unwrap();
+        let p = SimParams::default();
+        let core = p.core();
+        let still = || 0.0;
+        let tight = DenseIpm::new(IpmSettings { max_iter: 100, tol: 1e-12 });
+        let mut both = Both {
+            a: Nmpc::new(
+                &core,
+                Mode::Adaptive,
+                "hinge",
+                NewtonSolver::default(),
+                HingeNewton::default(),
+                still,
+            ),
+            b: Nmpc::new(&core, Mode::Adaptive, "ipm", NewtonSolver::default(), tight, still),
+            worst: 0.0,
+            compared: 0,
+        };
+        let out = run(&s, &p, &mut both, &mut |_| {});
+        assert!(out.failure.is_none() && out.spun_at.is_none(), "{name}");
+        assert!(both.compared > 300, "{name}: {} steps compared", both.compared);
+        eprintln!("{name}: {} steps compared, torques within {:.1e} N·m", both.compared, both.worst);
+        assert!(both.worst < 1e-6, "{name}: torques differ by up to {} N·m", both.worst);
+    }
+}

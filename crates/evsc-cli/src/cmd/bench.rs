@@ -31,7 +31,7 @@ pub struct ControllerArgs {
     #[arg(default_value = "dlc-decel")]
     scenario: String,
     /// Controllers, comma-separated; ratios are against the first.
-    #[arg(long, value_delimiter = ',', default_value = "adaptive,adaptive-clarabel,fixed,fixed-clarabel")]
+    #[arg(long, value_delimiter = ',', default_value = "adaptive,adaptive-ipm,adaptive-clarabel,fixed")]
     controllers: Vec<String>,
     /// Runs of each controller (the statistics pool their steps; runs alternate controllers).
     #[arg(long, default_value_t = 3)]

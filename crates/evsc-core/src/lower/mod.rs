@@ -17,6 +17,7 @@
 //! the current slip needs, so the QP is always feasible: the slack absorbs what torque cannot fix.
 //! [`ipm::DenseIpm`] is the heap-free backend an ECU would run; `evsc-qp` plugs in Clarabel.
 
+pub mod hinge;
 pub mod ipm;
 
 /// Longest lower-layer horizon. A build with `--cfg evsc_small_capacity` (the firmware's option,
@@ -81,6 +82,42 @@ pub trait QpSolver {
         }
         out
     }
+
+    /// Solves the four wheels' problems given in their structure ([`condense`]); `x[w]` holds
+    /// wheel w's previous primal on entry (a warm start) and its new one on return. By default
+    /// each becomes its dense QP in `bufs` ([`to_dense`]) for [`QpSolver::solve_wheels`]; a
+    /// backend that uses the structure ([`hinge::HingeNewton`]) skips that.
+    fn solve_wheel_qps(
+        &mut self,
+        wheels: &[WheelQp; 4],
+        bufs: &mut [DenseQp; 4],
+        x: &mut [[f64; MAX_VARS]; 4],
+    ) -> [Result<u32, QpError>; 4] {
+        for (w, b) in wheels.iter().zip(bufs.iter_mut()) {
+            to_dense(w, b);
+        }
+        self.solve_wheels(bufs, x)
+    }
+}
+
+/// One wheel's lower-layer problem in its structure: the slips κ(k+1) = κfree(k) + Σ_{j≤k}
+/// h(k−j) v(j) that the torques v = ΔT/ΔTmax give over the horizon, and the weights and limits
+/// of the cost. [`to_dense`] makes it the condensed QP (36).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WheelQp {
+    /// Horizon.
+    pub n: usize,
+    /// Free response κfree(k) and the impulse response h(d) of the slip to v [-].
+    pub kfree: [f64; MAX_LOWER_HORIZON],
+    pub h: [f64; MAX_LOWER_HORIZON],
+    /// Desired slips κ̃, the limit κup and the slack's bound ρmax [-].
+    pub slip_ref: [f64; MAX_LOWER_HORIZON],
+    pub slip_limit: f64,
+    pub rho_max: f64,
+    /// Γκ, ΓT, Γρ.
+    pub gamma_kappa: f64,
+    pub gamma_t: f64,
+    pub gamma_rho: f64,
 }
 
 /// One wheel's data for the lower layer.
@@ -154,8 +191,12 @@ impl LowerSettings {
 
 /// Builds one wheel's condensed QP. Variables: x = [v(0..n), ρ(0..n)].
 pub fn build_qp(s: &LowerSettings, w: &WheelProblem, qp: &mut DenseQp) {
+    to_dense(&condense(s, w), qp);
+}
+
+/// One wheel's problem in its structure: the wheel model over the horizon.
+pub fn condense(s: &LowerSettings, w: &WheelProblem) -> WheelQp {
     let n = s.horizon.clamp(1, MAX_LOWER_HORIZON);
-    *qp = DenseQp { nv: 2 * n, nc: 6 * n, ..DenseQp::default() };
     let a = s.wheel_radius / w.vx_wheel.abs().max(crate::vehicle::wheel::SLIP_RATIO_VX_MIN);
     // Wheel spin with the tire force linear in slip about now, Fx = F̃x + Cs (κ − κ0):
     // Iw ω' = Td + ΔT − Re F̃x + Re Cs (1 + κ0) − Re Cs a ω, discretized exactly (the wheel mode is
@@ -205,20 +246,39 @@ pub fn build_qp(s: &LowerSettings, w: &WheelProblem, qp: &mut DenseQp) {
     // The most the torque can move a slip within the horizon (|v| ≤ 1).
     let reach: f64 = h[..n].iter().map(|v| v.abs()).sum();
     let worst = kfree[..n].iter().fold(0.0f64, |m, k| m.max(k.abs() - w.slip_limit + reach));
+    WheelQp {
+        n,
+        kfree,
+        h,
+        slip_ref: w.slip_ref,
+        slip_limit: w.slip_limit,
+        rho_max: s.slack_max.max(worst),
+        gamma_kappa: s.gamma_kappa,
+        gamma_t: s.gamma_t,
+        gamma_rho: s.gamma_rho,
+    }
+}
+
+/// The condensed QP (36) of one wheel's problem: `min ½ xᵀPx + qᵀx, Ax ≤ b` over
+/// x = [v(0..n), ρ(0..n)].
+pub fn to_dense(w: &WheelQp, qp: &mut DenseQp) {
+    let n = w.n;
+    *qp = DenseQp { nv: 2 * n, nc: 6 * n, ..DenseQp::default() };
+    let (h, kfree, rho_max) = (&w.h, &w.kfree, w.rho_max);
+    let (gamma_kappa, gamma_t, gamma_rho) = (w.gamma_kappa, w.gamma_t, w.gamma_rho);
     // Weight of v(j) in κ(k+1).
     let coef = |k: usize, j: usize| h[k - j];
-    let rho_max = s.slack_max.max(worst);
     for (k, &kf) in kfree.iter().enumerate().take(n) {
         // Tracking term Γκ (κfree + g Σ_{j≤k} v − κ̃)².
         let e = kf - w.slip_ref[k];
         for i in 0..=k {
-            qp.q[i] += 2.0 * s.gamma_kappa * coef(k, i) * e;
+            qp.q[i] += 2.0 * gamma_kappa * coef(k, i) * e;
             for j in 0..=k {
-                qp.p[i][j] += 2.0 * s.gamma_kappa * coef(k, i) * coef(k, j);
+                qp.p[i][j] += 2.0 * gamma_kappa * coef(k, i) * coef(k, j);
             }
         }
-        qp.p[k][k] += 2.0 * s.gamma_t;
-        qp.p[n + k][n + k] += 2.0 * s.gamma_rho;
+        qp.p[k][k] += 2.0 * gamma_t;
+        qp.p[n + k][n + k] += 2.0 * gamma_rho;
         // Bounds on v and ρ.
         let r = 6 * k;
         qp.a[r][k] = 1.0;
