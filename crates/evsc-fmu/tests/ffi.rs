@@ -548,7 +548,7 @@ fn measured_inputs_run_the_controller_behind_the_estimator_and_leave_vx_vy_mu_un
         evsc_core::nmpc::Mode::Adaptive,
         "adaptive",
         upper,
-        evsc_core::lower::ipm::DenseIpm::default(),
+        evsc_core::lower::hinge::HingeNewton::default(),
         evsc_sim::runner::wall_clock,
     );
     let mut native = Estimated::new(&p, Observer::new(&p), nmpc);
