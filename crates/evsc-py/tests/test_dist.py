@@ -200,20 +200,26 @@ def test_ctrl_c_keeps_the_finished_runs_and_the_rest_resumes(tmp_path):
     import sys
 
     out = tmp_path / "r.parquet"
+    parts = tmp_path / ".r.parquet.parts"
+    runs = [dist.spec("step-steer", "adaptive", mu=round(0.3 + 0.006 * k, 3)) for k in range(100)]
     code = (
         "from evsc import dist\n"
-        f"runs = [dist.spec('step-steer', 'adaptive', mu=0.3 + 0.02 * k) for k in range(30)]\n"
+        f"runs = {runs!r}\n"
         f"dist.run(runs, out={str(out)!r}, threads=1)\n"
     )
     p = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)
+    # Interrupted once the first chunk (32 runs on one thread) is stored, in the middle of the next.
+    deadline = time.monotonic() + 120
+    while not (parts.is_dir() and any(f.suffix == ".parquet" for f in parts.iterdir())):
+        assert p.poll() is None and time.monotonic() < deadline, "the campaign ended before a chunk was stored"
+        time.sleep(0.02)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode != 0 and "KeyboardInterrupt" in err, err
     kept = dist.read(out)
-    assert 0 < len(kept) < 30 and kept.error.isna().all(), len(kept)
+    assert 32 <= len(kept) < 100 and kept.error.isna().all(), len(kept)
     assert not out.exists(), "the merged file is written only by a call that finishes"
-    runs = [dist.spec("step-steer", "adaptive", mu=0.3 + 0.02 * k) for k in range(30)]
     calls = []
     df = dist.run(runs, out=out, threads=2, progress=lambda d, t: calls.append(d))
-    assert len(df) == 30 and calls[-1] == 30 and df.error.isna().all()
+    assert len(df) == 100 and calls[-1] == 100 and df.error.isna().all()
+    assert calls[0] > len(kept), "the stored runs were skipped, not run again"
