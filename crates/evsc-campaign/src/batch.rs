@@ -201,12 +201,11 @@ impl RunSpec {
         Ok(p)
     }
 
-    /// Sets the run up (scenario, parameters, controller), refusing what cannot run.
+    /// Sets the run up (scenario, parameters), refusing what cannot run; an unknown controller
+    /// is refused by [`Prepared::run`] before anything simulates.
     pub fn prepare(&self) -> Result<Prepared> {
         let params = self.params()?;
         let scenario = setup(&self.scenario, self.mu, self.speed, &params, SPEC_NAMES)?;
-        // Refused here rather than after the scenario's set-up work.
-        controllers::make(&self.controller, &params)?;
         Ok(Prepared { scenario, params, controller: self.controller.clone() })
     }
 }

@@ -269,7 +269,6 @@ fn simulate(
     let s =
         batch::setup_scenario(scenario.inner.clone(), mu, speed, &params, batch::SPEC_NAMES).map_err(err)?;
     let run = batch::Prepared { scenario: s, params, controller: controller.to_string() };
-    evsc_campaign::controllers::make(controller, &params).map_err(err)?;
     let (summary, header, bytes, rows) = py
         .detach(|| -> anyhow::Result<_> {
             let out = run.run(&mut |_| {})?;

@@ -190,10 +190,7 @@ class _Store:
         return ids
 
     def _files(self) -> List[str]:
-        files = [self.out] if os.path.exists(self.out) else []
-        if os.path.isdir(self.parts):
-            files += sorted(os.path.join(self.parts, f) for f in os.listdir(self.parts) if f.endswith(".parquet"))
-        return files
+        return _stored_files(self.out, self.parts)
 
     def add(self, rows: List[Dict[str, Any]]) -> None:
         if self.out is None:
@@ -237,6 +234,14 @@ class _Store:
         return table
 
 
+def _stored_files(out: str, parts: str) -> List[str]:
+    """The merged file (if any) and the part files of ``out``."""
+    files = [out] if os.path.exists(out) else []
+    if os.path.isdir(parts):
+        files += sorted(os.path.join(parts, f) for f in os.listdir(parts) if f.endswith(".parquet"))
+    return files
+
+
 def _dedupe(table):
     import pyarrow as pa
 
@@ -257,9 +262,7 @@ def read(out: Union[str, "os.PathLike[str]"]):
     out = os.fspath(out)
     d, name = os.path.split(os.path.abspath(out))
     parts = os.path.join(d, f".{name}.parts")
-    files = [out] if os.path.exists(out) else []
-    if os.path.isdir(parts):
-        files += sorted(os.path.join(parts, f) for f in os.listdir(parts) if f.endswith(".parquet"))
+    files = _stored_files(out, parts)
     if not files:
         raise EvscError(f"{out}: no results stored there (nor in {parts})")
     return _dedupe(pa.concat_tables([pq.read_table(f, schema=_schema()) for f in files])).to_pandas()
