@@ -1,4 +1,52 @@
-//! Small smooth helpers shared by the models.
+//! Small smooth helpers shared by the models, and the scalar type they can be evaluated in.
+
+use core::ops::{Add, Div, Mul, Neg, Sub};
+
+/// A number the model functions can be evaluated in: `f64` in the controller, a dual number where
+/// exact higher derivatives are wanted (the IPOPT baseline's Hessian, `evsc-ipopt`). Constants
+/// enter on the right (`x * 2.0`), so `f64` evaluates exactly as the plain functions did.
+pub trait Real:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + Add<f64, Output = Self>
+    + Sub<f64, Output = Self>
+    + Mul<f64, Output = Self>
+    + Div<f64, Output = Self>
+{
+    fn cst(x: f64) -> Self;
+    fn sqrt(self) -> Self;
+    fn exp(self) -> Self;
+    fn atan(self) -> Self;
+}
+
+impl Real for f64 {
+    #[inline]
+    fn cst(x: f64) -> Self {
+        x
+    }
+    #[inline]
+    fn sqrt(self) -> Self {
+        libm::sqrt(self)
+    }
+    #[inline]
+    fn exp(self) -> Self {
+        libm::exp(self)
+    }
+    #[inline]
+    fn atan(self) -> Self {
+        libm::atan(self)
+    }
+}
+
+/// [`smooth_abs`] in any [`Real`].
+#[inline]
+pub fn smooth_abs_of<T: Real>(x: T, eps: f64) -> T {
+    (x * x + eps * eps).sqrt()
+}
 
 /// `sqrt(x² + eps²)`: a smooth |x| that never reaches zero, so that slip expressions stay finite and
 /// differentiable at standstill.

@@ -19,7 +19,7 @@
 //! which keeps the model smooth (so Jacobians exist everywhere) and finite at standstill. The change
 //! in force is below 0.1 % of Fz at any slip.
 
-use crate::math::smooth_abs;
+use crate::math::{smooth_abs, smooth_abs_of, Real};
 use crate::params::Tire;
 
 /// Regularization of the slip-velocity norm [m/s].
@@ -41,24 +41,20 @@ pub struct ForcePartials {
     pub fy: [f64; 3],
 }
 
-/// Stribeck curve g(‖vr‖) (4) and its derivative with respect to ‖vr‖.
-#[inline]
-fn stribeck(t: &Tire, vr_norm: f64) -> (f64, f64) {
-    let s = libm::sqrt(vr_norm / t.stribeck_c3);
-    let e = libm::exp(-s);
-    let g = t.stribeck_c2 + (t.stribeck_c1 - t.stribeck_c2) * e;
-    // d/dn exp(-sqrt(n/C3)) = -exp(-s) / (2 s C3); n >= SLIP_EPS keeps s > 0.
-    let dg = -(t.stribeck_c1 - t.stribeck_c2) * e / (2.0 * s * t.stribeck_c3);
-    (g, dg)
-}
-
 /// Combined-slip LuGre forces (2).
 pub fn lugre(t: &Tire, mu: f64, fz: f64, vrx: f64, vry: f64, re_omega: f64) -> Forces {
-    let n = libm::sqrt(vrx * vrx + vry * vry + SLIP_EPS * SLIP_EPS);
-    let (g, _) = stribeck(t, n);
-    let w = smooth_abs(re_omega, ROLL_EPS);
-    let a = t.sigma0 / (t.sigma0 * n / (mu * g) + t.sigma2 * w) + t.sigma1;
-    Forces { fx: fz * vrx * a, fy: fz * vry * a }
+    let (fx, fy) = lugre_of(t, mu, fz, vrx, vry, re_omega);
+    Forces { fx, fy }
+}
+
+/// [`lugre`] in any [`Real`]: `(Fx, Fy)`.
+pub fn lugre_of<T: Real>(t: &Tire, mu: f64, fz: f64, vrx: T, vry: T, re_omega: T) -> (T, T) {
+    let n = (vrx * vrx + vry * vry + SLIP_EPS * SLIP_EPS).sqrt();
+    // Stribeck curve (4).
+    let g = (-(n / t.stribeck_c3).sqrt()).exp() * (t.stribeck_c1 - t.stribeck_c2) + t.stribeck_c2;
+    let w = smooth_abs_of(re_omega, ROLL_EPS);
+    let a = T::cst(t.sigma0) / (n * t.sigma0 / (g * mu) + w * t.sigma2) + t.sigma1;
+    (vrx * fz * a, vry * fz * a)
 }
 
 /// Combined-slip LuGre forces (2) with their partial derivatives (written with few divisions:

@@ -1,12 +1,23 @@
 //! # evsc-ipopt
 //!
-//! The reference optimum of the upper-layer OCP: the same discretized problem as the PMP solver
-//! (model, cost, bounds, from [`evsc_core::upper::evaluate`]) solved by IPOPT in single-shooting
-//! form — the 4N slip ratios are the variables, their bounds the only constraints, the gradient
-//! comes from the adjoint recursion and the Hessian is IPOPT's limited-memory quasi-Newton one.
+//! The reference optimum of the upper-layer OCP: the same discretized problem as the PMP solvers
+//! (model, cost, bounds, from [`evsc_core::upper::evaluate`]) solved by IPOPT, two ways:
+//!
+//! * [`IpoptLbfgs`] (`ipopt`), IPOPT run well: the sparse multiple-shooting form (states as
+//!   variables, the dynamics as equality constraints, [`ms`]), the exact Hessian of the Lagrangian
+//!   (the tires differentiated twice in forward mode), warm-started primal and dual from the
+//!   previous solution shifted by one step. The reference the benchmark's speed-ups are against.
+//! * [`IpoptLbfgs`] (`ipopt-lbfgs`), single shooting: the 4N slip ratios are the variables, their
+//!   bounds the only constraints, the gradient comes from the adjoint recursion and the Hessian is
+//!   IPOPT's limited-memory quasi-Newton one. About ten times slower; kept as a second row.
 //!
 //! IPOPT is reached through its small C interface (`IpStdCInterface.h`), linked only with the
-//! `ipopt` feature; without it [`IpoptSolver::available`] is false and `solve` reports failure.
+//! `ipopt` feature; without it [`IpoptLbfgs::available`] is false and `solve` reports failure.
+
+mod exact;
+pub mod ms;
+
+pub use exact::IpoptSolver;
 
 use evsc_core::params::{Tire, Vehicle};
 use evsc_core::upper::pmp::Status;
@@ -18,8 +29,9 @@ use {
     nalgebra::Vector3,
 };
 
-/// IPOPT on the upper-layer OCP, warm-started from the previous solution shifted by one step.
-pub struct IpoptSolver {
+/// IPOPT with the limited-memory Hessian on the single-shooting OCP, warm-started from the previous
+/// solution shifted by one step.
+pub struct IpoptLbfgs {
     /// Convergence tolerance (IPOPT's `tol`).
     pub tol: f64,
     pub max_iter: i32,
@@ -28,16 +40,16 @@ pub struct IpoptSolver {
     pub fallbacks: u64,
 }
 
-impl Default for IpoptSolver {
+impl Default for IpoptLbfgs {
     fn default() -> Self {
-        IpoptSolver { tol: 1e-8, max_iter: 3000, u: Vec::new(), last: Vec::new(), fallbacks: 0 }
+        IpoptLbfgs { tol: 1e-8, max_iter: 3000, u: Vec::new(), last: Vec::new(), fallbacks: 0 }
     }
 }
 
-impl IpoptSolver {
+impl IpoptLbfgs {
     /// True when IPOPT was linked in.
     pub fn available() -> bool {
-        cfg!(feature = "ipopt")
+        IpoptSolver::available()
     }
 }
 
@@ -114,6 +126,21 @@ mod ffi {
         UserDataPtr,
     ) -> Bool;
 
+    pub type IntermediateCb = extern "C" fn(
+        Index,
+        Index,
+        Number,
+        Number,
+        Number,
+        Number,
+        Number,
+        Number,
+        Number,
+        Number,
+        Index,
+        UserDataPtr,
+    ) -> Bool;
+
     #[link(name = "ipopt")]
     extern "C" {
         pub fn CreateIpoptProblem(
@@ -133,6 +160,7 @@ mod ffi {
             eval_h: EvalH,
         ) -> IpoptProblem;
         pub fn FreeIpoptProblem(p: IpoptProblem);
+        pub fn SetIntermediateCallback(p: IpoptProblem, cb: IntermediateCb) -> Bool;
         pub fn AddIpoptStrOption(p: IpoptProblem, key: *mut c_char, val: *mut c_char) -> Bool;
         pub fn AddIpoptNumOption(p: IpoptProblem, key: *mut c_char, val: Number) -> Bool;
         pub fn AddIpoptIntOption(p: IpoptProblem, key: *mut c_char, val: Index) -> Bool;
@@ -149,29 +177,100 @@ mod ffi {
     }
 }
 
+/// What the callbacks ask of a problem; the structures are fixed for one solve.
+#[cfg(feature = "ipopt")]
+trait Nlp {
+    fn cost(&mut self, x: &[f64]) -> f64;
+    fn gradient(&mut self, x: &[f64], g: &mut [f64]);
+    fn constraints(&mut self, _x: &[f64], _c: &mut [f64]) {}
+    fn jacobian_structure(&self) -> &[(usize, usize)] {
+        &[]
+    }
+    fn jacobian(&mut self, _x: &[f64], _vals: &mut [f64]) {}
+    fn hessian_structure(&self) -> &[(usize, usize)] {
+        &[]
+    }
+    /// Told each iteration's count.
+    fn iteration(&mut self, _k: u32) {}
+    /// False when there is no exact Hessian (the limited-memory one is used then).
+    fn hessian(&mut self, _x: &[f64], _sigma: f64, _lambda: &[f64], _vals: &mut [f64]) -> bool {
+        false
+    }
+}
+
+#[cfg(feature = "ipopt")]
+impl Nlp for Problem<'_> {
+    fn cost(&mut self, x: &[f64]) -> f64 {
+        Problem::cost(self, x)
+    }
+    fn gradient(&mut self, x: &[f64], g: &mut [f64]) {
+        Problem::gradient(self, x, g)
+    }
+}
+
 #[cfg(feature = "ipopt")]
 mod callbacks {
     use super::ffi::*;
-    use super::Problem;
+    use super::Nlp;
     use std::panic::{catch_unwind, AssertUnwindSafe};
 
-    fn with<R>(user: UserDataPtr, f: impl FnOnce(&mut Problem<'_>) -> R) -> Option<R> {
-        // SAFETY: `user` is the `&mut Problem` handed to IpoptSolve, alive for the whole solve.
-        let p = unsafe { &mut *(user as *mut Problem<'_>) };
+    fn with<P: Nlp, R>(user: UserDataPtr, f: impl FnOnce(&mut P) -> R) -> Option<R> {
+        // SAFETY: `user` is the `&mut P` handed to IpoptSolve, alive for the whole solve.
+        let p = unsafe { &mut *(user as *mut P) };
         catch_unwind(AssertUnwindSafe(|| f(p))).ok()
     }
 
-    pub extern "C" fn eval_f(
+    fn slice<'a>(x: *mut Number, n: Index) -> &'a [f64] {
+        // SAFETY: IPOPT passes arrays of the stated length.
+        unsafe { std::slice::from_raw_parts(x, n as usize) }
+    }
+
+    fn slice_mut<'a>(x: *mut Number, n: Index) -> &'a mut [f64] {
+        // SAFETY: as above, for its output arrays.
+        unsafe { std::slice::from_raw_parts_mut(x, n as usize) }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub extern "C" fn intermediate<P: Nlp>(
+        _mode: Index,
+        iter: Index,
+        _obj: Number,
+        _inf_pr: Number,
+        _inf_du: Number,
+        _mu: Number,
+        _d_norm: Number,
+        _reg: Number,
+        _alpha_du: Number,
+        _alpha_pr: Number,
+        _ls: Index,
+        user: UserDataPtr,
+    ) -> Bool {
+        with(user, |p: &mut P| p.iteration(iter.max(0) as u32));
+        1
+    }
+
+    /// Writes a structure (0-based) into IPOPT's row and column arrays.
+    fn structure(s: &[(usize, usize)], rows: *mut Index, cols: *mut Index) {
+        // SAFETY: IPOPT sizes both arrays by the nonzero count it was given, `s.len()`.
+        let (r, c) = unsafe {
+            (std::slice::from_raw_parts_mut(rows, s.len()), std::slice::from_raw_parts_mut(cols, s.len()))
+        };
+        for (k, &(i, j)) in s.iter().enumerate() {
+            r[k] = i as Index;
+            c[k] = j as Index;
+        }
+    }
+
+    pub extern "C" fn eval_f<P: Nlp>(
         n: Index,
         x: *mut Number,
         _new: Bool,
         obj: *mut Number,
         user: UserDataPtr,
     ) -> Bool {
-        // SAFETY: IPOPT passes arrays of length n and a valid output pointer.
-        let xs = unsafe { std::slice::from_raw_parts(x, n as usize) };
-        match with(user, |p| p.cost(xs)) {
+        match with(user, |p: &mut P| p.cost(slice(x, n))) {
             Some(v) if v.is_finite() => {
+                // SAFETY: a valid output pointer.
                 unsafe { *obj = v };
                 1
             }
@@ -179,68 +278,208 @@ mod callbacks {
         }
     }
 
-    pub extern "C" fn eval_grad_f(
+    pub extern "C" fn eval_grad_f<P: Nlp>(
         n: Index,
         x: *mut Number,
         _new: Bool,
         g: *mut Number,
         user: UserDataPtr,
     ) -> Bool {
-        // SAFETY: as above.
-        let xs = unsafe { std::slice::from_raw_parts(x, n as usize) };
-        let gs = unsafe { std::slice::from_raw_parts_mut(g, n as usize) };
-        with(user, |p| p.gradient(xs, gs)).map_or(0, |_| 1)
+        with(user, |p: &mut P| p.gradient(slice(x, n), slice_mut(g, n))).map_or(0, |_| 1)
     }
 
-    pub extern "C" fn eval_g(
-        _n: Index,
-        _x: *mut Number,
+    pub extern "C" fn eval_g<P: Nlp>(
+        n: Index,
+        x: *mut Number,
         _new: Bool,
-        _m: Index,
-        _g: *mut Number,
-        _u: UserDataPtr,
+        m: Index,
+        g: *mut Number,
+        user: UserDataPtr,
     ) -> Bool {
-        1
+        if m == 0 {
+            return 1;
+        }
+        with(user, |p: &mut P| p.constraints(slice(x, n), slice_mut(g, m))).map_or(0, |_| 1)
     }
 
-    pub extern "C" fn eval_jac_g(
-        _n: Index,
-        _x: *mut Number,
+    pub extern "C" fn eval_jac_g<P: Nlp>(
+        n: Index,
+        x: *mut Number,
         _new: Bool,
         _m: Index,
-        _nele: Index,
-        _i: *mut Index,
-        _j: *mut Index,
-        _v: *mut Number,
-        _u: UserDataPtr,
+        nele: Index,
+        rows: *mut Index,
+        cols: *mut Index,
+        vals: *mut Number,
+        user: UserDataPtr,
     ) -> Bool {
-        1
+        if nele == 0 {
+            return 1;
+        }
+        with(user, |p: &mut P| {
+            if vals.is_null() {
+                structure(p.jacobian_structure(), rows, cols);
+            } else {
+                p.jacobian(slice(x, n), slice_mut(vals, nele));
+            }
+        })
+        .map_or(0, |_| 1)
     }
 
-    pub extern "C" fn eval_h(
-        _n: Index,
-        _x: *mut Number,
+    pub extern "C" fn eval_h<P: Nlp>(
+        n: Index,
+        x: *mut Number,
         _new: Bool,
-        _of: Number,
-        _m: Index,
-        _l: *mut Number,
-        _nl: Bool,
-        _nele: Index,
-        _i: *mut Index,
-        _j: *mut Index,
-        _v: *mut Number,
-        _u: UserDataPtr,
+        sigma: Number,
+        m: Index,
+        lambda: *mut Number,
+        _new_lambda: Bool,
+        nele: Index,
+        rows: *mut Index,
+        cols: *mut Index,
+        vals: *mut Number,
+        user: UserDataPtr,
     ) -> Bool {
-        // Never called with the limited-memory Hessian.
-        0
+        with(user, |p: &mut P| {
+            if vals.is_null() {
+                structure(p.hessian_structure(), rows, cols);
+                true
+            } else {
+                p.hessian(slice(x, n), sigma, slice(lambda, m), slice_mut(vals, nele))
+            }
+        })
+        .map_or(0, |ok| ok as Bool)
     }
 }
 
-impl IpoptSolver {
+/// The iteration count IPOPT reports, for [`Outcome::iterations`].
+#[cfg(feature = "ipopt")]
+struct Counted<'p, P> {
+    prob: &'p mut P,
+    iterations: u32,
+}
+
+#[cfg(feature = "ipopt")]
+impl<P: Nlp> Nlp for Counted<'_, P> {
+    fn cost(&mut self, x: &[f64]) -> f64 {
+        self.prob.cost(x)
+    }
+    fn gradient(&mut self, x: &[f64], g: &mut [f64]) {
+        self.prob.gradient(x, g)
+    }
+    fn constraints(&mut self, x: &[f64], c: &mut [f64]) {
+        self.prob.constraints(x, c)
+    }
+    fn jacobian_structure(&self) -> &[(usize, usize)] {
+        self.prob.jacobian_structure()
+    }
+    fn jacobian(&mut self, x: &[f64], vals: &mut [f64]) {
+        self.prob.jacobian(x, vals)
+    }
+    fn hessian_structure(&self) -> &[(usize, usize)] {
+        self.prob.hessian_structure()
+    }
+    fn iteration(&mut self, k: u32) {
+        self.iterations = k;
+    }
+    fn hessian(&mut self, x: &[f64], sigma: f64, lambda: &[f64], vals: &mut [f64]) -> bool {
+        self.prob.hessian(x, sigma, lambda, vals)
+    }
+}
+
+/// One IPOPT option.
+#[cfg(feature = "ipopt")]
+enum Opt {
+    Str(&'static str, &'static str),
+    Num(&'static str, f64),
+    Int(&'static str, i32),
+}
+
+/// What one IPOPT run returns: status code, objective, and the multipliers (constraints, lower and
+/// upper bounds).
+#[cfg(feature = "ipopt")]
+struct Outcome {
+    status: i32,
+    obj: f64,
+    /// Iterations taken (from the intermediate callback).
+    iterations: u32,
+}
+
+/// Runs IPOPT on `prob` from `x` (overwritten with the solution); `mult` holds the constraint and
+/// bound multipliers, read as the start when warm-starting and overwritten with the solution's.
+#[cfg(feature = "ipopt")]
+#[allow(clippy::too_many_arguments)]
+fn ipopt<P: Nlp>(
+    prob: &mut P,
+    lo: &mut [f64],
+    hi: &mut [f64],
+    m: usize,
+    x: &mut [f64],
+    mult_g: &mut [f64],
+    zl: &mut [f64],
+    zu: &mut [f64],
+    options: &[Opt],
+) -> Outcome {
+    use std::ffi::CString;
+    let mut prob = Counted { prob, iterations: 0 };
+    let (nj, nh) = (prob.jacobian_structure().len(), prob.hessian_structure().len());
+    let (mut gl, mut gu) = (vec![0.0; m], vec![0.0; m]);
+    let mut obj = 0.0;
+    // Debian's IPOPT uses sequential MUMPS, which is not thread-safe: one solve at a time.
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    // SAFETY: every pointer passed lives until FreeIpoptProblem; the callbacks only read and
+    // write the arrays IPOPT gives them and the `P` behind `user_data`.
+    unsafe {
+        let p = ffi::CreateIpoptProblem(
+            x.len() as ffi::Index,
+            lo.as_mut_ptr(),
+            hi.as_mut_ptr(),
+            m as ffi::Index,
+            gl.as_mut_ptr(),
+            gu.as_mut_ptr(),
+            nj as ffi::Index,
+            nh as ffi::Index,
+            0,
+            callbacks::eval_f::<Counted<P>>,
+            callbacks::eval_g::<Counted<P>>,
+            callbacks::eval_grad_f::<Counted<P>>,
+            callbacks::eval_jac_g::<Counted<P>>,
+            callbacks::eval_h::<Counted<P>>,
+        );
+        if p.is_null() {
+            return Outcome { status: -100, obj: f64::NAN, iterations: 0 };
+        }
+        ffi::SetIntermediateCallback(p, callbacks::intermediate::<Counted<P>>);
+        let s = |k: &str| CString::new(k).unwrap_or_default();
+        ffi::AddIpoptStrOption(p, s("sb").as_ptr() as *mut _, s("yes").as_ptr() as *mut _);
+        ffi::AddIpoptIntOption(p, s("print_level").as_ptr() as *mut _, 0);
+        for o in options {
+            match *o {
+                Opt::Str(k, v) => ffi::AddIpoptStrOption(p, s(k).as_ptr() as *mut _, s(v).as_ptr() as *mut _),
+                Opt::Num(k, v) => ffi::AddIpoptNumOption(p, s(k).as_ptr() as *mut _, v),
+                Opt::Int(k, v) => ffi::AddIpoptIntOption(p, s(k).as_ptr() as *mut _, v),
+            };
+        }
+        let status = ffi::IpoptSolve(
+            p,
+            x.as_mut_ptr(),
+            std::ptr::null_mut(),
+            &mut obj,
+            if m > 0 { mult_g.as_mut_ptr() } else { std::ptr::null_mut() },
+            zl.as_mut_ptr(),
+            zu.as_mut_ptr(),
+            &mut prob as *mut Counted<P> as *mut std::os::raw::c_void,
+        );
+        ffi::FreeIpoptProblem(p);
+        Outcome { status, obj, iterations: prob.iterations }
+    }
+}
+
+impl IpoptLbfgs {
     /// Runs IPOPT from `start`; returns (IPOPT status code, cost, inputs).
     #[cfg(feature = "ipopt")]
     fn run(&self, ocp: &Ocp, v: &Vehicle, t: &Tire, start: &[Vector4<f64>]) -> (i32, f64, Vec<Vector4<f64>>) {
-        use std::ffi::CString;
         let n = ocp.horizon();
         let mut lo: Vec<f64> = (0..4 * n).map(|k| ocp.u_low[k % 4]).collect();
         let mut hi: Vec<f64> = (0..4 * n).map(|k| ocp.u_up[k % 4]).collect();
@@ -257,60 +496,26 @@ impl IpoptSolver {
             g: vec![Vector4::zeros(); n],
             x: vec![Vector3::zeros(); MAX_HORIZON + 1],
         };
-        let mut obj = 0.0;
-        let status;
-        // Debian's IPOPT uses sequential MUMPS, which is not thread-safe: one solve at a time.
-        static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-        let _guard = LOCK.lock().unwrap_or_else(|e| e.into_inner());
-        // SAFETY: every pointer passed lives until FreeIpoptProblem; the callbacks only read and
-        // write the arrays IPOPT gives them and the `Problem` behind `user_data`.
-        unsafe {
-            let p = ffi::CreateIpoptProblem(
-                (4 * n) as ffi::Index,
-                lo.as_mut_ptr(),
-                hi.as_mut_ptr(),
-                0,
-                std::ptr::null_mut(),
-                std::ptr::null_mut(),
-                0,
-                0,
-                0,
-                callbacks::eval_f,
-                callbacks::eval_g,
-                callbacks::eval_grad_f,
-                callbacks::eval_jac_g,
-                callbacks::eval_h,
-            );
-            if p.is_null() {
-                return (-100, f64::NAN, start.to_vec());
-            }
-            let s = |k: &str| CString::new(k).unwrap_or_default();
-            let set_str = |k: &str, v: &str| {
-                ffi::AddIpoptStrOption(p, s(k).as_ptr() as *mut _, s(v).as_ptr() as *mut _)
-            };
-            set_str("hessian_approximation", "limited-memory");
-            set_str("sb", "yes");
-            set_str("mu_strategy", "adaptive");
-            ffi::AddIpoptIntOption(p, s("print_level").as_ptr() as *mut _, 0);
-            ffi::AddIpoptIntOption(p, s("max_iter").as_ptr() as *mut _, self.max_iter);
-            ffi::AddIpoptNumOption(p, s("tol").as_ptr() as *mut _, self.tol);
-            ffi::AddIpoptNumOption(p, s("acceptable_tol").as_ptr() as *mut _, 1e-6);
-            let mut zl = vec![0.0; 4 * n];
-            let mut zu = vec![0.0; 4 * n];
-            status = ffi::IpoptSolve(
-                p,
-                x.as_mut_ptr(),
-                std::ptr::null_mut(),
-                &mut obj,
-                std::ptr::null_mut(),
-                zl.as_mut_ptr(),
-                zu.as_mut_ptr(),
-                &mut prob as *mut Problem<'_> as *mut std::os::raw::c_void,
-            );
-            ffi::FreeIpoptProblem(p);
-        }
+        let (mut zl, mut zu) = (vec![0.0; 4 * n], vec![0.0; 4 * n]);
+        let out = ipopt(
+            &mut prob,
+            &mut lo,
+            &mut hi,
+            0,
+            &mut x,
+            &mut [],
+            &mut zl,
+            &mut zu,
+            &[
+                Opt::Str("hessian_approximation", "limited-memory"),
+                Opt::Str("mu_strategy", "adaptive"),
+                Opt::Int("max_iter", self.max_iter),
+                Opt::Num("tol", self.tol),
+                Opt::Num("acceptable_tol", 1e-6),
+            ],
+        );
         let u = (0..n).map(|i| Vector4::new(x[4 * i], x[4 * i + 1], x[4 * i + 2], x[4 * i + 3])).collect();
-        (status, obj, u)
+        (out.status, out.obj, u)
     }
 
     #[cfg(not(feature = "ipopt"))]
@@ -325,9 +530,9 @@ impl IpoptSolver {
     }
 }
 
-impl UpperSolver for IpoptSolver {
+impl UpperSolver for IpoptLbfgs {
     fn name(&self) -> &'static str {
-        "ipopt"
+        "ipopt-lbfgs"
     }
 
     fn reset(&mut self) {

@@ -55,3 +55,36 @@ fn pmp_newton_cost_is_close_to_ipopt() {
     assert!(median <= 0.01, "median gap {median}");
     assert!(p95 <= 0.05, "p95 gap {p95}");
 }
+
+/// The OCP is not convex (tire saturation, the barrier): two solvers started alike may still end
+/// in different local optima. Measured on these 18 (instance, N): 17 agree to 1e-7 of the cost; in
+/// the other (instance 7 of the sample, N = 30) the two optima differ by 17 %.
+#[test]
+fn exact_hessian_multiple_shooting_finds_the_limited_memory_single_shooting_optimum() {
+    let p = Params::default();
+    let all = instances();
+    let (mut agree, mut total) = (0, 0);
+    let mut worst_u: f64 = 0.0;
+    for ocp in all.iter().step_by(60) {
+        for n in [10, 30] {
+            let mut ocp = *ocp;
+            ocp.horizon = n;
+            // Cold starts: each solver on its own from the held previous input.
+            let (mut ex, mut lb) = (IpoptSolver::default(), evsc_ipopt::IpoptLbfgs::default());
+            let a = ex.solve(&ocp, &p.vehicle, &p.tire, &|| 0.0);
+            let b = lb.solve(&ocp, &p.vehicle, &p.tire, &|| 0.0);
+            assert!(a.converged && b.converged, "N = {n}");
+            assert!(a.iterations > 0);
+            total += 1;
+            if (a.cost - b.cost).abs() <= 1e-6 * b.cost.abs().max(1e-12) {
+                agree += 1;
+                for (ua, ub) in ex.inputs().iter().zip(lb.inputs()) {
+                    worst_u = worst_u.max((ua - ub).amax());
+                }
+            }
+        }
+    }
+    assert!(agree + 2 >= total, "only {agree} of {total} optima agree");
+    // Where the costs agree, so do the slip ratios.
+    assert!(worst_u < 1e-4, "slip ratios differ by {worst_u:e}");
+}

@@ -4,7 +4,7 @@ use anyhow::{Context, Result};
 use evsc_core::upper::newton::NewtonSolver;
 use evsc_core::upper::pmp::PmpSolver;
 use evsc_core::upper::UpperSolver;
-use evsc_ipopt::IpoptSolver;
+use evsc_ipopt::{IpoptLbfgs, IpoptSolver};
 use evsc_report::plot::{Figure, Legend, Panel, Series, PALETTE};
 use evsc_sim::record::{self, RecordedInstance, RecordedSet};
 use serde::Serialize;
@@ -14,7 +14,9 @@ use std::time::Instant;
 #[derive(clap::Subcommand)]
 pub enum BenchCommand {
     /// Upper-layer OCP solvers on recorded closed-loop instances: PMP (the paper's shooting),
-    /// PMP-Newton (the improved variant) and IPOPT (when built with --features ipopt).
+    /// PMP-Newton (the improved variant) and IPOPT (when built with --features ipopt): exact
+    /// Hessian on the multiple-shooting form, the reference of the speed-ups, and the
+    /// limited-memory single-shooting variant.
     Upper(UpperArgs),
     /// Record upper-layer instances from a closed-loop run, for `bench upper --instances`. Writes
     /// out/upper_instances.json unless --out says otherwise; regenerating the shipped set takes
@@ -345,6 +347,7 @@ fn upper(a: UpperArgs) -> Result<()> {
     let mut solvers: Vec<Box<dyn UpperSolver>> = vec![Box::new(pmp_solver(&p)), Box::new(newton_solver(&p))];
     if IpoptSolver::available() {
         solvers.push(Box::new(IpoptSolver::default()));
+        solvers.push(Box::new(IpoptLbfgs::default()));
     }
     let bar = super::progress_bar((a.horizons.len() * solvers.len()) as u64, "solvers");
     let mut rows = Vec::new();
@@ -448,7 +451,7 @@ fn upper(a: UpperArgs) -> Result<()> {
     }
     println!("Upper-layer solvers on {} instances ({}); {}", report.instances, report.source, report.machine);
     println!(
-        "{:<11} {:>3} {:>10} {:>10} {:>10} {:>6} {:>9} {:>11} {:>11} {:>9}",
+        "{:<12} {:>3} {:>10} {:>10} {:>10} {:>6} {:>9} {:>11} {:>11} {:>9}",
         "solver",
         "N",
         "median µs",
@@ -463,13 +466,13 @@ fn upper(a: UpperArgs) -> Result<()> {
     for r in &report.rows {
         let opt = |x: Option<f64>, f: &dyn Fn(f64) -> String| x.map_or("-".to_string(), f);
         println!(
-            "{:<11} {:>3} {:>10.1} {:>10.1} {:>10.1} {:>6} {:>8.1}% {:>11} {:>11} {:>9}",
+            "{:<12} {:>3} {:>10.1} {:>10.1} {:>10.1} {:>6} {:>8.1}% {:>11} {:>11} {:>9}",
             r.solver,
             r.horizon,
             r.median_us,
             r.p95_us,
             r.max_us,
-            if r.solver == "ipopt" { "-".to_string() } else { format!("{:.1}", r.median_iters) },
+            if r.solver == "ipopt-lbfgs" { "-".to_string() } else { format!("{:.1}", r.median_iters) },
             100.0 * r.converged_frac,
             opt(r.median_cost_gap, &|g| format!("{:.2e}", g)),
             opt(r.p95_cost_gap, &|g| format!("{:.2e}", g)),

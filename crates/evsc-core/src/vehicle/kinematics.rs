@@ -1,6 +1,6 @@
 //! Wheel kinematics: where the wheels are, how fast their centres move, and their slip angles.
 
-use crate::math::smooth_abs;
+use crate::math::{smooth_abs, smooth_abs_of, Real};
 use crate::params::Vehicle;
 
 /// Regularization of the longitudinal speed in the slip-angle's arctangent [m/s]: keeps α finite
@@ -44,6 +44,13 @@ pub fn slip_angle(vxb: f64, vyb: f64, steer: f64) -> (f64, f64, f64) {
     // d|vxb|_ε/dvxb = vxb / r.
     let da_dvxb = -vyb * inv_den * vxb * inv_r;
     (alpha, da_dvxb, da_dvyb)
+}
+
+/// The slip angle alone, in any [`Real`] (the same expression as [`slip_angle`]).
+#[inline]
+pub fn slip_angle_of<T: Real>(vxb: T, vyb: T, steer: f64) -> T {
+    let inv_r = T::cst(1.0) / smooth_abs_of(vxb, SLIP_ANGLE_VX_EPS);
+    (vyb * inv_r).atan() - steer
 }
 
 #[cfg(test)]

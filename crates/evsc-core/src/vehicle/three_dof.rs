@@ -25,9 +25,10 @@
 //! i.e. `f = [γVy, −γVx, 0] + diag(1/m, 1/m, 1/Iz) · M(δf) · [Fx1, Fy1, …, Fx4, Fy4]`.
 //! As in the paper, aerodynamic drag and rolling resistance are not in this model.
 
+use crate::math::Real;
 use crate::params::{Tire, Vehicle};
-use crate::tire::{lugre, lugre_partials, Forces};
-use crate::vehicle::kinematics::{slip_angle, wheel_positions, wheel_speed_coeffs};
+use crate::tire::{lugre_of, lugre_partials, Forces};
+use crate::vehicle::kinematics::{slip_angle, slip_angle_of, wheel_positions, wheel_speed_coeffs};
 use nalgebra::{Matrix3, Matrix3x4, Vector3, Vector4};
 
 /// What the 3-DoF model holds fixed over a prediction.
@@ -141,13 +142,28 @@ impl<'a> Model<'a> {
     pub fn f(&self, x: &Vector3<f64>, u: &Vector4<f64>) -> Vector3<f64> {
         let mut f = Vector3::new(x[2] * x[1], -x[2] * x[0], 0.0);
         for i in 0..4 {
-            let s = wheel_slip(self.pos[i], self.coeffs[i], self.steer(i), x, u[i]);
-            let fw = lugre(self.t, self.ctx.mu, self.ctx.fz[i], s.vrx, s.vry, s.re_omega);
+            let (fx, fy) = self.wheel_forces(i, [x[0], x[1], x[2]], u[i]);
             for r in 0..3 {
-                f[r] += self.map[i][r][0] * fw.fx + self.map[i][r][1] * fw.fy;
+                f[r] += self.map[i][r][0] * fx + self.map[i][r][1] * fy;
             }
         }
         f
+    }
+
+    /// Wheel `i`'s LuGre forces (Fx, Fy) in the wheel frame, a function of (Vx, Vy, γ) and its own
+    /// slip ratio only, in any [`Real`] (the exact Hessian of the IPOPT baseline differentiates it).
+    pub fn wheel_forces<T: Real>(&self, i: usize, x: [T; 3], kappa: T) -> (T, T) {
+        let (xi, yi) = self.pos[i];
+        let [vx, vy, g] = x;
+        let vxw = vx + g * self.coeffs[i];
+        let alpha = slip_angle_of(vx - g * yi, vy + g * xi, self.steer(i));
+        let (vrx, vry, re_omega) = (kappa * vxw, -(vxw * alpha), vxw * (kappa + 1.0));
+        lugre_of(self.t, self.ctx.mu, self.ctx.fz[i], vrx, vry, re_omega)
+    }
+
+    /// How wheel `i`'s (Fx, Fy) enter `f`: `f[r] += map[r][0] Fx + map[r][1] Fy`.
+    pub fn force_map(&self, i: usize) -> [[f64; 2]; 3] {
+        self.map[i]
     }
 
     /// `f(x, u)` with analytic ∂f/∂x and ∂f/∂u.
