@@ -67,6 +67,33 @@ pub fn lugre_partials(
     vry: f64,
     re_omega: f64,
 ) -> (Forces, ForcePartials) {
+    let (f, p, _) = lugre_core::<false>(t, mu, fz, vrx, vry, re_omega);
+    (f, p)
+}
+
+/// [`lugre_partials`] and the second derivative of (Fx, Fy) along `(vrx, vry, re_omega)' = (1, 0, 1)`
+/// — the direction a slip ratio moves them (`vrx = κ Vx_i`, `Re ω = Vx_i (1 + κ)`), so that
+/// `∂²F/∂κ² = Vx_i² ·` this. The Newton solver's input curvature.
+pub fn lugre_partials_slip2(
+    t: &Tire,
+    mu: f64,
+    fz: f64,
+    vrx: f64,
+    vry: f64,
+    re_omega: f64,
+) -> (Forces, ForcePartials, [f64; 2]) {
+    lugre_core::<true>(t, mu, fz, vrx, vry, re_omega)
+}
+
+#[inline(always)]
+fn lugre_core<const SLIP2: bool>(
+    t: &Tire,
+    mu: f64,
+    fz: f64,
+    vrx: f64,
+    vry: f64,
+    re_omega: f64,
+) -> (Forces, ForcePartials, [f64; 2]) {
     let n = libm::sqrt(vrx * vrx + vry * vry + SLIP_EPS * SLIP_EPS);
     let inv_n = 1.0 / n;
     // Stribeck curve and its slope: s = sqrt(n / C3), g = C2 + (C1 − C2) e^{−s}.
@@ -93,7 +120,23 @@ pub fn lugre_partials(
         fx: [fz * (a + vrx * da_dvrx), fz * vrx * da_dvry, fz * vrx * da_dw],
         fy: [fz * vry * da_dvrx, fz * (a + vry * da_dvry), fz * vry * da_dw],
     };
-    (forces, partials)
+    let mut slip2 = [0.0; 2];
+    if SLIP2 {
+        // Along (1, 0, 1): n' = vrx/n, n'' = (vry² + ε²)/n³; w' = Re ω/w, w'' = ε_r²/w³.
+        let (n1, w1) = (vrx * inv_n, re_omega / w);
+        let n2 = (vry * vry + SLIP_EPS * SLIP_EPS) * inv_n * inv_n * inv_n;
+        let w2 = ROLL_EPS * ROLL_EPS / (w * w * w);
+        // D = (σ0/μ) P(n) + σ2 w with P = n/g: P'' = −n g''/g² − 2 (g − n g') g'/g³.
+        let d2g_dn2 = dc * e * (1.0 + sq) * inv_c3 * inv_c3 / (4.0 * sq * sq * sq);
+        let d2d_dn2 = t.sigma0 / mu * (-n * d2g_dn2 / (g * g) - 2.0 * (g - n * dg_dn) * dg_dn / (g * g * g));
+        let d1 = dd_dn * n1 + t.sigma2 * w1;
+        let d2 = d2d_dn2 * n1 * n1 + dd_dn * n2 + t.sigma2 * w2;
+        // A' = −σ0 D'/D², A'' = σ0 (2 D'²/D³ − D''/D²).
+        let a1 = da_dd * d1;
+        let a2 = t.sigma0 * inv_d * inv_d * (2.0 * d1 * d1 * inv_d - d2);
+        slip2 = [fz * (2.0 * a1 + vrx * a2), fz * vry * a2];
+    }
+    (forces, partials, slip2)
 }
 
 /// Decay factor of the modified model (5), `1 − ρ (Fx / (μ Fz))²`, floored at zero so that a
@@ -164,6 +207,46 @@ mod tests {
 
     fn rel_err(a: f64, b: f64, scale: f64) -> f64 {
         (a - b).abs() / scale
+    }
+
+    #[test]
+    fn slip_curvature_matches_central_differences_of_the_partials() {
+        let t = Tire::default();
+        let fz = 4000.0;
+        // (vrx, vry, Re ω): small and large slip, braking, locked, near standstill, spinning.
+        let points = [
+            (0.3, -0.2, 16.0),
+            (3.0, 0.0, 19.0),
+            (-8.0, 1.5, 8.0),
+            (-16.0, -2.0, 0.05),
+            (0.0, -4.0, 22.0),
+            (12.0, 6.0, 30.0),
+            (0.01, 0.0, 0.02),
+        ];
+        for mu in [0.35, 0.85] {
+            for &(vrx, vry, w) in &points {
+                let (f, p, c) = lugre_partials_slip2(&t, mu, fz, vrx, vry, w);
+                assert_eq!((f, p), lugre_partials(&t, mu, fz, vrx, vry, w));
+                // d/ds of the directional first derivative (∂F/∂vrx + ∂F/∂Re ω) at (vrx + s, vry, Re ω + s).
+                let dir = |s: f64| {
+                    let (_, q) = lugre_partials(&t, mu, fz, vrx + s, vry, w + s);
+                    (q.fx[0] + q.fx[2], q.fy[0] + q.fy[2])
+                };
+                let h = 1e-6 * (1.0 + vrx.abs().max(w.abs()));
+                let (px, py) = dir(h);
+                let (mx, my) = dir(-h);
+                let fd = [(px - mx) / (2.0 * h), (py - my) / (2.0 * h)];
+                let scale = fd[0].abs().max(fd[1].abs()).max(1.0);
+                for k in 0..2 {
+                    assert!(
+                        (fd[k] - c[k]).abs() < 1e-5 * scale,
+                        "μ {mu} at ({vrx}, {vry}, {w}) [{k}]: analytic {} vs numeric {}",
+                        c[k],
+                        fd[k]
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -36,7 +36,9 @@ impl Default for IpoptSolver {
     fn default() -> Self {
         IpoptSolver {
             tol: 1e-8,
-            max_iter: 3000,
+            // Converged solves take 4–60 iterations here; one that takes hundreds is cycling
+            // and is retried from the cold start.
+            max_iter: 200,
             warm_dual: true,
             u: Vec::new(),
             last: None,
@@ -152,7 +154,15 @@ impl UpperSolver for IpoptSolver {
 
     fn solve(&mut self, ocp: &Ocp, v: &Vehicle, t: &Tire, clock: &dyn Fn() -> f64) -> Status {
         let t0 = clock();
-        let (code, u) = self.run(ocp, v, t);
+        let warm = self.last.is_some();
+        let (mut code, mut u) = self.run(ocp, v, t);
+        let mut iterations = self.iterations;
+        if warm && code != 0 && code != 1 {
+            // A warm start that fails is retried from the cold start (the held input).
+            (code, u) = self.run(ocp, v, t);
+            iterations += self.iterations;
+        }
+        self.iterations = iterations;
         // 0: solved, 1: solved to acceptable level.
         let converged = code == 0 || code == 1;
         if !converged {

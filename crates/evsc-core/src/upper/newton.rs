@@ -11,9 +11,16 @@
 //! feedback. The state-cost Hessian is the Gauss–Newton one (the barrier's curvature floored at
 //! zero). The rollout uses the full model with a backtracking line search on the cost.
 //!
-//! Warm-started from the previous solution, one or two iterations converge; each costs about 2N
-//! linearizations (the second for the slip curvature) and N Riccati steps, so the time is linear
-//! in N. No heap.
+//! Convergence is judged on the true projected gradient of J (the adjoint recursion on the stored
+//! Jacobians, cheap), so the Riccati sweep runs only when a step is to be taken.
+//!
+//! Warm start (same horizon as the previous solve): the first step is taken about the previous
+//! solution shifted by one stage — its Jacobians and slip curvature reused, the stage costs'
+//! derivatives recomputed for this instance's references — and the feedback of the rollout
+//! absorbs the new initial state. That rollout is the first trajectory evaluated on this instance;
+//! most solves are converged there. One solve then costs one Riccati sweep, N linearizations with
+//! the analytic slip curvature ([`Model::linearize_with_slip_curvature`]) and one adjoint pass;
+//! every further iteration a sweep and N linearizations per trial step. Linear in N. No heap.
 
 use super::pmp::{Settings, Status};
 use super::{Ocp, MAX_HORIZON};
@@ -27,9 +34,6 @@ type V7 = SVector<f64, 7>;
 /// A Newton step to roll out: step length α and the nominal inputs and states.
 type Step<'a> = (f64, &'a [Vector4<f64>; MAX_HORIZON], &'a [Vector3<f64>; MAX_HORIZON + 1]);
 
-/// Slip-ratio step of the second-derivative difference [-].
-const FD_SLIP: f64 = 1e-5;
-
 /// The Newton/Riccati solver with its workspace and warm start.
 #[derive(Clone, Debug)]
 pub struct NewtonSolver {
@@ -40,8 +44,7 @@ pub struct NewtonSolver {
     xn: [Vector3<f64>; MAX_HORIZON + 1],
     fx: [Matrix3<f64>; MAX_HORIZON],
     fu: [Matrix3x4<f64>; MAX_HORIZON],
-    /// ∂²f/∂κ_i² (column i): each slip ratio acts on its own wheel only, so one evaluation of
-    /// ∂f/∂u at u + h gives all four by a difference.
+    /// ∂²f/∂κ_i² (column i; each slip ratio acts on its own wheel only).
     fuu: [Matrix3x4<f64>; MAX_HORIZON],
     /// Gradient and Hessian diagonal of ℓ at x(i), from the rollout.
     lg: [Vector3<f64>; MAX_HORIZON + 1],
@@ -117,13 +120,15 @@ impl NewtonSolver {
                 ocp.clip(&mut u);
                 self.u[i] = u;
             }
-            let lin = m.linearize(&self.x[i], &self.u[i]);
+            let lin = if curvature {
+                let (lin, fuu) = m.linearize_with_slip_curvature(&self.x[i], &self.u[i]);
+                self.fuu[i] = fuu;
+                lin
+            } else {
+                m.linearize(&self.x[i], &self.u[i])
+            };
             self.fx[i] = lin.fx;
             self.fu[i] = lin.fu;
-            if curvature {
-                let fuh = m.linearize(&self.x[i], &(self.u[i] + Vector4::repeat(FD_SLIP))).fu;
-                self.fuu[i] = (fuh - lin.fu) / FD_SLIP;
-            }
             self.x[i + 1] = self.x[i] + ocp.ts * lin.f;
             let (l, g, h) = ocp.stage2(&self.x[i + 1]);
             self.lg[i + 1] = g;
@@ -134,8 +139,67 @@ impl NewtonSolver {
         cost
     }
 
-    /// Backward Riccati sweep; fills the gains; returns the largest projected-gradient
-    /// component (the KKT residual of the current inputs).
+    /// The previous solution (same horizon) moved one step ahead as the nominal trajectory: inputs
+    /// clipped to today's bounds, states, the model's Jacobians and curvature; the stage costs'
+    /// derivatives recomputed for today's references.
+    fn shift(&mut self, ocp: &Ocp) {
+        let n = ocp.horizon();
+        for i in 0..n {
+            let j = (i + 1).min(n - 1);
+            let mut u = self.un[j];
+            ocp.clip(&mut u);
+            self.u[i] = u;
+            self.fx[i] = self.fx[j];
+            self.fu[i] = self.fu[j];
+            self.fuu[i] = self.fuu[j];
+        }
+        for i in 0..=n {
+            self.x[i] = self.xn[(i + 1).min(n)];
+        }
+        for i in 1..=n {
+            let (_, g, h) = ocp.stage2(&self.x[i]);
+            self.lg[i] = g;
+            self.lh[i] = h;
+        }
+    }
+
+    /// One backward Riccati sweep about the current trajectory (after a solve: its solution),
+    /// returning the residual it predicts — what a Newton iteration costs beside its rollout, for
+    /// the benchmark of the iteration's lower bound. The gains it leaves are not used again.
+    pub fn sweep(&mut self, ocp: &Ocp) -> f64 {
+        self.backward(ocp)
+    }
+
+    /// The largest component of ∂J/∂u not held by an active bound (the KKT residual of the
+    /// current inputs), by the adjoint recursion on the stored Jacobians.
+    fn projected_gradient(&self, ocp: &Ocp) -> f64 {
+        let n = ocp.horizon();
+        let w = &ocp.weights;
+        let mut kkt: f64 = 0.0;
+        let mut lam = Vector3::zeros(); // λ(i+1) while handling step i
+        for i in (0..n).rev() {
+            lam += self.lg[i + 1];
+            let before = if i == 0 { Vector4::from(ocp.u_prev) } else { self.u[i - 1] };
+            let mut g = 2.0 * w.gamma_u * (self.u[i] - Vector4::from(ocp.u_nominal))
+                + 2.0 * w.gamma_du * (self.u[i] - before)
+                + ocp.ts * self.fu[i].transpose() * lam;
+            if i + 1 < n {
+                g -= 2.0 * w.gamma_du * (self.u[i + 1] - self.u[i]);
+            }
+            for j in 0..4 {
+                let at_lo = self.u[i][j] <= ocp.u_low[j] + 1e-12 && g[j] > 0.0;
+                let at_hi = self.u[i][j] >= ocp.u_up[j] - 1e-12 && g[j] < 0.0;
+                if !(at_lo || at_hi) {
+                    kkt = kkt.max(g[j].abs());
+                }
+            }
+            lam += ocp.ts * self.fx[i].transpose() * lam;
+        }
+        kkt
+    }
+
+    /// Backward Riccati sweep about the current trajectory; fills the gains; returns the largest
+    /// projected component of its input gradient (the KKT residual the model predicts).
     fn backward(&mut self, ocp: &Ocp) -> f64 {
         let n = ocp.horizon();
         let w = ocp.weights;
@@ -147,48 +211,33 @@ impl NewtonSolver {
         let mut vz = V7::zeros();
         vzz.fixed_view_mut::<3, 3>(0, 0).copy_from(&hn);
         vz.fixed_view_mut::<3, 1>(0, 0).copy_from(&gn);
+        let rate = 2.0 * w.gamma_du;
         for i in (0..n).rev() {
             let a = Matrix3::identity() + ts * self.fx[i];
             let b = ts * self.fu[i];
             let before = if i == 0 { Vector4::from(ocp.u_prev) } else { self.u[i - 1] };
             let e = self.u[i] - before;
             // Next-state blocks: x' = A δx + B δu, u_prev' = δu.
-            let vxx = vzz.fixed_view::<3, 3>(0, 0).into_owned();
-            let vxu = vzz.fixed_view::<3, 4>(0, 3).into_owned();
-            let vuu = vzz.fixed_view::<4, 4>(3, 3).into_owned();
-            let vx = vz.fixed_view::<3, 1>(0, 0).into_owned();
-            let vu = vz.fixed_view::<4, 1>(3, 0).into_owned();
-            // Q over (z = [δx; δu_prev], δu).
+            let vxx: Matrix3<f64> = vzz.fixed_view::<3, 3>(0, 0).into_owned();
+            let vxu: Matrix3x4<f64> = vzz.fixed_view::<3, 4>(0, 3).into_owned();
+            let vuu: Matrix4<f64> = vzz.fixed_view::<4, 4>(3, 3).into_owned();
+            let vx: Vector3<f64> = vz.fixed_view::<3, 1>(0, 0).into_owned();
+            let vu: Vector4<f64> = vz.fixed_view::<4, 1>(3, 0).into_owned();
+            // Q over (z = [δx; δu_prev], δu). W = Vxx B + Vxu: Quu = c I + Bᵀ W + Vxuᵀ B + Vuu,
+            // Qux = [Wᵀ A | −2Γdu I].
+            let wm = vxx * b + vxu;
             let qu = 2.0 * w.gamma_u * (self.u[i] - Vector4::from(ocp.u_nominal))
-                + 2.0 * w.gamma_du * e
+                + rate * e
                 + b.transpose() * vx
                 + vu;
             // λᵀ ∂²F/∂u² (diagonal), with the value gradient as the costate; floored so that the
             // stage stays convex in u.
             let curv = (ts * self.fuu[i]).transpose() * vx;
-            let mut quu = Matrix4::identity() * (2.0 * (w.gamma_u + w.gamma_du))
-                + b.transpose() * vxx * b
-                + b.transpose() * vxu
-                + vxu.transpose() * b
-                + vuu;
+            let mut quu = b.transpose() * wm + vxu.transpose() * b + vuu;
             for j in 0..4 {
-                quu[(j, j)] += curv[j].max(-(w.gamma_u + w.gamma_du));
+                quu[(j, j)] += 2.0 * (w.gamma_u + w.gamma_du) + curv[j].max(-(w.gamma_u + w.gamma_du));
             }
-            let mut qux = M47::zeros();
-            qux.fixed_view_mut::<4, 3>(0, 0).copy_from(&(b.transpose() * vxx * a + vxu.transpose() * a));
-            if i > 0 {
-                qux.fixed_view_mut::<4, 4>(0, 3).copy_from(&(Matrix4::identity() * (-2.0 * w.gamma_du)));
-            }
-            let mut qzz = M7::zeros();
-            qzz.fixed_view_mut::<3, 3>(0, 0).copy_from(&(a.transpose() * vxx * a));
-            if i > 0 {
-                qzz.fixed_view_mut::<4, 4>(3, 3).copy_from(&(Matrix4::identity() * (2.0 * w.gamma_du)));
-            }
-            let mut qz = V7::zeros();
-            qz.fixed_view_mut::<3, 1>(0, 0).copy_from(&(a.transpose() * vx));
-            if i > 0 {
-                qz.fixed_view_mut::<4, 1>(3, 0).copy_from(&(-2.0 * w.gamma_du * e));
-            }
+            let qux_x: SMatrix<f64, 4, 3> = wm.transpose() * a;
             // Projected gradient of J at u(i) is qu (the value function carries λ).
             for j in 0..4 {
                 let at_lo = self.u[i][j] <= ocp.u_low[j] + 1e-12 && qu[j] > 0.0;
@@ -197,35 +246,18 @@ impl NewtonSolver {
                     kkt = kkt.max(qu[j].abs());
                 }
             }
-            // Box QP min ½ dᵀ Quu d + quᵀ d, lo ≤ d ≤ hi, by active-set iterations.
+            // Box QP min ½ dᵀ Quu d + quᵀ d, lo ≤ d ≤ hi, by active-set iterations; the factor of
+            // the last free set's Hessian is kept for the gains.
             let lo = Vector4::from(ocp.u_low) - self.u[i];
             let hi = Vector4::from(ocp.u_up) - self.u[i];
             let mut free = [true; 4];
             let mut d: Vector4<f64> = Vector4::zeros();
+            let mut factor = None;
+            let mut settled = false;
             for _ in 0..5 {
-                let mut h = quu;
-                let mut g = qu;
-                for j in 0..4 {
-                    if !free[j] {
-                        // Fixed component: d_j at its bound, folded into g.
-                        for r in 0..4 {
-                            if free[r] {
-                                g[r] += quu[(r, j)] * d[j];
-                            }
-                        }
-                    }
-                }
-                for j in 0..4 {
-                    if !free[j] {
-                        for r in 0..4 {
-                            h[(j, r)] = 0.0;
-                            h[(r, j)] = 0.0;
-                        }
-                        h[(j, j)] = 1.0;
-                        g[j] = -d[j];
-                    }
-                }
-                let sol = h.cholesky().map(|c| c.solve(&(-g))).unwrap_or(d);
+                let (h, g) = reduced(&quu, &qu, &free, &d);
+                factor = chol4(&h);
+                let sol = factor.as_ref().map_or(d, |l| solve4(l, &(-g)));
                 let mut changed = false;
                 for j in 0..4 {
                     if free[j] && (sol[j] < lo[j] || sol[j] > hi[j]) {
@@ -237,40 +269,56 @@ impl NewtonSolver {
                     }
                 }
                 if !changed {
+                    settled = true;
                     break;
                 }
             }
+            if !settled {
+                factor = chol4(&reduced(&quu, &qu, &free, &d).0);
+            }
+            // K = −Quu_F⁻¹ Qux on the free rows, zero on the clamped ones.
             let mut kk = M47::zeros();
-            if free.iter().all(|f| *f) {
-                if let Some(c) = quu.cholesky() {
-                    kk = c.solve(&(-qux));
-                }
-            } else if let Some(c) = {
-                let mut hf = quu;
-                for j in 0..4 {
-                    if !free[j] {
-                        for r in 0..4 {
-                            hf[(j, r)] = 0.0;
-                            hf[(r, j)] = 0.0;
+            if let Some(l) = &factor {
+                for c in 0..7 {
+                    let mut rhs = Vector4::zeros();
+                    for j in 0..4 {
+                        if free[j] {
+                            rhs[j] = if c < 3 {
+                                -qux_x[(j, c)]
+                            } else if i > 0 && c - 3 == j {
+                                rate
+                            } else {
+                                0.0
+                            };
                         }
-                        hf[(j, j)] = 1.0;
                     }
+                    kk.set_column(c, &solve4(l, &rhs));
                 }
-                hf.cholesky()
-            } {
-                let mut rhs = -qux;
-                for (j, f) in free.iter().enumerate() {
-                    if !f {
-                        rhs.row_mut(j).fill(0.0);
-                    }
-                }
-                kk = c.solve(&rhs);
             }
             self.k[i] = d;
             self.kk[i] = kk;
-            // V(z) = Qzz + Kᵀ Quu K + Kᵀ Qux + Quxᵀ K, vz = qz + Kᵀ Quu d + Kᵀ qu + Quxᵀ d.
-            if free.iter().all(|f| *f) {
-                // d and K solve Quu d = −qu, Quu K = −Qux exactly: the update simplifies.
+            let mut qux = M47::zeros();
+            qux.fixed_view_mut::<4, 3>(0, 0).copy_from(&qux_x);
+            if i > 0 {
+                for j in 0..4 {
+                    qux[(j, 3 + j)] = -rate;
+                }
+            }
+            // V(z) = Qzz + Kᵀ Quu K + Kᵀ Qux + Quxᵀ K, vz = qz + Kᵀ Quu d + Kᵀ qu + Quxᵀ d. On the
+            // free rows Quu K = −Qux and Quu d = −qu, and K, d's rows are zero on the clamped
+            // ones (K) or irrelevant to Kᵀ (d): both reduce to their last terms once the box QP
+            // settled.
+            let mut qzz = M7::zeros();
+            qzz.fixed_view_mut::<3, 3>(0, 0).copy_from(&(a.transpose() * vxx * a));
+            let mut qz = V7::zeros();
+            qz.fixed_view_mut::<3, 1>(0, 0).copy_from(&(a.transpose() * vx));
+            if i > 0 {
+                for j in 0..4 {
+                    qzz[(3 + j, 3 + j)] = rate;
+                    qz[3 + j] = -rate * e[j];
+                }
+            }
+            if settled {
                 vzz = qzz + qux.transpose() * kk;
                 vz = qz + qux.transpose() * d;
             } else {
@@ -293,34 +341,39 @@ impl NewtonSolver {
         let n = ocp.horizon();
         let ctx = ocp.context(v);
         let m = Model::new(v, t, &ctx);
-        // Warm start: the previous solution shifted, clipped to today's bounds.
-        for i in 0..n {
-            let mut u = if self.last_n > 1 {
-                self.un[(i + 1).min(self.last_n - 1)]
-            } else {
-                Vector4::from(ocp.u_prev)
-            };
-            ocp.clip(&mut u);
-            self.u[i] = u;
-        }
         let mut st = Status::default();
-        // Curvature: shifted from the previous solve when warm, else evaluated now.
-        let warm = self.last_n > 1;
-        if warm {
+        let mut cost = if self.last_n == n && n > 1 {
+            // Warm: the first Newton step is taken on the previous solution shifted by one step
+            // (its linearizations, re-costed for this instance), with the feedback absorbing the
+            // new initial state; its rollout is the first trajectory of this instance.
+            self.shift(ocp);
+            self.backward(ocp);
+            let (u0, x0) = (self.u, self.x);
+            st.iterations = 1;
+            self.rollout(ocp, &m, Some((1.0, &u0, &x0)), true)
+        } else {
             for i in 0..n {
-                self.fuu[i] = self.fuu[(i + 1).min(self.last_n - 1)];
+                let mut u = if self.last_n > 1 {
+                    self.un[(i + 1).min(self.last_n - 1)]
+                } else {
+                    Vector4::from(ocp.u_prev)
+                };
+                ocp.clip(&mut u);
+                self.u[i] = u;
             }
-        }
-        let mut cost = self.rollout(ocp, &m, None, !warm);
+            self.rollout(ocp, &m, None, true)
+        };
         st.passes = 1;
         loop {
-            let kkt = self.backward(ocp);
+            // The true projected gradient (adjoint recursion, cheap) decides convergence; the
+            // Riccati sweep runs only when a step is to be taken.
+            let kkt = self.projected_gradient(ocp);
             st.residual = kkt;
-
             if kkt <= self.settings.tol * (1.0 + cost) {
                 st.converged = true;
                 break;
             }
+            self.backward(ocp);
             if st.iterations >= self.settings.max_iter || clock() - t0 > self.settings.max_time {
                 break;
             }
@@ -359,6 +412,87 @@ impl NewtonSolver {
         st.solve_time = clock() - t0;
         st
     }
+}
+
+/// The box QP's system on the free set: clamped components fixed at `d`, their rows and columns
+/// replaced by the identity, their effect folded into the gradient.
+fn reduced(
+    quu: &Matrix4<f64>,
+    qu: &Vector4<f64>,
+    free: &[bool; 4],
+    d: &Vector4<f64>,
+) -> (Matrix4<f64>, Vector4<f64>) {
+    let mut h = *quu;
+    let mut g = *qu;
+    for j in 0..4 {
+        if !free[j] {
+            for r in 0..4 {
+                if free[r] {
+                    g[r] += quu[(r, j)] * d[j];
+                }
+            }
+        }
+    }
+    for j in 0..4 {
+        if !free[j] {
+            for r in 0..4 {
+                h[(j, r)] = 0.0;
+                h[(r, j)] = 0.0;
+            }
+            h[(j, j)] = 1.0;
+            g[j] = -d[j];
+        }
+    }
+    (h, g)
+}
+
+/// Lower Cholesky factor of a symmetric 4×4 matrix with the reciprocals of its diagonal (the
+/// solves multiply by them: divisions would dominate the sweep), `None` unless it is positive
+/// definite.
+#[inline]
+fn chol4(a: &Matrix4<f64>) -> Option<(Matrix4<f64>, Vector4<f64>)> {
+    let mut l = Matrix4::zeros();
+    let mut inv = Vector4::zeros();
+    for j in 0..4 {
+        let mut djj = a[(j, j)];
+        for k in 0..j {
+            djj -= l[(j, k)] * l[(j, k)];
+        }
+        // Not positive (or NaN): not positive definite.
+        if djj.partial_cmp(&0.0) != Some(core::cmp::Ordering::Greater) {
+            return None;
+        }
+        let ljj = libm::sqrt(djj);
+        l[(j, j)] = ljj;
+        inv[j] = 1.0 / ljj;
+        for r in j + 1..4 {
+            let mut s = a[(r, j)];
+            for k in 0..j {
+                s -= l[(r, k)] * l[(j, k)];
+            }
+            l[(r, j)] = s * inv[j];
+        }
+    }
+    Some((l, inv))
+}
+
+/// Solves `L Lᵀ x = b` with the factor from [`chol4`].
+#[inline]
+fn solve4((l, inv): &(Matrix4<f64>, Vector4<f64>), b: &Vector4<f64>) -> Vector4<f64> {
+    let mut y = *b;
+    for r in 0..4 {
+        for k in 0..r {
+            y[r] -= l[(r, k)] * y[k];
+        }
+        y[r] *= inv[r];
+    }
+    for r in (0..4).rev() {
+        for k in r + 1..4 {
+            y[r] -= l[(k, r)] * y[k];
+        }
+        y[r] *= inv[r];
+    }
+    y
 }
 
 impl super::UpperSolver for NewtonSolver {

@@ -27,7 +27,7 @@
 
 use crate::math::Real;
 use crate::params::{Tire, Vehicle};
-use crate::tire::{lugre_of, lugre_partials, Forces};
+use crate::tire::{lugre_of, lugre_partials, lugre_partials_slip2, Forces};
 use crate::vehicle::kinematics::{slip_angle, slip_angle_of, wheel_positions, wheel_speed_coeffs};
 use nalgebra::{Matrix3, Matrix3x4, Vector3, Vector4};
 
@@ -168,13 +168,38 @@ impl<'a> Model<'a> {
 
     /// `f(x, u)` with analytic ∂f/∂x and ∂f/∂u.
     pub fn linearize(&self, x: &Vector3<f64>, u: &Vector4<f64>) -> Linearization {
+        self.linearize_core::<false>(x, u).0
+    }
+
+    /// [`Self::linearize`] and ∂²f/∂κ_i² (column i; each slip ratio acts on its own wheel only, so
+    /// the other second input derivatives are zero), analytic.
+    pub fn linearize_with_slip_curvature(
+        &self,
+        x: &Vector3<f64>,
+        u: &Vector4<f64>,
+    ) -> (Linearization, Matrix3x4<f64>) {
+        self.linearize_core::<true>(x, u)
+    }
+
+    #[inline(always)]
+    fn linearize_core<const SLIP2: bool>(
+        &self,
+        x: &Vector3<f64>,
+        u: &Vector4<f64>,
+    ) -> (Linearization, Matrix3x4<f64>) {
         let mut f = [x[2] * x[1], -x[2] * x[0], 0.0];
         let mut fx = [[0.0, x[2], x[1]], [-x[2], 0.0, -x[0]], [0.0; 3]];
         let mut fu = [[0.0; 4]; 3];
+        let mut fuu = Matrix3x4::zeros();
         let mut forces = [Forces::default(); 4];
         for i in 0..4 {
             let s = wheel_slip(self.pos[i], self.coeffs[i], self.steer(i), x, u[i]);
-            let (fw, p) = lugre_partials(self.t, self.ctx.mu, self.ctx.fz[i], s.vrx, s.vry, s.re_omega);
+            let (fw, p, c) = if SLIP2 {
+                lugre_partials_slip2(self.t, self.ctx.mu, self.ctx.fz[i], s.vrx, s.vry, s.re_omega)
+            } else {
+                let (fw, p) = lugre_partials(self.t, self.ctx.mu, self.ctx.fz[i], s.vrx, s.vry, s.re_omega);
+                (fw, p, [0.0; 2])
+            };
             forces[i] = fw;
             // Chain rule: d(Fx, Fy)/d(Vx, Vy, γ, κ_i).
             let mut dfx = [0.0; 4];
@@ -183,6 +208,8 @@ impl<'a> Model<'a> {
                 dfx[k] = p.fx[0] * s.d_vrx[k] + p.fx[1] * s.d_vry[k] + p.fx[2] * s.d_re_omega[k];
                 dfy[k] = p.fy[0] * s.d_vrx[k] + p.fy[1] * s.d_vry[k] + p.fy[2] * s.d_re_omega[k];
             }
+            // ∂(vrx, Re ω)/∂κ_i = Vx_i both: ∂²F/∂κ_i² = Vx_i² F'' along (1, 0, 1).
+            let v2 = s.d_vrx[3] * s.d_vrx[3];
             for r in 0..3 {
                 let [mx, my] = self.map[i][r];
                 f[r] += mx * fw.fx + my * fw.fy;
@@ -190,9 +217,12 @@ impl<'a> Model<'a> {
                     fx[r][k] += mx * dfx[k] + my * dfy[k];
                 }
                 fu[r][i] = mx * dfx[3] + my * dfy[3];
+                if SLIP2 {
+                    fuu[(r, i)] = v2 * (mx * c[0] + my * c[1]);
+                }
             }
         }
-        Linearization {
+        let lin = Linearization {
             f: Vector3::from(f),
             fx: Matrix3::new(
                 fx[0][0], fx[0][1], fx[0][2], fx[1][0], fx[1][1], fx[1][2], fx[2][0], fx[2][1], fx[2][2],
@@ -202,7 +232,8 @@ impl<'a> Model<'a> {
                 fu[2][1], fu[2][2], fu[2][3],
             ),
             forces,
-        }
+        };
+        (lin, fuu)
     }
 }
 
@@ -284,6 +315,30 @@ mod tests {
             let afu: Vec<Vec<f64>> = (0..3).map(|r| (0..4).map(|k| lin.fu[(r, k)]).collect()).collect();
             check_rows("df/dx", &afx, &nfx);
             check_rows("df/du", &afu, &nfu);
+        }
+    }
+
+    #[test]
+    fn slip_curvature_matches_central_differences_of_the_input_jacobian() {
+        let p = Params::default();
+        let (v, t) = (&p.vehicle, &p.tire);
+        for (ctx, x, u) in cases(v) {
+            let m = Model::new(v, t, &ctx);
+            let (lin, fuu) = m.linearize_with_slip_curvature(&x, &u);
+            assert_eq!(lin, m.linearize(&x, &u));
+            for i in 0..4 {
+                let h = 1e-6;
+                let (mut up, mut um) = (u, u);
+                up[i] += h;
+                um[i] -= h;
+                let d = (m.linearize(&x, &up).fu.column(i) - m.linearize(&x, &um).fu.column(i)) / (2.0 * h);
+                let scale = d.amax().max(fuu.column(i).amax()).max(1e-3);
+                assert!(
+                    (d - fuu.column(i)).amax() < 1e-5 * scale,
+                    "wheel {i} at x {x:?}, u {u:?}: analytic {} vs numeric {d}",
+                    fuu.column(i)
+                );
+            }
         }
     }
 
