@@ -376,6 +376,18 @@ fn bench_upper_json_has_the_schema() {
         assert!(r["p95_us"].as_f64().unwrap() >= r["median_us"].as_f64().unwrap());
     }
     assert!(rows.iter().any(|r| r["solver"] == "pmp") && rows.iter().any(|r| r["solver"] == "pmp-newton"));
+    if cfg!(feature = "ipopt") {
+        // Both IPOPT rows; speed-ups and gaps are against the exact-Hessian one.
+        for n in [5, 10] {
+            let row = |name: &str| rows.iter().find(|r| r["solver"] == name && r["horizon"] == n).unwrap();
+            assert_eq!(row("ipopt")["speedup_vs_ipopt"].as_f64(), Some(1.0));
+            assert_eq!(row("ipopt")["median_cost_gap"].as_f64(), Some(0.0));
+            for name in ["ipopt-lbfgs", "pmp-newton", "pmp"] {
+                assert!(row(name)["speedup_vs_ipopt"].as_f64().unwrap() > 0.0);
+                assert!(row(name)["median_cost_gap"].as_f64().unwrap().is_finite());
+            }
+        }
+    }
     assert!(d.join("upper_bench.png").exists());
 }
 

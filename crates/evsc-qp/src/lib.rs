@@ -396,6 +396,83 @@ mod tests {
         assert_eq!(cases, 288);
     }
 
+    /// The structured solver against Clarabel on the 288 wheel examples. Clarabel's own accuracy
+    /// bounds the comparison: its torques move by about 1e-5 N·m between tolerances 1e-11 and
+    /// 1e-12, and below 1e-12 it no longer reports "solved" on half the examples. So: where
+    /// Clarabel solves to 1e-12, the torques agree to 2e-5 N·m; on every example the structured
+    /// solution costs no more than Clarabel's at its default tolerance, within that tolerance.
+    /// Against the dense interior-point solver at 1e-12 the closed-loop torques agree to 1e-6 N·m
+    /// (`tests/controllers.rs`).
+    #[test]
+    fn the_structured_solver_gives_clarabels_torques_on_the_wheel_examples() {
+        use evsc_core::lower::condense;
+        use evsc_core::lower::hinge::HingeNewton;
+        let s = settings();
+        let torque_max = evsc_core::params::Params::default().vehicle.torque_add_max;
+        let tight = |tol: f64| Clarabel {
+            settings: DefaultSettingsBuilder::default()
+                .verbose(false)
+                .max_iter(200)
+                .tol_gap_abs(tol)
+                .tol_gap_rel(tol)
+                .tol_feas(tol)
+                // "Almost solved" held to the same tolerance.
+                .reduced_tol_gap_abs(tol)
+                .reduced_tol_gap_rel(tol)
+                .reduced_tol_feas(tol)
+                .presolve_enable(false)
+                .build()
+                .unwrap(),
+            block: None,
+        };
+        let (mut sharp, mut default) = (tight(1e-12), Clarabel::default());
+        let hinge = HingeNewton::default();
+        let (mut compared, mut worst, mut cases) = (0, 0.0_f64, 0);
+        for &slip in &[0.9, 0.97, 1.0, 1.04, 1.2, 1.5] {
+            for &td in &[-600.0, -150.0, 0.0, 300.0] {
+                for &stiffness in &[0.0, 3.0e4, 1.2e5] {
+                    for &reference in &[-0.1, -0.02, 0.0, 0.05] {
+                        let w = WheelProblem {
+                            omega: 21.0 * slip / 0.31,
+                            vx_wheel: 21.0,
+                            torque_driver: td,
+                            fx: td / 0.31 * 0.8,
+                            stiffness,
+                            slip_ref: core::array::from_fn(|k| reference * (1.0 + 0.1 * k as f64)),
+                            slip_limit: 0.08,
+                        };
+                        let mut qp = DenseQp::default();
+                        build_qp(&s, &w, &mut qp);
+                        let wq = condense(&s, &w);
+                        let mut v = [0.0; MAX_LOWER_HORIZON];
+                        assert!(hinge.minimize(&wq, &mut v).is_some(), "{w:?}");
+                        // The QP's primal of the structured solution: torques, then the slacks.
+                        let mut bufs: [DenseQp; 4] = Default::default();
+                        let mut xs = [[0.0; MAX_VARS]; 4];
+                        let r = HingeNewton::default().solve_wheel_qps(&[wq; 4], &mut bufs, &mut xs);
+                        assert!(r.iter().all(|r| r.is_ok()));
+                        let (mut xc, mut zc) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);
+                        default.solve(&qp, &mut xc, &mut zc).unwrap();
+                        let (jh, jc) = (cost(&qp, &xs[0]), cost(&qp, &xc));
+                        // Within Clarabel's relative gap tolerance (its point may sit just outside
+                        // the feasible set, by its feasibility tolerance).
+                        assert!(jh <= jc + 1e-7 * jc.abs().max(1.0), "{w:?}: {jh} above Clarabel's {jc}");
+                        if sharp.solve(&qp, &mut xc, &mut zc).is_ok() {
+                            compared += 1;
+                            for k in 0..wq.n {
+                                worst = worst.max(torque_max * (v[k] - xc[k]).abs());
+                            }
+                        }
+                        cases += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(cases, 288);
+        assert!(compared >= 100, "Clarabel solved {compared} of 288 to 1e-12");
+        assert!(worst < 2e-5, "torques differ by up to {worst:e} N·m");
+    }
+
     #[test]
     fn slack_keeps_an_unreachable_limit_solvable() {
         // A wheel spinning at +40 % with a 10 % limit: no torque brings it back within a step.
