@@ -235,6 +235,30 @@ mod tests {
         LowerSettings::from_params(&evsc_core::params::Params::default())
     }
 
+    /// 288 wheel problems: wheel slip from locked-ish to spinning, braking to driving torque, no
+    /// to high tire stiffness, slip references around zero.
+    fn wheel_examples() -> Vec<WheelProblem> {
+        let mut v = Vec::new();
+        for &slip in &[0.9, 0.97, 1.0, 1.04, 1.2, 1.5] {
+            for &td in &[-600.0, -150.0, 0.0, 300.0] {
+                for &stiffness in &[0.0, 3.0e4, 1.2e5] {
+                    for &reference in &[-0.1, -0.02, 0.0, 0.05] {
+                        v.push(WheelProblem {
+                            omega: 21.0 * slip / 0.31,
+                            vx_wheel: 21.0,
+                            torque_driver: td,
+                            fx: td / 0.31 * 0.8,
+                            stiffness,
+                            slip_ref: core::array::from_fn(|k| reference * (1.0 + 0.1 * k as f64)),
+                            slip_limit: 0.08,
+                        });
+                    }
+                }
+            }
+        }
+        v
+    }
+
     #[allow(clippy::needless_range_loop)]
     fn kkt(qp: &DenseQp, x: &[f64], z: &[f64]) -> (f64, f64, f64) {
         let (n, m) = (qp.nv, qp.nc);
@@ -361,37 +385,22 @@ mod tests {
         use evsc_core::lower::ipm::DenseIpm;
         let s = settings();
         let mut cases = 0;
-        for &slip in &[0.9, 0.97, 1.0, 1.04, 1.2, 1.5] {
-            for &td in &[-600.0, -150.0, 0.0, 300.0] {
-                for &stiffness in &[0.0, 3.0e4, 1.2e5] {
-                    for &reference in &[-0.1, -0.02, 0.0, 0.05] {
-                        let w = WheelProblem {
-                            omega: 21.0 * slip / 0.31,
-                            vx_wheel: 21.0,
-                            torque_driver: td,
-                            fx: td / 0.31 * 0.8,
-                            stiffness,
-                            slip_ref: core::array::from_fn(|k| reference * (1.0 + 0.1 * k as f64)),
-                            slip_limit: 0.08,
-                        };
-                        let mut qp = DenseQp::default();
-                        build_qp(&s, &w, &mut qp);
-                        let (mut xc, mut zc) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);
-                        let (mut xd, mut zd) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);
-                        Clarabel::default().solve(&qp, &mut xc, &mut zc).unwrap();
-                        DenseIpm::default().solve(&qp, &mut xd, &mut zd).unwrap();
-                        let (stat, infeas, comp) = kkt(&qp, &xd, &zd);
-                        let scale = qp.p[0][0].abs().max(1.0);
-                        assert!(stat < 1e-6 * scale && infeas < 1e-8 && comp < 1e-6 * scale, "{w:?}");
-                        // The same optimum: equal costs (the minimizer itself may be flat in
-                        // a direction within the tolerances) and nearly the same torque.
-                        let (jc, jd) = (cost(&qp, &xc), cost(&qp, &xd));
-                        assert!((jc - jd).abs() <= 1e-6 * (1.0 + jc.abs()), "{w:?}: {jc} vs {jd}");
-                        assert!((xc[0] - xd[0]).abs() < 1e-3, "{w:?}: {} vs {}", xc[0], xd[0]);
-                        cases += 1;
-                    }
-                }
-            }
+        for w in wheel_examples() {
+            let mut qp = DenseQp::default();
+            build_qp(&s, &w, &mut qp);
+            let (mut xc, mut zc) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);
+            let (mut xd, mut zd) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);
+            Clarabel::default().solve(&qp, &mut xc, &mut zc).unwrap();
+            DenseIpm::default().solve(&qp, &mut xd, &mut zd).unwrap();
+            let (stat, infeas, comp) = kkt(&qp, &xd, &zd);
+            let scale = qp.p[0][0].abs().max(1.0);
+            assert!(stat < 1e-6 * scale && infeas < 1e-8 && comp < 1e-6 * scale, "{w:?}");
+            // The same optimum: equal costs (the minimizer itself may be flat in
+            // a direction within the tolerances) and nearly the same torque.
+            let (jc, jd) = (cost(&qp, &xc), cost(&qp, &xd));
+            assert!((jc - jd).abs() <= 1e-6 * (1.0 + jc.abs()), "{w:?}: {jc} vs {jd}");
+            assert!((xc[0] - xd[0]).abs() < 1e-3, "{w:?}: {} vs {}", xc[0], xd[0]);
+            cases += 1;
         }
         assert_eq!(cases, 288);
     }
@@ -428,45 +437,30 @@ mod tests {
         let (mut sharp, mut default) = (tight(1e-12), Clarabel::default());
         let hinge = HingeNewton::default();
         let (mut compared, mut worst, mut cases) = (0, 0.0_f64, 0);
-        for &slip in &[0.9, 0.97, 1.0, 1.04, 1.2, 1.5] {
-            for &td in &[-600.0, -150.0, 0.0, 300.0] {
-                for &stiffness in &[0.0, 3.0e4, 1.2e5] {
-                    for &reference in &[-0.1, -0.02, 0.0, 0.05] {
-                        let w = WheelProblem {
-                            omega: 21.0 * slip / 0.31,
-                            vx_wheel: 21.0,
-                            torque_driver: td,
-                            fx: td / 0.31 * 0.8,
-                            stiffness,
-                            slip_ref: core::array::from_fn(|k| reference * (1.0 + 0.1 * k as f64)),
-                            slip_limit: 0.08,
-                        };
-                        let mut qp = DenseQp::default();
-                        build_qp(&s, &w, &mut qp);
-                        let wq = condense(&s, &w);
-                        let mut v = [0.0; MAX_LOWER_HORIZON];
-                        assert!(hinge.minimize(&wq, &mut v).is_some(), "{w:?}");
-                        // The QP's primal of the structured solution: torques, then the slacks.
-                        let mut bufs: [DenseQp; 4] = Default::default();
-                        let mut xs = [[0.0; MAX_VARS]; 4];
-                        let r = HingeNewton::default().solve_wheel_qps(&[wq; 4], &mut bufs, &mut xs);
-                        assert!(r.iter().all(|r| r.is_ok()));
-                        let (mut xc, mut zc) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);
-                        default.solve(&qp, &mut xc, &mut zc).unwrap();
-                        let (jh, jc) = (cost(&qp, &xs[0]), cost(&qp, &xc));
-                        // Within Clarabel's relative gap tolerance (its point may sit just outside
-                        // the feasible set, by its feasibility tolerance).
-                        assert!(jh <= jc + 1e-7 * jc.abs().max(1.0), "{w:?}: {jh} above Clarabel's {jc}");
-                        if sharp.solve(&qp, &mut xc, &mut zc).is_ok() {
-                            compared += 1;
-                            for k in 0..wq.n {
-                                worst = worst.max(torque_max * (v[k] - xc[k]).abs());
-                            }
-                        }
-                        cases += 1;
-                    }
+        for w in wheel_examples() {
+            let mut qp = DenseQp::default();
+            build_qp(&s, &w, &mut qp);
+            let wq = condense(&s, &w);
+            let mut v = [0.0; MAX_LOWER_HORIZON];
+            assert!(hinge.minimize(&wq, &mut v).is_some(), "{w:?}");
+            // The QP's primal of the structured solution: torques, then the slacks.
+            let mut bufs: [DenseQp; 4] = Default::default();
+            let mut xs = [[0.0; MAX_VARS]; 4];
+            let r = HingeNewton::default().solve_wheel_qps(&[wq; 4], &mut bufs, &mut xs);
+            assert!(r.iter().all(|r| r.is_ok()));
+            let (mut xc, mut zc) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);
+            default.solve(&qp, &mut xc, &mut zc).unwrap();
+            let (jh, jc) = (cost(&qp, &xs[0]), cost(&qp, &xc));
+            // Within Clarabel's relative gap tolerance (its point may sit just outside
+            // the feasible set, by its feasibility tolerance).
+            assert!(jh <= jc + 1e-7 * jc.abs().max(1.0), "{w:?}: {jh} above Clarabel's {jc}");
+            if sharp.solve(&qp, &mut xc, &mut zc).is_ok() {
+                compared += 1;
+                for k in 0..wq.n {
+                    worst = worst.max(torque_max * (v[k] - xc[k]).abs());
                 }
             }
+            cases += 1;
         }
         assert_eq!(cases, 288);
         assert!(compared >= 100, "Clarabel solved {compared} of 288 to 1e-12");

@@ -476,7 +476,7 @@ fn upper(a: UpperArgs) -> Result<()> {
             100.0 * r.converged_frac,
             opt(r.median_cost_gap, &|g| format!("{:.2e}", g)),
             opt(r.p95_cost_gap, &|g| format!("{:.2e}", g)),
-            opt(r.speedup_vs_ipopt, &|s| format!("{s:.0}×")),
+            opt(r.speedup_vs_ipopt, &|s| if s >= 10.0 { format!("{s:.0}×") } else { format!("{s:.2}×") }),
         );
     }
     if !IpoptSolver::available() {
