@@ -1,6 +1,7 @@
 //! [`IpoptSolver`]: IPOPT run well on the upper-layer OCP — multiple shooting ([`crate::ms`]), the
 //! exact Hessian of the Lagrangian, warm-started primal and dual.
 
+#[cfg(feature = "ipopt")]
 use crate::ms::MsNlp;
 use evsc_core::params::{Tire, Vehicle};
 use evsc_core::upper::pmp::Status;
@@ -8,6 +9,7 @@ use evsc_core::upper::{evaluate, Ocp, UpperSolver, MAX_HORIZON};
 use nalgebra::{Vector3, Vector4};
 
 /// The previous solution: variables, constraint multipliers, bound multipliers, by stage.
+#[cfg_attr(not(feature = "ipopt"), allow(dead_code))]
 struct Warm {
     n: usize,
     z: Vec<f64>,
@@ -30,6 +32,9 @@ pub struct IpoptSolver {
     pub fallbacks: u64,
     /// IPOPT iterations of the last solve.
     pub iterations: u32,
+    /// IPOPT's objective at its last solution (the multiple-shooting cost: equal to the inputs'
+    /// single-shooting cost when the dynamics constraints hold).
+    pub objective: f64,
 }
 
 impl Default for IpoptSolver {
@@ -44,6 +49,7 @@ impl Default for IpoptSolver {
             last: None,
             fallbacks: 0,
             iterations: 0,
+            objective: f64::NAN,
         }
     }
 }
@@ -56,6 +62,7 @@ impl IpoptSolver {
 }
 
 /// Shifts per-stage data (`width` numbers a stage) one stage ahead, repeating the last stage.
+#[cfg_attr(not(feature = "ipopt"), allow(dead_code))]
 fn shift(v: &[f64], width: usize) -> Vec<f64> {
     let n = v.len() / width;
     (0..n)
@@ -134,6 +141,7 @@ impl IpoptSolver {
             self.last = Some(Warm { n, z, lambda, zl, zu });
         }
         self.iterations = out.iterations;
+        self.objective = out.obj;
         (out.status, u)
     }
 

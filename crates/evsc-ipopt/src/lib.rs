@@ -3,16 +3,16 @@
 //! The reference optimum of the upper-layer OCP: the same discretized problem as the PMP solvers
 //! (model, cost, bounds, from [`evsc_core::upper::evaluate`]) solved by IPOPT, two ways:
 //!
-//! * [`IpoptLbfgs`] (`ipopt`), IPOPT run well: the sparse multiple-shooting form (states as
+//! * [`IpoptSolver`] (`ipopt`), IPOPT run well: the sparse multiple-shooting form (states as
 //!   variables, the dynamics as equality constraints, [`ms`]), the exact Hessian of the Lagrangian
 //!   (the tires differentiated twice in forward mode), warm-started primal and dual from the
 //!   previous solution shifted by one step. The reference the benchmark's speed-ups are against.
 //! * [`IpoptLbfgs`] (`ipopt-lbfgs`), single shooting: the 4N slip ratios are the variables, their
 //!   bounds the only constraints, the gradient comes from the adjoint recursion and the Hessian is
-//!   IPOPT's limited-memory quasi-Newton one. About ten times slower; kept as a second row.
+//!   IPOPT's limited-memory quasi-Newton one. 14–25× slower; kept as a second row.
 //!
 //! IPOPT is reached through its small C interface (`IpStdCInterface.h`), linked only with the
-//! `ipopt` feature; without it [`IpoptLbfgs::available`] is false and `solve` reports failure.
+//! `ipopt` feature; without it [`IpoptSolver::available`] is false and `solve` reports failure.
 
 mod exact;
 pub mod ms;
@@ -345,7 +345,8 @@ mod callbacks {
                 structure(p.hessian_structure(), rows, cols);
                 true
             } else {
-                p.hessian(slice(x, n), sigma, slice(lambda, m), slice_mut(vals, nele))
+                let lambda: &[f64] = if m > 0 { slice(lambda, m) } else { &[] };
+                p.hessian(slice(x, n), sigma, lambda, slice_mut(vals, nele))
             }
         })
         .map_or(0, |ok| ok as Bool)
@@ -421,6 +422,12 @@ fn ipopt<P: Nlp>(
     options: &[Opt],
 ) -> Outcome {
     use std::ffi::CString;
+    /// Status for arrays of the wrong lengths or an option IPOPT refuses (not IPOPT's codes).
+    const SETUP: Outcome = Outcome { status: -101, obj: f64::NAN, iterations: 0 };
+    let n = x.len();
+    if lo.len() != n || hi.len() != n || zl.len() != n || zu.len() != n || mult_g.len() != m {
+        return SETUP;
+    }
     let mut prob = Counted { prob, iterations: 0 };
     let (nj, nh) = (prob.jacobian_structure().len(), prob.hessian_structure().len());
     let (mut gl, mut gu) = (vec![0.0; m], vec![0.0; m]);
@@ -455,11 +462,15 @@ fn ipopt<P: Nlp>(
         ffi::AddIpoptStrOption(p, s("sb").as_ptr() as *mut _, s("yes").as_ptr() as *mut _);
         ffi::AddIpoptIntOption(p, s("print_level").as_ptr() as *mut _, 0);
         for o in options {
-            match *o {
+            let accepted = match *o {
                 Opt::Str(k, v) => ffi::AddIpoptStrOption(p, s(k).as_ptr() as *mut _, s(v).as_ptr() as *mut _),
                 Opt::Num(k, v) => ffi::AddIpoptNumOption(p, s(k).as_ptr() as *mut _, v),
                 Opt::Int(k, v) => ffi::AddIpoptIntOption(p, s(k).as_ptr() as *mut _, v),
             };
+            if accepted == 0 {
+                ffi::FreeIpoptProblem(p);
+                return SETUP;
+            }
         }
         let status = ffi::IpoptSolve(
             p,

@@ -29,6 +29,8 @@ fn ipopt_reports_the_cost_of_its_inputs_and_respects_the_bounds() {
     let mut xs = [Vector3::zeros(); MAX_HORIZON + 1];
     let j = evaluate(&ocp, &p.vehicle, &p.tire, s.inputs(), None, &mut xs);
     assert!((j - st.cost).abs() <= 1e-9 * j.abs().max(1.0));
+    // IPOPT's own objective is the multiple-shooting one: equal when its dynamics constraints hold.
+    assert!((s.objective - j).abs() <= 1e-6 * j.abs().max(1.0), "{} vs {j}", s.objective);
     for u in s.inputs() {
         for k in 0..4 {
             assert!(u[k] >= ocp.u_low[k] - 1e-9 && u[k] <= ocp.u_up[k] + 1e-9);
@@ -58,7 +60,8 @@ fn pmp_newton_cost_is_close_to_ipopt() {
 
 /// The OCP is not convex (tire saturation, the barrier): two solvers started alike may still end
 /// in different local optima. Measured on these 18 (instance, N): 17 agree to 1e-7 of the cost; in
-/// the other (instance 7 of the sample, N = 30) the two optima differ by 17 %.
+/// the other (instance 7 of the sample, N = 30) the two optima differ by 17 %. Asked: 1e-6 on at
+/// least 16 of 18.
 #[test]
 fn exact_hessian_multiple_shooting_finds_the_limited_memory_single_shooting_optimum() {
     let p = Params::default();

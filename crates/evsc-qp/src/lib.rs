@@ -448,6 +448,7 @@ mod tests {
             let mut xs = [[0.0; MAX_VARS]; 4];
             let r = HingeNewton::default().solve_wheel_qps(&[wq; 4], &mut bufs, &mut xs);
             assert!(r.iter().all(|r| r.is_ok()));
+            assert!((0..wq.n).all(|k| (xs[0][k] - v[k]).abs() <= 1e-12), "{w:?}: the same solve");
             let (mut xc, mut zc) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);
             default.solve(&qp, &mut xc, &mut zc).unwrap();
             let (jh, jc) = (cost(&qp, &xs[0]), cost(&qp, &xc));

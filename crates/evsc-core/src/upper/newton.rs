@@ -101,10 +101,9 @@ impl NewtonSolver {
 
     /// Rollout (into `x`, Jacobians stored); returns the cost. With `step = Some((α, u0, x0))`
     /// the inputs come from the Newton step with feedback about the nominal (u0, x0):
-    /// `u(i) = clip(u0(i) + α d(i) + K(i) [x(i) − x0(i); u(i−1) − u0(i−1)])`. With `curvature`
-    /// the second slip derivatives are evaluated too (at every trial point; at the start of a
-    /// warm solve they are the previous solve's, shifted).
-    fn rollout(&mut self, ocp: &Ocp, m: &Model<'_>, step: Option<Step<'_>>, curvature: bool) -> f64 {
+    /// `u(i) = clip(u0(i) + α d(i) + K(i) [x(i) − x0(i); u(i−1) − u0(i−1)])`. The second slip
+    /// derivatives are evaluated with the Jacobians, at every trial point.
+    fn rollout(&mut self, ocp: &Ocp, m: &Model<'_>, step: Option<Step<'_>>) -> f64 {
         let n = ocp.horizon();
         let mut before = Vector4::from(ocp.u_prev);
         self.x[0] = Vector3::from(ocp.x0);
@@ -120,13 +119,8 @@ impl NewtonSolver {
                 ocp.clip(&mut u);
                 self.u[i] = u;
             }
-            let lin = if curvature {
-                let (lin, fuu) = m.linearize_with_slip_curvature(&self.x[i], &self.u[i]);
-                self.fuu[i] = fuu;
-                lin
-            } else {
-                m.linearize(&self.x[i], &self.u[i])
-            };
+            let (lin, fuu) = m.linearize_with_slip_curvature(&self.x[i], &self.u[i]);
+            self.fuu[i] = fuu;
             self.fx[i] = lin.fx;
             self.fu[i] = lin.fu;
             self.x[i + 1] = self.x[i] + ocp.ts * lin.f;
@@ -350,7 +344,7 @@ impl NewtonSolver {
             self.backward(ocp);
             let (u0, x0) = (self.u, self.x);
             st.iterations = 1;
-            self.rollout(ocp, &m, Some((1.0, &u0, &x0)), true)
+            self.rollout(ocp, &m, Some((1.0, &u0, &x0)))
         } else {
             for i in 0..n {
                 let mut u = if self.last_n > 1 {
@@ -361,7 +355,7 @@ impl NewtonSolver {
                 ocp.clip(&mut u);
                 self.u[i] = u;
             }
-            self.rollout(ocp, &m, None, true)
+            self.rollout(ocp, &m, None)
         };
         st.passes = 1;
         loop {
@@ -373,18 +367,20 @@ impl NewtonSolver {
                 st.converged = true;
                 break;
             }
-            self.backward(ocp);
             if st.iterations >= self.settings.max_iter || clock() - t0 > self.settings.max_time {
                 break;
             }
+            self.backward(ocp);
             st.iterations += 1;
-            // Forward pass with feedback, backtracking on the cost.
+            // Forward pass with feedback, backtracking on the cost; what a rejected trial
+            // overwrites is put back.
             let (u0, x0) = (self.u, self.x);
-            let (fx0, fu0) = (self.fx, self.fu);
+            let (fx0, fu0, fuu0) = (self.fx, self.fu, self.fuu);
+            let (lg0, lh0) = (self.lg, self.lh);
             let mut accepted = false;
             let mut alpha = 1.0;
             for _ in 0..8 {
-                let c = self.rollout(ocp, &m, Some((alpha, &u0, &x0)), true);
+                let c = self.rollout(ocp, &m, Some((alpha, &u0, &x0)));
                 st.passes += 1;
                 if c < cost || (c - cost).abs() <= 1e-14 * cost.abs().max(1.0) {
                     cost = c;
@@ -398,6 +394,9 @@ impl NewtonSolver {
                 self.x = x0;
                 self.fx = fx0;
                 self.fu = fu0;
+                self.fuu = fuu0;
+                self.lg = lg0;
+                self.lh = lh0;
                 break;
             }
         }
@@ -518,6 +517,28 @@ mod tests {
     use super::*;
     use crate::params::Params;
     use crate::upper::tests::instance;
+
+    #[test]
+    fn a_warm_start_after_a_jump_of_the_state_reaches_the_cold_starts_optimum() {
+        let p = Params::default();
+        let ocp = instance();
+        let mut warm = NewtonSolver::default();
+        assert!(warm.solve(&ocp, &p.vehicle, &p.tire, &|| 0.0).converged);
+        // The next instance far from the shifted prediction: sideslip, yaw rate and reference
+        // jump (a gust, a new steering input).
+        let mut next = ocp;
+        next.x0 = [ocp.x0[0] - 0.5, ocp.x0[1] + 0.6, ocp.x0[2] - 0.15];
+        next.gamma_ref = -0.1;
+        next.delta = -0.02;
+        let w = warm.solve(&next, &p.vehicle, &p.tire, &|| 0.0);
+        let c = NewtonSolver::default().solve(&next, &p.vehicle, &p.tire, &|| 0.0);
+        assert!(w.converged && c.converged, "{w:?} {c:?}");
+        assert!((w.cost - c.cost).abs() <= 1e-3 * c.cost.abs(), "warm {} vs cold {}", w.cost, c.cost);
+        // And its cost is the cost of its inputs.
+        let mut xs = [Vector3::zeros(); MAX_HORIZON + 1];
+        let j = crate::upper::evaluate(&next, &p.vehicle, &p.tire, warm.inputs(next.horizon), None, &mut xs);
+        assert!((j - w.cost).abs() <= 1e-9 * j.abs());
+    }
 
     #[test]
     fn newton_converges_on_the_test_instance() {
