@@ -241,13 +241,13 @@ impl NewtonSolver {
                 }
             }
             // Box QP min ½ dᵀ Quu d + quᵀ d, lo ≤ d ≤ hi, by active-set iterations; the factor of
-            // the last free set's Hessian is kept for the gains.
+            // the last free set's Hessian is kept for the gains. Each pass that changes the set
+            // clamps at least one more of the four components, so the fifth cannot: it settles.
             let lo = Vector4::from(ocp.u_low) - self.u[i];
             let hi = Vector4::from(ocp.u_up) - self.u[i];
             let mut free = [true; 4];
             let mut d: Vector4<f64> = Vector4::zeros();
             let mut factor = None;
-            let mut settled = false;
             for _ in 0..5 {
                 let (h, g) = reduced(&quu, &qu, &free, &d);
                 factor = chol4(&h);
@@ -263,12 +263,8 @@ impl NewtonSolver {
                     }
                 }
                 if !changed {
-                    settled = true;
                     break;
                 }
-            }
-            if !settled {
-                factor = chol4(&reduced(&quu, &qu, &free, &d).0);
             }
             // K = −Quu_F⁻¹ Qux on the free rows, zero on the clamped ones.
             let mut kk = M47::zeros();
@@ -300,8 +296,8 @@ impl NewtonSolver {
             }
             // V(z) = Qzz + Kᵀ Quu K + Kᵀ Qux + Quxᵀ K, vz = qz + Kᵀ Quu d + Kᵀ qu + Quxᵀ d. On the
             // free rows Quu K = −Qux and Quu d = −qu, and K, d's rows are zero on the clamped
-            // ones (K) or irrelevant to Kᵀ (d): both reduce to their last terms once the box QP
-            // settled.
+            // ones (K) or irrelevant to Kᵀ (d): both reduce to their last terms (with K = 0 when
+            // the factorization failed, too).
             let mut qzz = M7::zeros();
             qzz.fixed_view_mut::<3, 3>(0, 0).copy_from(&(a.transpose() * vxx * a));
             let mut qz = V7::zeros();
@@ -312,13 +308,8 @@ impl NewtonSolver {
                     qz[3 + j] = -rate * e[j];
                 }
             }
-            if settled {
-                vzz = qzz + qux.transpose() * kk;
-                vz = qz + qux.transpose() * d;
-            } else {
-                vzz = qzz + kk.transpose() * quu * kk + kk.transpose() * qux + qux.transpose() * kk;
-                vz = qz + kk.transpose() * (quu * d) + kk.transpose() * qu + qux.transpose() * d;
-            }
+            vzz = qzz + qux.transpose() * kk;
+            vz = qz + qux.transpose() * d;
             vzz = 0.5 * (vzz + vzz.transpose());
             if i > 0 {
                 for j in 0..3 {
