@@ -174,14 +174,9 @@ impl<'a> MsNlp<'a> {
 
     /// ∇J(z).
     pub fn gradient(&self, z: &[f64], g: &mut [f64]) {
-        let w = &self.ocp.weights;
+        let u: Vec<Vector4<f64>> = (0..self.n).map(|i| self.input(z, i)).collect();
         for i in 0..self.n {
-            let u = self.input(z, i);
-            let mut gu = 2.0 * w.gamma_u * (u - Vector4::from(self.ocp.u_nominal))
-                + 2.0 * w.gamma_du * (u - self.before(z, i));
-            if i + 1 < self.n {
-                gu -= 2.0 * w.gamma_du * (self.input(z, i + 1) - u);
-            }
+            let gu = self.ocp.input_gradient(&u, i, Vector4::zeros());
             g[u_at(i)..u_at(i) + 4].copy_from_slice(gu.as_slice());
             let gx = self.ocp.stage(&self.state(z, i + 1)).1;
             g[x_at(i + 1)..x_at(i + 1) + 3].copy_from_slice(gx.as_slice());

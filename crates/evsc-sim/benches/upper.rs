@@ -49,9 +49,7 @@ fn bench(c: &mut Criterion) {
         o.horizon = n;
         let mut s = NewtonSolver::default();
         s.solve(&o, &p.vehicle, &p.tire, &|| 0.0);
-        c.bench_function(&format!("bound_riccati_sweep_n{n}"), |b| {
-            b.iter(|| black_box(s.sweep(black_box(&o))))
-        });
+        c.bench_function(&format!("bound_riccati_sweep_n{n}"), |b| b.iter(|| s.sweep(black_box(&o))));
     }
 }
 

@@ -310,6 +310,31 @@ impl Ocp {
             + w.gamma_du * (u - before).norm_squared()
     }
 
+    /// ∂J/∂u(i) given the dynamics' part `through_x` (Ts F_uᵀ λ(i+1), zero for none): the input
+    /// terms of stage i and the rate term of stage i+1, for the inputs `u[0..N]`.
+    pub fn input_gradient(&self, u: &[Vector4<f64>], i: usize, through_x: Vector4<f64>) -> Vector4<f64> {
+        let w = &self.weights;
+        let before = if i == 0 { Vector4::from(self.u_prev) } else { u[i - 1] };
+        let mut g = 2.0 * w.gamma_u * (u[i] - Vector4::from(self.u_nominal))
+            + 2.0 * w.gamma_du * (u[i] - before)
+            + through_x;
+        if i + 1 < u.len() {
+            g -= 2.0 * w.gamma_du * (u[i + 1] - u[i]);
+        }
+        g
+    }
+
+    /// The warm start of a solve: the previous solution `last` shifted by one step (its last input
+    /// repeated), clipped to the current bounds; the held previous input when there is none.
+    pub fn shifted_inputs(&self, last: &[Vector4<f64>], out: &mut [Vector4<f64>]) {
+        for (i, o) in out.iter_mut().enumerate() {
+            let mut u =
+                if last.len() > 1 { last[(i + 1).min(last.len() - 1)] } else { Vector4::from(self.u_prev) };
+            self.clip(&mut u);
+            *o = u;
+        }
+    }
+
     /// Clips `u` to the bounds.
     pub fn clip(&self, u: &mut Vector4<f64>) {
         for j in 0..4 {
@@ -341,19 +366,11 @@ pub fn evaluate(
     }
     if let Some(g) = grad {
         // λ(N+1) = 0; λ(i) = ∇ℓ(x(i)) + F_x(x(i), u(i))ᵀ λ(i+1); ∂J/∂u(i) = ∂r/∂u(i) + F_u(x(i), u(i))ᵀ λ(i+1).
-        let w = &ocp.weights;
         let mut lam = Vector3::zeros(); // λ(i+1) while handling step i
         for i in (0..n).rev() {
             lam += ocp.stage(&states[i + 1]).1;
             let lin = model.linearize(&states[i], &u[i]);
-            let before = if i == 0 { Vector4::from(ocp.u_prev) } else { u[i - 1] };
-            let mut gi = 2.0 * w.gamma_u * (u[i] - Vector4::from(ocp.u_nominal))
-                + 2.0 * w.gamma_du * (u[i] - before)
-                + ocp.ts * lin.fu.transpose() * lam;
-            if i + 1 < n {
-                gi -= 2.0 * w.gamma_du * (u[i + 1] - u[i]);
-            }
-            g[i] = gi;
+            g[i] = ocp.input_gradient(&u[..n], i, ocp.ts * lin.fu.transpose() * lam);
             lam += ocp.ts * lin.fx.transpose() * lam;
         }
     }

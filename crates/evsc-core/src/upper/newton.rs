@@ -157,10 +157,10 @@ impl NewtonSolver {
         }
     }
 
-    /// One backward Riccati sweep about the current trajectory (after a solve: its solution),
-    /// returning the residual it predicts — what a Newton iteration costs beside its rollout, for
-    /// the benchmark of the iteration's lower bound. The gains it leaves are not used again.
-    pub fn sweep(&mut self, ocp: &Ocp) -> f64 {
+    /// One backward Riccati sweep about the current trajectory (after a solve: its solution) —
+    /// what a Newton iteration costs beside its rollout, for the benchmark of the iteration's
+    /// lower bound. The gains it leaves are not used again.
+    pub fn sweep(&mut self, ocp: &Ocp) {
         self.backward(ocp)
     }
 
@@ -168,18 +168,11 @@ impl NewtonSolver {
     /// current inputs), by the adjoint recursion on the stored Jacobians.
     fn projected_gradient(&self, ocp: &Ocp) -> f64 {
         let n = ocp.horizon();
-        let w = &ocp.weights;
         let mut kkt: f64 = 0.0;
         let mut lam = Vector3::zeros(); // λ(i+1) while handling step i
         for i in (0..n).rev() {
             lam += self.lg[i + 1];
-            let before = if i == 0 { Vector4::from(ocp.u_prev) } else { self.u[i - 1] };
-            let mut g = 2.0 * w.gamma_u * (self.u[i] - Vector4::from(ocp.u_nominal))
-                + 2.0 * w.gamma_du * (self.u[i] - before)
-                + ocp.ts * self.fu[i].transpose() * lam;
-            if i + 1 < n {
-                g -= 2.0 * w.gamma_du * (self.u[i + 1] - self.u[i]);
-            }
+            let g = ocp.input_gradient(&self.u[..n], i, ocp.ts * self.fu[i].transpose() * lam);
             for j in 0..4 {
                 let at_lo = self.u[i][j] <= ocp.u_low[j] + 1e-12 && g[j] > 0.0;
                 let at_hi = self.u[i][j] >= ocp.u_up[j] - 1e-12 && g[j] < 0.0;
@@ -192,13 +185,11 @@ impl NewtonSolver {
         kkt
     }
 
-    /// Backward Riccati sweep about the current trajectory; fills the gains; returns the largest
-    /// projected component of its input gradient (the KKT residual the model predicts).
-    fn backward(&mut self, ocp: &Ocp) -> f64 {
+    /// Backward Riccati sweep about the current trajectory; fills the gains.
+    fn backward(&mut self, ocp: &Ocp) {
         let n = ocp.horizon();
         let w = ocp.weights;
         let ts = ocp.ts;
-        let mut kkt: f64 = 0.0;
         // Value function in z = [δx; δu_prev]: V(z) = ½ zᵀ Vzz z + vzᵀ z.
         let (hn, gn) = (Matrix3::from_diagonal(&self.lh[n]), self.lg[n]);
         let mut vzz = M7::zeros();
@@ -232,14 +223,6 @@ impl NewtonSolver {
                 quu[(j, j)] += 2.0 * (w.gamma_u + w.gamma_du) + curv[j].max(-(w.gamma_u + w.gamma_du));
             }
             let qux_x: SMatrix<f64, 4, 3> = wm.transpose() * a;
-            // Projected gradient of J at u(i) is qu (the value function carries λ).
-            for j in 0..4 {
-                let at_lo = self.u[i][j] <= ocp.u_low[j] + 1e-12 && qu[j] > 0.0;
-                let at_hi = self.u[i][j] >= ocp.u_up[j] - 1e-12 && qu[j] < 0.0;
-                if !(at_lo || at_hi) {
-                    kkt = kkt.max(qu[j].abs());
-                }
-            }
             // Box QP min ½ dᵀ Quu d + quᵀ d, lo ≤ d ≤ hi, by active-set iterations; the factor of
             // the last free set's Hessian is kept for the gains. Each pass that changes the set
             // clamps at least one more of the four components, so the fifth cannot: it settles.
@@ -318,7 +301,6 @@ impl NewtonSolver {
                 }
             }
         }
-        kkt
     }
 
     pub fn solve(&mut self, ocp: &Ocp, v: &Vehicle, t: &Tire, clock: &dyn Fn() -> f64) -> Status {
@@ -337,15 +319,7 @@ impl NewtonSolver {
             st.iterations = 1;
             self.rollout(ocp, &m, Some((1.0, &u0, &x0)))
         } else {
-            for i in 0..n {
-                let mut u = if self.last_n > 1 {
-                    self.un[(i + 1).min(self.last_n - 1)]
-                } else {
-                    Vector4::from(ocp.u_prev)
-                };
-                ocp.clip(&mut u);
-                self.u[i] = u;
-            }
+            ocp.shifted_inputs(&self.un[..self.last_n], &mut self.u[..n]);
             self.rollout(ocp, &m, None)
         };
         st.passes = 1;

@@ -286,15 +286,7 @@ impl PmpSolver {
     /// bounds; the held previous input when there is none.
     fn fallback(&mut self, ocp: &Ocp) {
         let n = ocp.horizon();
-        for i in 0..n {
-            let mut u = if self.last_n > 1 {
-                self.last[(i + 1).min(self.last_n - 1)]
-            } else {
-                Vector4::from(ocp.u_prev)
-            };
-            ocp.clip(&mut u);
-            self.u[i] = u;
-        }
+        ocp.shifted_inputs(&self.last[..self.last_n], &mut self.u[..n]);
     }
 }
 
