@@ -1,9 +1,10 @@
-"""CommonRoad's multi-body vehicle model (BMW 320i) as a plant for the evsc controller FMU.
+"""CommonRoad's multi-body vehicle model as a plant for the evsc controller FMU.
 
 The vehicle is `vehicle_dynamics_mb` of the PyPI package `commonroad-vehicle-models` 3.0.2 with
-`parameters_vehicle2` (BMW 320i: 29 states, sprung mass with roll and pitch, two unsprung axles,
-compliant joints, four wheel-spin states, Pacejka tires with combined slip). Its equations are
-used as they are; this wrapper only changes what goes in and what comes out:
+`parameters_vehicle2` (BMW 320i, the `car`) or `parameters_vehicle3` (VW Vanagon, the `van`),
+chosen by `select` (29 states, sprung mass with roll and pitch, two unsprung axles, compliant
+joints, four wheel-spin states, Pacejka tires with combined slip). Its equations are used as they
+are; this wrapper only changes what goes in and what comes out:
 
 * **Inputs.** CommonRoad's inputs are a steering rate and one longitudinal acceleration that it
   splits into brake and engine torques. Here the front road-wheel angle is imposed directly (the
@@ -43,6 +44,7 @@ import math
 import vehiclemodels.utils.tire_model as cr_tire
 from vehiclemodels.init_mb import init_mb
 from vehiclemodels.parameters_vehicle2 import parameters_vehicle2
+from vehiclemodels.parameters_vehicle3 import parameters_vehicle3
 
 G = 9.81  # gravity [m/s²], the value CommonRoad's model uses
 WHEELS = ("fl", "fr", "rl", "rr")
@@ -161,9 +163,30 @@ def _private_dynamics(shim):
     return module.vehicle_dynamics_mb
 
 
+# CommonRoad's parameter sets by the name this example gives them: (description, constructor).
+VEHICLES = {
+    "car": ("BMW 320i (parameters_vehicle2)", parameters_vehicle2),
+    "van": ("VW Vanagon (parameters_vehicle3)", parameters_vehicle3),
+}
+_SELECTED = "car"
+
+
+def select(name):
+    """Makes `name` (a key of VEHICLES) the vehicle every later call simulates."""
+    global _SELECTED
+    if name not in VEHICLES:
+        raise ValueError(f"unknown vehicle {name!r}; known: {', '.join(VEHICLES)}")
+    _SELECTED = name
+
+
+def vehicle_name():
+    """The selected vehicle's description."""
+    return VEHICLES[_SELECTED][0]
+
+
 def vehicle_parameters():
-    """CommonRoad's `parameters_vehicle2` (BMW 320i), the object its model reads."""
-    return parameters_vehicle2()
+    """The selected CommonRoad parameter set, the object its model reads."""
+    return VEHICLES[_SELECTED][1]()
 
 
 def controller_parameters(p=None):

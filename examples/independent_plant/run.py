@@ -2,13 +2,21 @@
 """The evsc controller FMU in closed loop with a vehicle model that is not evsc's.
 
     PYTHONDONTWRITEBYTECODE=1 python3 examples/independent_plant/run.py [--fmu FILE] [--out JSON]
-        [--quick] [--jobs N] [--reference default|car] [--controllers off,fixed,adaptive,esc]
+        [--quick] [--jobs N] [--vehicle car|van] [--calibration calibrated|online] [--evsc PATH]
+        [--controllers off,fixed,adaptive,esc]
 
-The plant is CommonRoad's multi-body BMW 320i (`plant.py`); the controller is
+The plant is CommonRoad's multi-body BMW 320i (`--vehicle car`) or VW Vanagon (`van`)
+(`plant.py`); the controller is
 `evsc_controller.fmu` (`evsc export-fmu`), stepped by FMPy once per control period Ts = 0.01 s:
 the plant's true states of time t and the driver's commands for [t, t + Ts) are set as its
 inputs, `fmi2DoStep(t, Ts)`, its four additional torques are added to the driver's torque on each
-wheel over [t, t + Ts) (docs/fmu.md). The tests (docs/independent-plant.md):
+wheel over [t, t + Ts) (docs/fmu.md). The controller is told only the car's mass, inertia and
+geometry. With `--calibration calibrated` (the default) it is first fitted to the car the way a
+user onboards one: the bare car is driven through the calibration manoeuvres (ISO 4138 ramp steers,
+ISO 7401 step steers at three speeds, a sine sweep; docs/calibration.md), the logs go to
+`evsc calibrate`, and its parameter file is the FMU's `config_file`. With `online` there is no
+calibration: the FMU adapts online from its defaults (and warns that it runs uncalibrated).
+The tests (docs/independent-plant.md):
 
 1. FMVSS 126 sine with dwell at 80 km/h, μ 0.9: A from the slowly increasing steer, then 1.5 A in
    steps of 0.5 A up to the greater of 6.5 A and 270° (300° at most), both directions; yaw-rate
@@ -81,6 +89,8 @@ BETA_MIN_SPEED = 5.0 / 3.6  # sideslip is judged from this speed up [m/s]
 HANDBACK_BETA_SPEED = 0.5  # the hand-back's sideslip figures from this speed up [m/s]
 FADE_SPEED = 3.0  # the controllers fade out below this speed (NMPC 3 → 1 m/s, esc 5 → 0.5 m/s) [m/s]
 
+GAIN_TOLERANCE = 0.05  # do no harm: the steady yaw gain within ±5 % of the uncontrolled car's [-]
+
 # FMVSS 126 (49 CFR 571.126): sine with dwell.
 SINE_FREQUENCY = 0.7  # [Hz]
 SINE_DWELL = 0.5  # [s]
@@ -122,8 +132,9 @@ class ControllerFMU:
     `mode` 0 off, 1 fixed (controller B), 2 adaptive (controller A), 3 esc; the vehicle
     parameters are this car's (`plant.controller_parameters`); `config_file` a TOML file."""
 
-    def __init__(self, unzip_dir, md, mode, config_file, name):
-        """Instantiates, sets the parameters and leaves initialization mode (raises on an error)."""
+    def __init__(self, unzip_dir, md, mode, config_file, name, learnt=None):
+        """Instantiates, sets the parameters and leaves initialization mode (raises on an error).
+        `learnt`: an understeer gradient an earlier drive learnt, to start from (adapting on)."""
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         vr = self.vr
         self.fmu = FMU2Slave(
@@ -140,6 +151,9 @@ class ControllerFMU:
         self.fmu.setReal([vr[k] for k in params], list(params.values()))
         if config_file:
             self.fmu.setString([vr["config_file"]], [config_file])
+        if learnt is not None:
+            self.fmu.setReal([vr["understeer_gradient"]], [learnt])
+            self.fmu.setInteger([vr["online"]], [1])
         self.fmu.exitInitializationMode()
         self._in = [vr[n] for n in FMU_INPUTS]
         self._out = [vr[f"torque_add_{w}"] for w in WHEELS] + [vr["yaw_rate_ref"], vr["stability_index"]]
@@ -152,6 +166,10 @@ class ControllerFMU:
         self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=TS)
         out = self.fmu.getReal(self._out)
         return out[:4], out[4], out[5], self.fmu.getInteger(self._status)[0]
+
+    def understeer(self):
+        """The understeer gradient the controller's reference uses now [rad/(m/s²)]."""
+        return self.fmu.getReal([self.vr["understeer"]])[0]
 
     def close(self):
         """Ends the instance and unloads it."""
@@ -247,15 +265,47 @@ T_COS = T_BOS + 1.0 / SINE_FREQUENCY + SINE_DWELL  # completion of steer
 
 # --- the closed loop ------------------------------------------------------------------------
 
+LEARN_SPEED = 80.0 / 3.6  # the learning drive's speed [m/s]
+LEARN_SWEEP = 60.0  # its sine sweep, 0.1 to 1 Hz [s], then straight for LEARN_STRAIGHT [s]
+LEARN_STRAIGHT = 3.0
+
+
+def learning_drive(controller):
+    """Drives a new instance of the FMU in mode `controller` (uncalibrated, adapting online) 60 s
+    of mixed steering — a sine sweep from 0.1 to 1 Hz at 80 km/h on μ 0.9, at the handwheel angle
+    the car's linear bicycle gives for 0.3 g — then 3 s straight: what `evsc do-no-harm --learn`
+    does on evsc's plant. Returns the understeer gradient it then uses (its `understeer` output)."""
+    fmu = ControllerFMU(SETUP.unzip_dir, SETUP.md, CONTROLLERS[controller], SETUP.config_file, controller)
+    plant = P.CommonRoadPlant(LEARN_SPEED, P.Road(0.9))
+    hold = SpeedHold(LEARN_SPEED)
+    amp = math.radians(bicycle_handwheel_deg(0.3, LEARN_SPEED))
+    o = plant.outputs()
+    n = round((LEARN_SWEEP + LEARN_STRAIGHT) / TS)
+    for k in range(n):
+        t = k * TS
+        hw = amp * math.sin(2.0 * math.pi * (0.1 * t + 0.5 * 0.9 * t * t / LEARN_SWEEP)) if t < LEARN_SWEEP else 0.0
+        td = hold(o["vx"])
+        delta = hw / P.STEERING_RATIO
+        inputs = [o["vx"], o["vy"], o["yaw_rate"], o["ax"], delta] + [o[f"omega_{w}"] for w in WHEELS]
+        add, _, _, _ = fmu.step(t, inputs + [td, 0.9])
+        add = [min(max(a, -TORQUE_ADD_MAX), TORQUE_ADD_MAX) if math.isfinite(a) else 0.0 for a in add]
+        plant.step(TS, delta, [td + a for a in add])
+        o = plant.outputs()
+    kus = fmu.understeer()
+    fmu.close()
+    return {"controller": controller, "understeer": kus}
+
 
 class Setup:
     """What every run needs: the extracted FMU, its model description and the config file."""
 
-    def __init__(self, unzip_dir, config_file):
-        """The FMU extracted to `unzip_dir`, the TOML `config_file` every instance reads."""
+    def __init__(self, unzip_dir, config_file, learnt=None):
+        """The FMU extracted to `unzip_dir`, the TOML `config_file` every instance reads;
+        `learnt`: per controller, the understeer gradient its learning drive left."""
         self.unzip_dir = unzip_dir
         self.md = read_model_description(os.path.join(unzip_dir, "modelDescription.xml"))
         self.config_file = config_file
+        self.learnt = learnt or {}
 
 
 SETUP = None  # set in each worker process
@@ -272,7 +322,8 @@ def closed_loop(controller, vx0, road, duration, handwheel, torque, stop=None):
     plant = P.CommonRoadPlant(vx0, road)
     fmu = None
     if controller is not None:
-        fmu = ControllerFMU(SETUP.unzip_dir, SETUP.md, CONTROLLERS[controller], SETUP.config_file, controller)
+        fmu = ControllerFMU(SETUP.unzip_dir, SETUP.md, CONTROLLERS[controller], SETUP.config_file, controller,
+                            SETUP.learnt.get(controller))
     o = plant.outputs()
     log = [dict(o, handwheel=0.0, torque_driver=0.0, status=0, yaw_rate_ref=0.0, xi=float("nan"),
                 **{f"torque_add_{w}": 0.0 for w in WHEELS})]
@@ -626,6 +677,137 @@ def mu_split_accel_run(controller, v1_kmh):
     return res
 
 
+# --- the calibration (the way a user onboards a car: docs/calibration.md) ------------------
+
+CAL_LEAD = 2.0  # straight running before each manoeuvre [s] (the sensor offsets)
+CAL_MU = 1.0  # a dry road
+CAL_COLUMNS = ["t_s", "handwheel_rad", "yaw_rate_radps", "ax_mps2", "ay_mps2", "vx_mps", "vy_mps"] + [
+    f"omega_{w}_radps" for w in WHEELS
+]
+
+
+def bicycle_handwheel_deg(ay_g, vx):
+    """The handwheel angle [deg] of a steady turn at `ay_g` [g] and `vx` [m/s] by this car's
+    linear bicycle: where a test driver starts."""
+    bike = P.bicycle(PV)
+    return math.degrees(P.STEERING_RATIO * (bike["wheelbase"] + bike["kus"] * vx * vx) * ay_g * G / (vx * vx))
+
+
+def calibration_manoeuvres():
+    """(name, kind, km/h, value, sign) of the standard log set, as `evsc calibrate --drive` drives
+    it: ramp steers at 80 km/h, 4 °/s up to 0.5 g and held 3 s; step steers to 0.3 g at 50, 80 and
+    110 km/h; a sine sweep at 80 km/h, 0.1 to 2 Hz in 25 s at the angle of 0.25 g; left and right."""
+    out = []
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        out.append((f"ramp-steer-80-{side}", "ramp", 80.0, 2.0 * bicycle_handwheel_deg(0.6, 80.0 / 3.6), sign))
+        for kmh in (50.0, 80.0, 110.0):
+            out.append((f"step-steer-{kmh:.0f}-{side}", "step", kmh, bicycle_handwheel_deg(0.3, kmh / 3.6), sign))
+    out.append(("sine-sweep-80", "sweep", 80.0, bicycle_handwheel_deg(0.25, 80.0 / 3.6), 1.0))
+    return out
+
+
+def calibration_run(name, kind, kmh, value_deg, sign, folder):
+    """Drives the bare car through one calibration manoeuvre at `kmh` held, on a dry road, and
+    writes its log `folder/name.csv` in the columns evsc calibrate reads (the plant's exact
+    signals: CommonRoad has no sensor models). Returns the log's path and the largest |ay| [g]."""
+    v = kmh / 3.6
+    hold = SpeedHold(v)
+    stop = None
+    if kind == "ramp":
+        state = {"hw": 0.0, "held": None}
+        rate = math.radians(4.0)
+
+        def hw(t, o):
+            if state["held"] is None:
+                state["hw"] = sign * rate * max(t - CAL_LEAD, 0.0)
+                if abs(o["ay"]) >= 0.5 * G or abs(state["hw"]) >= math.radians(value_deg):
+                    state["held"] = t
+            return state["hw"]
+
+        stop = lambda t, o: state["held"] is not None and t >= state["held"] + 3.0  # noqa: E731
+        duration = CAL_LEAD + value_deg / 4.0 + 3.5
+    elif kind == "step":
+        rate, amp = math.radians(400.0), math.radians(value_deg)
+
+        def hw(t, o):
+            return sign * min(max(t - CAL_LEAD, 0.0) * rate, amp)
+
+        duration = CAL_LEAD + 4.0
+    else:
+        f0, f1, length, amp = 0.1, 2.0, 25.0, math.radians(value_deg)
+
+        def hw(t, o):
+            tau = t - CAL_LEAD
+            if tau <= 0.0 or tau >= length:
+                return 0.0
+            return sign * amp * math.sin(2.0 * math.pi * (f0 * tau + 0.5 * (f1 - f0) * tau * tau / length))
+
+        duration = CAL_LEAD + length + 2.0
+    log, info = closed_loop(None, v, P.Road(CAL_MU), duration, hw, lambda t, o: hold(o["vx"]), stop=stop)
+    if info["failure"]:
+        return {"name": name, "failure": info["failure"]}
+    path = os.path.join(folder, f"{name}.csv")
+    with open(path, "w") as f:
+        f.write(",".join(CAL_COLUMNS) + "\n")
+        for s_ in log:
+            row = [s_["t"], s_["handwheel"], s_["yaw_rate"], s_["ax"], s_["ay"], s_["vx"], s_["vy"]]
+            row += [s_[f"omega_{w}"] for w in WHEELS]
+            f.write(",".join(repr(float(x)) for x in row) + "\n")
+    return {"name": name, "path": path, "failure": None, "max_ay_g": max(abs(s_["ay"]) for s_ in log) / G}
+
+
+def declared_car(path):
+    """Writes the declared car (what the FMU is also given as parameters) as a parameter file for
+    `evsc calibrate --params`: mass, inertias and geometry, the steering ratio, the torque limit,
+    and a deterministic upper layer (`[upper] max_time`) that the calibration's file inherits."""
+    c = P.controller_parameters(PV)
+    text = (
+        "# The car the controller is told (CommonRoad's parameters), for evsc calibrate.\n[vehicle]\n"
+        f"mass = {c['m']!r}\nyaw_inertia = {c['Iz']!r}\nlf = {c['lf']!r}\nlr = {c['lr']!r}\n"
+        f"track = {c['track']!r}\nwidth = {max(c['track'] + 0.2, 1.725)!r}\ncg_height = {c['h_cg']!r}\n"
+        f"wheel_radius = {c['r_wheel']!r}\nwheel_inertia = {c['I_wheel']!r}\n"
+        f"steering_ratio = {P.STEERING_RATIO!r}\ntorque_add_max = {TORQUE_ADD_MAX!r}\n\n"
+        "[upper]\n# The same result on any machine: no wall-clock cap on the solver.\nmax_time = 1.0\n"
+    )
+    with open(path, "w") as f:
+        f.write(text)
+    return path
+
+
+def calibrate(evsc, work, jobs):
+    """The calibration: drives the manoeuvres, runs `evsc calibrate` on their logs over the
+    declared car; returns (the parameter file's path, its text, evsc's report, the logs' facts)."""
+    folder = os.path.join(work, "logs")
+    os.makedirs(folder, exist_ok=True)
+    runs = run_all([("cal", m + (folder,)) for m in calibration_manoeuvres()], jobs)
+    failed = [r for r in runs if r["failure"]]
+    if failed:
+        raise RuntimeError(f"calibration manoeuvre {failed[0]['name']}: {failed[0]['failure']}")
+    decl = declared_car(os.path.join(work, "declared.toml"))
+    out = os.path.join(work, "car.toml")
+    import subprocess
+
+    cmd = [evsc, "calibrate"] + [r["path"] for r in runs] + ["--params", decl, "--out", out]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"evsc calibrate failed: {done.stderr.strip()}")
+    with open(out) as f:
+        text = f.read()
+    logs = [{"name": r["name"], "max_ay_g": r["max_ay_g"]} for r in runs]
+    return out, text, done.stdout, logs
+
+
+def find_evsc(given):
+    """The evsc binary: `given`, else $EVSC_BIN, else `evsc` on the PATH, else this repository's
+    build (release, then debug)."""
+    root = os.path.join(HERE, "..", "..", "target")
+    for c in [given, os.environ.get("EVSC_BIN"), shutil.which("evsc"),
+              os.path.join(root, "release", "evsc"), os.path.join(root, "debug", "evsc")]:
+        if c and os.path.isfile(c) and os.access(c, os.X_OK):
+            return os.path.abspath(c)
+    return None
+
+
 # --- running them ---------------------------------------------------------------------------
 
 TASKS = {
@@ -635,13 +817,15 @@ TASKS = {
     "sine": sine_dwell_run,
     "split_brake": mu_split_braking_run,
     "split_accel": mu_split_accel_run,
+    "cal": calibration_run,
+    "learn": learning_drive,
 }
 
 
-def _init_worker(unzip_dir, config_file):
+def _init_worker(unzip_dir, config_file, learnt):
     """Each worker process's `SETUP`."""
     global SETUP
-    SETUP = Setup(unzip_dir, config_file)
+    SETUP = Setup(unzip_dir, config_file, learnt)
 
 
 def _run_task(task):
@@ -657,7 +841,7 @@ def run_all(tasks, jobs):
     import multiprocessing
 
     ctx = multiprocessing.get_context("fork")
-    with ctx.Pool(jobs, initializer=_init_worker, initargs=(SETUP.unzip_dir, SETUP.config_file)) as pool:
+    with ctx.Pool(jobs, initializer=_init_worker, initargs=(SETUP.unzip_dir, SETUP.config_file, SETUP.learnt)) as pool:
         return pool.map(_run_task, tasks, chunksize=1)
 
 
@@ -707,9 +891,9 @@ def fmvss_summary(runs, a_deg):
 
 
 def do_no_harm(run, off):
-    """The step-steer criteria against the uncontrolled car: gain within ±10 %, |β| at most 0.5°
+    """The step-steer criteria against the uncontrolled car: gain within ±5 %, |β| at most 0.5°
     more, response time at most 10 % longer."""
-    gain_ok = abs(run["yaw_gain_per_s"] / off["yaw_gain_per_s"] - 1.0) <= 0.10
+    gain_ok = abs(run["yaw_gain_per_s"] / off["yaw_gain_per_s"] - 1.0) <= GAIN_TOLERANCE
     beta_ok = abs(run["steady_beta_deg"]) <= abs(off["steady_beta_deg"]) + 0.5
     rt, rt0 = run["response_time_s"], off["response_time_s"]
     rt_ok = rt is not None and rt0 is not None and rt <= 1.1 * rt0
@@ -774,7 +958,7 @@ def markdown(res, controllers):
     row("worst yaw ratio 1.75 s (≤ 0.20)", lambda c: fmt(s[c]["worst_ratio_1_75"]) + spun_mark(c))
     row("min lateral displacement ≥ 5 A (≥ 1.83 m)", lambda c: fmt(s[c]["min_lateral_displacement_m"]) + " m")
 
-    lines += ["", "Step steer (ISO 7401), 80 km/h, μ 0.9, do no harm against off (gain ±10 %, "
+    lines += ["", "Step steer (ISO 7401), 80 km/h, μ 0.9, do no harm against off (gain ±5 %, "
               "|β| ≤ off + 0.5°, response ≤ 1.1 × off)"] + table_head
     for lvl in res["step_steer"]["levels"]:
         runs = lvl["runs"]
@@ -844,16 +1028,28 @@ def main():
     ap.add_argument("--quick", action="store_true", help="the reduced set for tests")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="processes (default 2)")
     ap.add_argument("--controllers", default="off,fixed,adaptive,esc")
-    ap.add_argument("--reference", default="default", choices=["default", "car"],
-                    help="default: the controller's own reference model; car: its understeer gradient set to "
-                         "the one this car shows in the step-steer search ([upper] reference_understeer and "
-                         "[esc] understeer_gradient in the config file)")
+    ap.add_argument("--vehicle", default="car", choices=list(P.VEHICLES),
+                    help="CommonRoad's car: " + ", ".join(f"{k} = {v[0]}" for k, v in P.VEHICLES.items()))
+    ap.add_argument("--calibration", default="calibrated", choices=["calibrated", "online"],
+                    help="calibrated: drive the calibration manoeuvres and give the FMU what evsc calibrate "
+                         "makes of them; online: no calibration, the FMU adapts online from its defaults")
+    ap.add_argument("--evsc", help="the evsc binary for the calibration (default: $EVSC_BIN, evsc on the PATH, "
+                                   "or this repository's target/release or target/debug build)")
     args = ap.parse_args()
     controllers = args.controllers.split(",")
     if "off" not in controllers or any(c not in CONTROLLERS for c in controllers):
         ap.error(f"--controllers: names of {list(CONTROLLERS)}, off among them")
     if not os.path.isfile(args.fmu):
         print(f"error: {args.fmu}: no such file (write it with `evsc export-fmu`)", file=sys.stderr)
+        return 1
+    P.select(args.vehicle)
+    global PV, QUARTER_CAR_MASS_RADIUS
+    PV = P.vehicle_parameters()
+    QUARTER_CAR_MASS_RADIUS = PV.m * PV.R_w / 4.0
+    args.evsc_path = find_evsc(args.evsc)
+    if args.calibration == "calibrated" and args.evsc_path is None:
+        print("error: --calibration calibrated needs the evsc binary (cargo build --release -p evsc-cli, "
+              "or --evsc PATH)", file=sys.stderr)
         return 1
     wall = time.time()
     work = tempfile.mkdtemp(prefix="evsc-independent-plant-")
@@ -868,28 +1064,37 @@ def _main(args, controllers, work, wall):
     the tables, writes the JSON, returns the exit status."""
     global SETUP
     unzip_dir = extract(args.fmu, unzipdir=os.path.join(work, "fmu"))
-    config = os.path.join(work, "config.toml")
-    SETUP = Setup(unzip_dir, config)
+    SETUP = Setup(unzip_dir, None)
     quick = args.quick
     levels = [0.2] if quick else [0.2, 0.4]
 
+    # Phase 0, the calibration: the bare car through the manoeuvres, evsc calibrate on the logs.
+    decl = declared_car(os.path.join(work, "declared.toml"))
+    calibration = {"mode": args.calibration}
+    if args.calibration == "calibrated":
+        cal_file, cal_text, cal_report, cal_logs = calibrate(args.evsc_path, work, args.jobs)
+        calibration.update(file=cal_text, report=cal_report, logs=cal_logs)
+        config = cal_file
+    else:
+        config = decl
+    with open(config) as f:
+        cfg = f.read()
+    SETUP = Setup(unzip_dir, config)
+    if args.calibration == "online":
+        # Each NMPC controller drives the learning drive once; every later instance starts from
+        # what it learnt (as an ECU restores it), adapting on.
+        learners = [c for c in controllers if c in ("fixed", "adaptive")]
+        learnt = run_all([("learn", (c,)) for c in learners], args.jobs)
+        SETUP.learnt = {r["controller"]: r["understeer"] for r in learnt}
+        calibration["learnt_understeer"] = SETUP.learnt
+
     # Phase 1, the bare car: A and the step-steer angles (they fix the tests' inputs).
     phase1 = [("sis", (1.0,))] + ([] if quick else [("sis", (-1.0,))]) + [("find_step", (g,)) for g in levels]
-    with open(config, "w") as f:
-        f.write("[upper]\nmax_time = 1.0\n")
     out1 = run_all(phase1, args.jobs)
     sis = [r for r in out1 if "a_deg" in r]
     found = [r for r in out1 if "target_g" in r]
     a_deg = sum(r["a_deg"] for r in sis) / len(sis)
     kus_car = sum(r["kus"] for r in found) / len(found)
-
-    # The controllers' configuration: deterministic upper layer, optionally the car's understeer.
-    cfg = "[upper]\nmax_time = 1.0\n"
-    if args.reference == "car":
-        k = max(0.0, kus_car)
-        cfg += f"reference_understeer = {k:.6g}\n\n[esc]\nundersteer_gradient = {k:.6g}\n"
-    with open(config, "w") as f:
-        f.write(cfg)
 
     amps = fmvss_amplitudes(a_deg, quick)
     signs = [1.0] if quick else [1.0, -1.0]
@@ -907,14 +1112,16 @@ def _main(args, controllers, work, wall):
     fm_runs = by["sine"]
     res = {
         "plant": {
-            "model": "commonroad-vehicle-models vehicle_dynamics_mb, parameters_vehicle2 (BMW 320i)",
+            "model": f"commonroad-vehicle-models vehicle_dynamics_mb, {P.vehicle_name()}",
+            "vehicle": args.vehicle,
             "steering_ratio": P.STEERING_RATIO,
             "controller_parameters": P.controller_parameters(PV),
             "bicycle": {"cf_n_per_rad": bike["cf"], "cr_n_per_rad": bike["cr"], "kus": bike["kus"],
                         "yaw_gain_80kmh_per_s": bike["yaw_gain"](FMVSS_SPEED)},
             "kus_measured": kus_car,
         },
-        "config": {"reference": args.reference, "config_file": cfg, "torque_add_max_nm": TORQUE_ADD_MAX,
+        "calibration": calibration,
+        "config": {"calibration": args.calibration, "config_file": cfg, "torque_add_max_nm": TORQUE_ADD_MAX,
                    "ts_s": TS, "quick": quick},
         "fmvss126": {
             "a_deg": a_deg,
@@ -949,10 +1156,10 @@ def _main(args, controllers, work, wall):
 
     print(markdown(res, controllers))
     print()
-    print(f"Plant: CommonRoad multi-body BMW 320i; linear bicycle yaw gain at 80 km/h "
+    print(f"Plant: CommonRoad multi-body {P.vehicle_name()}; linear bicycle yaw gain at 80 km/h "
           f"{bike['yaw_gain'](FMVSS_SPEED):.3f}/s (Kus {bike['kus']:.5f}), measured Kus {kus_car:.5f} rad/(m/s²); "
           f"off's gain at 0.2 g / bicycle = {res['checks']['off_gain_over_bicycle_0_2g']:.3f}")
-    print(f"Config: {cfg.strip()!r}; {len(out2) + len(out1)} runs in {res['wall_s']:.1f} s")
+    print(f"Calibration: {args.calibration}; {len(out2) + len(out1)} runs in {res['wall_s']:.1f} s")
     path = args.out or os.path.join(tempfile.mkdtemp(prefix="evsc-independent-plant-out-"), "results.json")
     with open(path, "w") as f:
         json.dump(res, f, indent=1)

@@ -148,6 +148,11 @@ pub struct Calibration {
     pub understeer: Fitted,
     pub understeer_speed: Fitted,
     pub understeer_ref: Fitted,
+    /// The handling curve δ − Lγ/V = (k0 + k2 V²) Ay + k3 Ay³ apart: its small-Ay gradient k0
+    /// [rad/(m/s²)] and its cubic k3 [rad·s⁴/m³] (`understeer` is k0 plus k3 times the mean
+    /// square of 0.05–0.4 g, ISO 4138's secant).
+    pub understeer_linear: Fitted,
+    pub understeer_cubic: Fitted,
     /// Axle cornering stiffnesses [N/rad].
     pub cornering_front: Fitted,
     pub cornering_rear: Fitted,
@@ -484,7 +489,16 @@ pub fn calibrate(logs: &[Log], d: &Declared) -> Result<Calibration, Error> {
     let cube = grid.iter().map(|a| a.powi(3)).sum::<f64>() / 8.0;
     let secant_s = grid.iter().map(|a| (a - gm) * (a.powi(3) - cube)).sum::<f64>()
         / grid.iter().map(|a| (a - gm).powi(2)).sum::<f64>();
-    let (understeer, understeer_speed, understeer_ref, kd, residual_rms, cov) = match &fit {
+    let (
+        understeer,
+        understeer_speed,
+        understeer_ref,
+        kd,
+        residual_rms,
+        cov,
+        understeer_linear,
+        understeer_cubic,
+    ) = match &fit {
         Some(f) => {
             let c = &f.cov;
             let v2 = reference_speed.powi(2);
@@ -522,9 +536,20 @@ pub fn calibrate(logs: &[Log], d: &Declared) -> Result<Calibration, Error> {
                 Ok(e(combo(&[(1, 1.0)]))),
                 f.rms,
                 Some((cov2, linear)),
+                Ok(e(combo(&[(0, 1.0)]))),
+                Ok(e(combo(&[(3, 1.0)]))),
             )
         }
-        None => (Err(no_linear()), Err(no_linear()), Err(no_linear()), Err(no_linear()), f64::NAN, None),
+        None => (
+            Err(no_linear()),
+            Err(no_linear()),
+            Err(no_linear()),
+            Err(no_linear()),
+            f64::NAN,
+            None,
+            Err(no_linear()),
+            Err(no_linear()),
+        ),
     };
     let transient =
         "the steering in the logs is too slow to tell the axles apart: add step steers (ISO 7401) or a \
@@ -641,6 +666,8 @@ pub fn calibrate(logs: &[Log], d: &Declared) -> Result<Calibration, Error> {
         understeer,
         understeer_speed,
         understeer_ref,
+        understeer_linear,
+        understeer_cubic,
         cornering_front,
         cornering_rear,
         relaxation_length,

@@ -19,7 +19,15 @@ pub struct Key {
     pub low_confidence: bool,
     /// Identified and written as a comment only, not set (see [`ADVISORY`]).
     pub advisory: bool,
+    /// What was written differs from what was identified, and why (see [`NEUTRAL_AT_MOST`]).
+    pub note: Option<String>,
 }
+
+/// The references' understeer gradients: a car that oversteers (a negative gradient) gets the
+/// neutral reference, 0, the range's end, with the identified value noted. A stability controller
+/// does not ask for the yaw of an oversteering car: the neutral car's is as much as its
+/// reference ever asks.
+pub const NEUTRAL_AT_MOST: [&str; 2] = ["upper.reference_understeer", "esc.understeer_gradient"];
 
 /// Keys identified but not set: with the LuGre tire's lateral scales at the car's measured
 /// stiffness the NMPC's tuning (weights, the stability space's thresholds) no longer holds — on
@@ -31,7 +39,21 @@ pub const ADVISORY: [&str; 2] = ["tire.lateral_scale_front", "tire.lateral_scale
 pub fn keys(cal: &Calibration) -> Vec<Key> {
     let ranges: Vec<_> = Params::default().fields().collect();
     let mk = |key: &'static str, unit: &'static str, f: &Fitted, absolute_ci: Option<f64>| {
-        let value = f.clone().and_then(|e| match ranges.iter().find(|r| r.key == key) {
+        let mut note = None;
+        // Confidence is that of what was identified, also where the neutral reference is written.
+        let relative = f.as_ref().map_or(0.0, |e| e.relative());
+        let f = f.clone().map(|e| {
+            if NEUTRAL_AT_MOST.contains(&key) && e.value < 0.0 {
+                note = Some(format!(
+                    "identified {} {unit}: the car oversteers; the reference is neutral",
+                    sig(e.value)
+                ));
+                Estimate { value: 0.0, ..e }
+            } else {
+                e
+            }
+        });
+        let value = f.and_then(|e| match ranges.iter().find(|r| r.key == key) {
             Some(r) if !(r.min..=r.max).contains(&e.value) => Err(format!(
                 "identified {} {unit} is outside the parameter's range {}–{} {unit}; not written",
                 sig(e.value),
@@ -42,12 +64,13 @@ pub fn keys(cal: &Calibration) -> Vec<Key> {
         });
         let low_confidence = value
             .as_ref()
-            .is_ok_and(|e| absolute_ci.map_or(e.relative() > LOW_CONFIDENCE, |limit| e.ci95 > limit));
-        Key { key, unit, value, low_confidence, advisory: ADVISORY.contains(&key) }
+            .is_ok_and(|e| absolute_ci.map_or(relative > LOW_CONFIDENCE, |limit| e.ci95 > limit));
+        Key { key, unit, value, low_confidence, advisory: ADVISORY.contains(&key), note }
     };
     vec![
-        mk("upper.reference_understeer", "rad/(m/s²)", &cal.understeer, None),
+        mk("upper.reference_understeer", "rad/(m/s²)", &cal.understeer_linear, None),
         mk("upper.reference_understeer_speed", "rad·s²/m³", &cal.understeer_speed, Some(f64::INFINITY)),
+        mk("upper.reference_understeer_cubic", "rad·s⁴/m³", &cal.understeer_cubic, Some(f64::INFINITY)),
         mk("esc.understeer_gradient", "rad/(m/s²)", &cal.understeer_ref, None),
         mk("tire.lateral_scale_front", "-", &cal.lateral_scale_front, None),
         mk("tire.lateral_scale_rear", "-", &cal.lateral_scale_rear, None),
@@ -89,7 +112,13 @@ pub fn to_toml(cal: &Calibration, base: &str, logs: &[String], report: &str) -> 
                     out.push_str(&format!("\n[{sec}]\n"));
                     section = sec;
                 }
-                let flag = if k.low_confidence { "  LOW CONFIDENCE" } else { "" };
+                let flag = match (&k.note, k.low_confidence) {
+                    (Some(n), true) => format!("  LOW CONFIDENCE; {n}"),
+                    (Some(n), false) => format!("; {n}"),
+                    (None, true) => "  LOW CONFIDENCE".to_string(),
+                    (None, false) => String::new(),
+                };
+                let flag = flag.as_str();
                 let (lead, flag) = if k.advisory {
                     ("# ", format!("{flag}; identified, not set: the NMPC's tuning does not hold with it (docs/calibration.md)"))
                 } else {
@@ -106,6 +135,12 @@ pub fn to_toml(cal: &Calibration, base: &str, logs: &[String], report: &str) -> 
             Err(why) => refused.push(format!("# {}: {why}", k.key)),
         }
     }
+    if understeer_identified(cal) {
+        out.push_str(
+            "\n[online]\n# Calibrated: the controllers no longer adapt the car's handling while driving. Set true to\n\
+             # follow load and tire changes from this calibration on.\nenabled = false\n",
+        );
+    }
     if !refused.is_empty() {
         out.push_str("\n# Not identified from these logs (the declared values hold):\n");
         for r in refused {
@@ -116,6 +151,12 @@ pub fn to_toml(cal: &Calibration, base: &str, logs: &[String], report: &str) -> 
     out
 }
 
+/// A calibration that identified the understeer gradient switches the online adaptation off (it
+/// is on by default, for cars without one).
+fn understeer_identified(cal: &Calibration) -> bool {
+    keys(cal).iter().any(|k| k.key == "upper.reference_understeer" && k.value.is_ok() && !k.advisory)
+}
+
 /// `params` with the identified keys set: the controllers on this calibration, the plant as it
 /// was. Refused keys keep their value.
 pub fn apply(cal: &Calibration, params: &SimParams) -> Result<SimParams, Error> {
@@ -123,6 +164,9 @@ pub fn apply(cal: &Calibration, params: &SimParams) -> Result<SimParams, Error> 
         .into_iter()
         .filter(|k| !k.advisory)
         .filter_map(|k| k.value.ok().map(|e| (k.key.to_string(), toml::Value::Float(e.value))))
+        .chain(
+            understeer_identified(cal).then(|| ("online.enabled".to_string(), toml::Value::Boolean(false))),
+        )
         .collect();
     evsc_config::with_edits(params, &edits, "the calibration").map_err(|e| Error(e.to_string()))
 }

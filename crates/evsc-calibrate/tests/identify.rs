@@ -122,7 +122,17 @@ fn the_written_file_loads_over_its_base_and_sets_only_what_was_identified() {
     // The base's car, plant included; the calibrated keys as identified (to the digits written).
     assert_eq!(loaded.vehicle, p.vehicle);
     assert_eq!(loaded.plant, p.plant);
-    assert!((loaded.upper.reference_understeer / v(&c.understeer) - 1.0).abs() < 1e-3);
+    // The reference carries the handling curve: its small-Ay gradient and its cubic, which at ISO
+    // 4138's range give the secant that was measured against the plant.
+    assert!((loaded.upper.reference_understeer / v(&c.understeer_linear) - 1.0).abs() < 1e-3);
+    assert!((loaded.upper.reference_understeer_cubic / v(&c.understeer_cubic) - 1.0).abs() < 1e-3);
+    assert!(v(&c.understeer_cubic) > 0.0, "the understeer grows with Ay");
+    let grid: Vec<f64> = (0..8).map(|i| (0.05 + 0.35 * i as f64 / 7.0) * evsc_core::G).collect();
+    let (gm, cm) = (grid.iter().sum::<f64>() / 8.0, grid.iter().map(|a| a.powi(3)).sum::<f64>() / 8.0);
+    let s = grid.iter().map(|a| (a - gm) * (a.powi(3) - cm)).sum::<f64>()
+        / grid.iter().map(|a| (a - gm).powi(2)).sum::<f64>();
+    let secant = loaded.upper.reference_understeer + s * loaded.upper.reference_understeer_cubic;
+    assert!((secant / v(&c.understeer) - 1.0).abs() < 2e-3, "{secant} against {}", v(&c.understeer));
     // The tire's lateral scales are identified and written as comments only.
     assert!(text.contains("# lateral_scale_rear = ") && text.contains("identified, not set"), "{text}");
     assert_eq!(loaded.tire, p.tire);

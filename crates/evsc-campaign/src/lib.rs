@@ -11,6 +11,7 @@ pub mod battery;
 pub mod cars;
 pub mod controllers;
 mod figures;
+pub mod harm;
 pub mod spec;
 
 use anyhow::{Context, Result};

@@ -42,6 +42,9 @@ enum Command {
     /// Fit the controllers and the estimator to a car from manoeuvre logs (or drive a car through
     /// the manoeuvres the fit needs, with --drive).
     Calibrate(cmd::calibrate::Args),
+    /// Do the controllers leave a healthy car alone? Step steers to 0.2, 0.4 and 0.6 g, the steady
+    /// yaw rate against the uncontrolled car's (with --learn, after the online adaptation's drive).
+    DoNoHarm(cmd::harm::Args),
     /// Benchmarks measured side by side in one run.
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
@@ -65,6 +68,7 @@ fn main() -> ExitCode {
         Command::Campaign(a) => cmd::campaign::run(a),
         Command::ExportFmu(a) => cmd::export_fmu::run(a),
         Command::Calibrate(a) => cmd::calibrate::run(a),
+        Command::DoNoHarm(a) => cmd::harm::run(a),
         Command::Bench(c) => cmd::bench::run(c),
     };
     match result {

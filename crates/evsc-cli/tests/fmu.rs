@@ -105,7 +105,10 @@ fn fmpy_check(d: &Path, scenario: &str, native: &[&str], script: &[&str]) -> ser
         .expect("python3 runs");
     println!("{}", text(&o.stdout));
     assert!(o.status.success(), "{}\n{}", text(&o.stdout), text(&o.stderr));
-    serde_json::from_slice(&o.stdout).unwrap()
+    // FMPy's logger prints the FMUs' messages (the uncalibrated controller's warning) first.
+    let out = text(&o.stdout);
+    let json = out.find("\n{").map_or(out.as_str(), |i| &out[i + 1..]);
+    serde_json::from_str(json).unwrap()
 }
 
 /// FMPy validates both FMUs, co-simulates them against the native `evsc simulate` run and runs

@@ -49,11 +49,29 @@ fn the_controller_fmu_runs_commonroads_multibody_car_through_fmpy() {
     let o = python(&d)
         .arg(&script)
         .args(["--quick", "--fmu", fmu.to_str().unwrap(), "--out", json.to_str().unwrap()])
+        .args(["--evsc", env!("CARGO_BIN_EXE_evsc")])
         .output()
         .expect("python3 runs");
     println!("{}", text(&o.stdout));
     assert!(o.status.success(), "run.py failed:\n{}\n{}", text(&o.stdout), text(&o.stderr));
     let r: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+
+    // The controller was calibrated from the car's own manoeuvres, not told: evsc calibrate's file
+    // is the FMU's config_file. The BMW is neutral: a small-Ay gradient near 0, and its ISO 4138
+    // secant slightly negative, which esc gets as the neutral reference (noted).
+    let cal = &r["calibration"];
+    assert_eq!(cal["mode"], "calibrated", "{cal}");
+    let file = cal["file"].as_str().unwrap();
+    let k0: f64 = file
+        .lines()
+        .find_map(|l| l.strip_prefix("reference_understeer = "))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+        .unwrap_or_else(|| panic!("no reference_understeer in {file}"));
+    assert!(k0.abs() < 2e-4, "the neutral car's understeer {k0} in {file}");
+    assert!(file.contains("understeer_gradient = 0  #") && file.contains("oversteers"), "{file}");
+    assert!(file.contains("[online]\n") && file.contains("enabled = false"), "{file}");
+    assert_eq!(r["config"]["config_file"], cal["file"]);
+    assert_eq!(cal["logs"].as_array().unwrap().len(), 9, "{cal}");
 
     // Plumbing: every run of every controller ended as a run (no plant or FMU error), the FMU's
     // torques stayed finite and it never saw an invalid input (status 2: NaN or μ ≤ 0).
@@ -99,6 +117,10 @@ fn the_controller_fmu_runs_commonroads_multibody_car_through_fmpy() {
     for c in ["off", "adaptive"] {
         assert_eq!(step[c]["completed"], true, "{c}: {}", step[c]);
         assert_eq!(step[c]["settled"], true, "{c}: {}", step[c]);
+    }
+    // Do no harm at 0.2 g: the calibrated controllers keep the yaw gain within ±5 % of off's.
+    for c in ["fixed", "adaptive", "esc"] {
+        assert_eq!(step[c]["do_no_harm"]["gain_ok"], true, "{c}: {}", step[c]);
     }
     for test in ["mu_split_braking", "mu_split_accel"] {
         let a = by(test, "adaptive");

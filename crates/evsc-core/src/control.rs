@@ -138,6 +138,8 @@ pub struct Diagnostics {
     pub lower_time: Option<f64>,
     /// What the estimator gave, when the controller runs on estimates.
     pub estimate: Option<EstimateDiag>,
+    /// Understeer gradient the yaw-rate reference uses [rad/(m/s²)] (online-adapted or declared).
+    pub understeer: Option<f64>,
 }
 
 /// The estimator's output as the logs record it.

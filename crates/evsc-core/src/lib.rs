@@ -19,6 +19,7 @@ pub mod estimation;
 pub mod lower;
 pub mod math;
 pub mod nmpc;
+pub mod online;
 pub mod params;
 pub mod reference;
 pub mod slip_control;

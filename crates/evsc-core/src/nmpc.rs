@@ -17,8 +17,9 @@ use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
 use crate::esc::ramp;
 use crate::estimation::spin_balance_force;
 use crate::lower::{condense, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS};
+use crate::online::{prior_bicycle, Handling, OnlineCar};
 use crate::params::Params;
-use crate::reference::{Bicycle, YawReference};
+use crate::reference::YawReference;
 use crate::slip_control::{slip_fade, slip_threshold, SlipControl};
 use crate::stability::stability_index;
 use crate::upper::{Ocp, UpperSolver};
@@ -63,6 +64,16 @@ pub fn measured_driver_slip(
     })
 }
 
+/// The controller's tire with each axle's lateral scale moved so that the prediction model's
+/// bicycle at `vx` [m/s] has the axle stiffnesses of `bike` (the reference's).
+pub fn model_tire(p: &Params, bike: &crate::reference::Bicycle, vx: f64) -> crate::params::Tire {
+    let own = crate::reference::Bicycle::from_params(&p.vehicle, &p.tire, vx);
+    let mut t = p.tire;
+    t.lateral_scale_front *= bike.cf / own.cf;
+    t.lateral_scale_rear *= bike.cr / own.cr;
+    t
+}
+
 /// Which weights and limits the controller uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {
@@ -88,6 +99,10 @@ pub struct Nmpc<U: UpperSolver, Q: QpSolver> {
     last_omega: Option<([f64; 4], f64)>,
     /// Anti-lock / anti-spin loops on the lower layer's torques.
     slip: SlipControl,
+    /// The car's understeer and axle stiffnesses learnt while driving (`online.enabled`).
+    online: OnlineCar,
+    /// Lateral acceleration of the last reference, Vx γref [m/s²].
+    ay_ref: f64,
     /// Control steps that fell back (upper not converged or a QP failed).
     pub fallbacks: u64,
 }
@@ -133,12 +148,45 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
             last_torque: [0.0; 4],
             last_omega: None,
             slip: SlipControl::default(),
+            online: OnlineCar::new(p),
+            ay_ref: 0.0,
             fallbacks: 0,
         }
     }
 }
 
 impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
+    /// What the online adaptation has learnt of the car (an ECU keeps it in non-volatile memory
+    /// from one drive to the next).
+    pub fn learnt(&self) -> OnlineCar {
+        self.online
+    }
+
+    /// Start from what an earlier drive learnt (after [`Controller::reset`], which returns to the
+    /// declared car): the estimate and its covariance, the filters afresh.
+    pub fn resume(&mut self, learnt: &OnlineCar) {
+        self.online = learnt.resumed();
+    }
+
+    /// The car the reference and the stability space see this period: learnt online from this
+    /// measurement and last period's torques (`online.enabled`), else the declared one.
+    fn handling(&mut self, m: &Measurement) -> Handling {
+        let p = &self.p;
+        if p.online.enabled {
+            self.online.update(m, &self.last_torque);
+            self.online.handling(m.vx)
+        } else {
+            let b = prior_bicycle(p, m.vx);
+            Handling {
+                understeer: p.upper.understeer_at(m.vx),
+                cf: b.cf,
+                cr: b.cr,
+                weight: 0.0,
+                understeer_sd: f64::INFINITY,
+            }
+        }
+    }
+
     /// Below `lower.vx_active`: the anti-lock / anti-spin loops on the driver's torque alone, faded
     /// out as in `esc` (`esc.vx_slip` → `esc.vx_min`), so that a wheel released at speed is not
     /// braked back into lock in one period when the layers hand back. Zero without
@@ -168,6 +216,8 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         self.last_torque = [0.0; 4];
         self.last_omega = None;
         self.slip.reset();
+        self.online.reset();
+        self.ay_ref = 0.0;
     }
 
     fn step(&mut self, m: &Measurement) -> Output {
@@ -181,8 +231,11 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
                 diag: Diagnostics { status: Status::InvalidInput, ..Diagnostics::default() },
             };
         }
-        let bike = Bicycle::from_params(v, t, m.vx).with_understeer(p.upper.understeer_at(m.vx));
+        let handling = self.handling(m);
+        let bike = handling.bicycle(&p, m.vx, self.ay_ref);
         let gamma_ref = self.reference.step(&bike, m.vx, m.mu, m.delta_f);
+        // The reference's own lateral acceleration sets next period's secant understeer.
+        self.ay_ref = (m.vx * gamma_ref).clamp(-m.mu * crate::G, m.mu * crate::G);
         let fade = low_speed_fade(&p, m.vx);
         if fade <= 0.0 {
             // The layers hand back; the slip loops alone go on down to `esc`'s speed.
@@ -194,11 +247,14 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
             let diag = Diagnostics {
                 status: Status::Inactive,
                 yaw_rate_ref: Some(gamma_ref),
+                understeer: Some(handling.understeer),
                 ..Diagnostics::default()
             };
             return Output { torque_add: torque, diag };
         }
-        let xi = stability_index(v, t, &p.stability, m.vx, m.ax, m.delta_f, m.mu, m.vy, m.yaw_rate)
+        let space_tire =
+            if p.online.enabled && p.online.stability_space { handling.tire(&p, m.vx) } else { *t };
+        let xi = stability_index(v, &space_tire, &p.stability, m.vx, m.ax, m.delta_f, m.mu, m.vy, m.yaw_rate)
             .map_or(-2.0, |i| i.xi);
         let (gr, gy, limits) = match self.mode {
             Mode::Adaptive => {
@@ -241,7 +297,10 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         if p.upper.vy_reference {
             ocp.vy_ref = bike.steady_lateral_speed(gamma_ref, m.vx);
         }
-        let st = self.upper.solve(&ocp, v, t, &self.clock);
+        // The prediction model steers like the car the reference carries (its axle stiffnesses
+        // moved to the reference bicycle's), so that it does not predict yaw the car does not have.
+        let model_tire = if p.upper.model_understeer { model_tire(&p, &bike, m.vx) } else { *t };
+        let st = self.upper.solve(&ocp, v, &model_tire, &self.clock);
         let t1 = (self.clock)();
         let n = ocp.horizon();
         let inputs = self.upper.inputs();
@@ -314,6 +373,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
                 upper_time: Some(t1 - t0),
                 lower_time: Some(t2 - t1),
                 estimate: None,
+                understeer: Some(handling.understeer),
             },
         }
     }

@@ -221,6 +221,18 @@ pub struct Upper {
     /// (aerodynamic load and the drive force that holds speed add understeer; 0 by default,
     /// `evsc calibrate` fits it).
     pub reference_understeer_speed: f64,
+    /// Its growth with lateral acceleration: the reference's steady characteristic is
+    /// δ − Lγ/Vx = Kus(Vx) Ay + this · Ay³, used through the secant Kus(Vx) + this · Ay² at the
+    /// reference's own lateral acceleration Vx γref [rad·s⁴/m³] (0 by default: linear; `evsc
+    /// calibrate` fits it from the ramp steers: a car's understeer at 0.6 g is 1.4–2 times its
+    /// linear one).
+    pub reference_understeer_cubic: f64,
+    /// The upper layer's prediction model steers like the reference's bicycle: each axle's
+    /// lateral tire scale moved to the reference's stiffnesses (with its understeer gradient,
+    /// learnt or calibrated). Off: the tire as declared (the paper's: the LuGre model is the same
+    /// on both axles, a neutral car), so the NMPC predicts yaw an understeering car does not have
+    /// and brakes it below the reference.
+    pub model_understeer: bool,
     /// Track the reference model's steady lateral speed Vy,ref = γref (Lr − m Lf Vx² / (Cr L))
     /// instead of the paper's Vy,ref = 0.
     pub vy_reference: bool,
@@ -241,8 +253,12 @@ impl Default for Upper {
             max_iter: 30.0,
             tol: 1e-8,
             max_time: 0.002,
-            reference_understeer: 0.00085,
+            // The compact's calibration: `evsc calibrate` on its `--drive` logs, realistic sensors
+            // (docs/calibration.md); the online adaptation takes it as its prior.
+            reference_understeer: 0.00117,
             reference_understeer_speed: 0.0,
+            reference_understeer_cubic: 0.0000104,
+            model_understeer: true,
             vy_reference: true,
         }
     }
@@ -254,7 +270,13 @@ impl Upper {
         (self.reference_understeer + self.reference_understeer_speed * vx * vx).max(0.0)
     }
 
-    pub fn fields(&self) -> [Field; 14] {
+    /// The secant understeer gradient of the reference's characteristic at lateral acceleration
+    /// `ay` [m/s²] over a gradient `kus` [rad/(m/s²)], never below zero.
+    pub fn understeer_at_level(&self, kus: f64, ay: f64) -> f64 {
+        (kus + self.reference_understeer_cubic * ay * ay).max(0.0)
+    }
+
+    pub fn fields(&self) -> [Field; 15] {
         [
             Field::new("upper.ts", self.ts, 1e-3, 0.1, "s"),
             Field::new("upper.horizon", self.horizon, 5.0, 50.0, "-"),
@@ -275,6 +297,13 @@ impl Upper {
                 -1e-5,
                 1e-5,
                 "rad·s²/m³",
+            ),
+            Field::new(
+                "upper.reference_understeer_cubic",
+                self.reference_understeer_cubic,
+                -1e-4,
+                1e-3,
+                "rad·s⁴/m³",
             ),
         ]
     }
@@ -617,6 +646,7 @@ pub struct Params {
     pub lower: Lower,
     pub esc: Esc,
     pub estimation: Estimation,
+    pub online: Online,
 }
 
 impl Default for Vehicle {
@@ -737,6 +767,73 @@ impl Road {
 pub const MU_RANGE: (f64, f64) = (0.05, 1.5);
 
 /// Allowed range of the decay coefficient ρ = c1 μ + c2 over [`MU_RANGE`].
+/// Online adaptation of the car's linear handling (`crate::online`): the understeer gradient
+/// and the axle cornering stiffnesses estimated while driving, used by the NMPC controllers in
+/// the yaw-rate reference and the stability space.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Online {
+    /// Adapt while driving. On by default: the declared car is a prior, not a calibration.
+    /// `evsc calibrate` writes `false` beside the values it identified (and `--params paper` has
+    /// it off, as the paper's constants).
+    pub enabled: bool,
+    /// Use the adapted axle stiffnesses in the stability space too (not only in the reference).
+    pub stability_space: bool,
+    /// Time constant of the exponential forgetting while excited [s].
+    pub memory: f64,
+    /// Cut-off of the regression's low-pass filter [Hz] (also differentiates the yaw rate).
+    pub filter: f64,
+    /// Linear range: updated from this speed [m/s] …
+    pub speed_min: f64,
+    /// … from this filtered |Ay| [m/s²] …
+    pub ay_min: f64,
+    /// … up to this share of μ g (frozen nearer the limit) …
+    pub ay_share: f64,
+    /// … with |Ax| at most this [m/s²] (braking and driving shift the loads) …
+    pub ax_max: f64,
+    /// … and the controller's own filtered yaw moment at most this [N·m]: learnt from the car,
+    /// not from the controller.
+    pub mz_max: f64,
+    /// Excited time after which the estimate replaces the prior in full [s] (linearly before).
+    pub settle: f64,
+    /// Estimated axle stiffnesses stay within this factor of the prior's, either way [-].
+    pub stiffness_bound: f64,
+}
+
+impl Default for Online {
+    fn default() -> Self {
+        Online {
+            enabled: true,
+            stability_space: false,
+            memory: 30.0,
+            filter: 1.5,
+            speed_min: 8.0,
+            ay_min: 0.6,
+            ay_share: 0.45,
+            ax_max: 1.5,
+            mz_max: 300.0,
+            settle: 8.0,
+            stiffness_bound: 2.5,
+        }
+    }
+}
+
+impl Online {
+    pub fn fields(&self) -> [Field; 9] {
+        [
+            Field::new("online.memory", self.memory, 1.0, 3600.0, "s"),
+            Field::new("online.filter", self.filter, 0.2, 10.0, "Hz"),
+            Field::new("online.speed_min", self.speed_min, 1.0, 60.0, "m/s"),
+            Field::new("online.ay_min", self.ay_min, 0.05, 5.0, "m/s²"),
+            Field::new("online.ay_share", self.ay_share, 0.05, 0.9, "-"),
+            Field::new("online.ax_max", self.ax_max, 0.0, 10.0, "m/s²"),
+            Field::new("online.mz_max", self.mz_max, 0.0, 50_000.0, "N·m"),
+            Field::new("online.settle", self.settle, 0.1, 600.0, "s"),
+            Field::new("online.stiffness_bound", self.stiffness_bound, 1.01, 10.0, "-"),
+        ]
+    }
+}
+
 pub const RHO_RANGE: (f64, f64) = (0.0, 2.0);
 
 impl Params {
@@ -753,6 +850,7 @@ impl Params {
             .chain(self.lower.fields())
             .chain(self.esc.fields())
             .chain(self.estimation.fields())
+            .chain(self.online.fields())
     }
 
     /// Checks every value for finiteness and range, then the relations between values.

@@ -33,6 +33,8 @@ struct Outputs {
     upper_solve_time: f64,
     /// The estimator's Vx, Vy [m/s] and μ (measured mode; 0 in states mode).
     estimate: [f64; 3],
+    /// The understeer gradient the NMPC's reference uses (0 for off and esc) [rad/(m/s²)].
+    understeer: f64,
     status: i32,
 }
 
@@ -46,6 +48,10 @@ pub struct ControllerFmu {
     /// in effect (1 also when the config file enables `[estimation]`).
     input_set: i32,
     config_file: String,
+    /// `online`: 0 off, 1 on, 2 on unless a calibration is given.
+    online: i32,
+    /// The importer has set the `ay` input (states mode reads it then).
+    ay_set: bool,
     /// Inputs by value reference 0–11.
     inputs: [f64; vars::C_INPUT_COUNT],
     out: Outputs,
@@ -89,6 +95,7 @@ fn real_param(p: &mut Params, vr: u32) -> Option<&mut f64> {
         315 => &mut t.stribeck_c3,
         316 => &mut t.decay_c1,
         317 => &mut t.decay_c2,
+        318 => &mut p.upper.reference_understeer,
         _ => return None,
     })
 }
@@ -108,6 +115,8 @@ impl ControllerFmu {
             set: Vec::new(),
             mode: 2,
             input_set: 0,
+            online: 2,
+            ay_set: false,
             config_file: String::new(),
             inputs,
             out: Outputs::default(),
@@ -142,8 +151,9 @@ impl ControllerFmu {
             vy: i[1],
             yaw_rate: i[2],
             ax: i[3],
-            // Not read in states mode; the controllers do not use it (steady-state estimate).
-            ay: i[0] * i[2],
+            // The online adaptation reads it: the input once the importer has set it, else the
+            // steady-state Vx γ.
+            ay: if self.ay_set { i[vars::C_AY as usize] } else { i[0] * i[2] },
             delta_f: i[4],
             omega: [i[5], i[6], i[7], i[8]],
             torque_driver: i[9],
@@ -157,7 +167,8 @@ impl ControllerFmu {
             return self.sample_measured(t);
         }
         let m = self.measurement(t);
-        let bad = vars::C_STATE_INPUTS.into_iter().find(|&k| !self.inputs[k as usize].is_finite());
+        let ay = self.ay_set.then_some(vars::C_AY);
+        let bad = vars::C_STATE_INPUTS.into_iter().chain(ay).find(|&k| !self.inputs[k as usize].is_finite());
         let warning = match bad {
             Some(k) => Some(format!(
                 "input {} = {} is not finite: status 2, zero additional torque",
@@ -191,6 +202,7 @@ impl ControllerFmu {
                     yaw_rate_ref: d.yaw_rate_ref.unwrap_or(0.0),
                     upper_solve_time: d.upper_time.unwrap_or(0.0),
                     estimate: [0.0; 3],
+                    understeer: d.understeer.unwrap_or(0.0),
                     status: d.status.code() as i32,
                 }
             }
@@ -255,6 +267,7 @@ impl ControllerFmu {
                 yaw_rate_ref,
                 upper_solve_time: d.upper_time.unwrap_or(0.0),
                 estimate,
+                understeer: d.understeer.unwrap_or(0.0),
                 status,
             }
         };
@@ -273,6 +286,7 @@ impl Model for ControllerFmu {
             109 => o.yaw_rate_ref,
             110 => o.upper_solve_time,
             111..=113 => o.estimate[(vr - vars::C_EST) as usize],
+            vars::C_UNDERSTEER_OUT => o.understeer,
             _ => {
                 let mut p = self.params;
                 return real_param(&mut p, vr)
@@ -286,6 +300,7 @@ impl Model for ControllerFmu {
         if (vr as usize) < vars::C_INPUT_COUNT {
             // Inputs may be anything; a non-finite one is answered with status 2 at the next sample.
             self.inputs[vr as usize] = value;
+            self.ay_set |= vr == vars::C_AY;
             return Ok(());
         }
         let field = real_param(&mut self.params, vr)
@@ -303,6 +318,7 @@ impl Model for ControllerFmu {
             vars::C_STATUS => self.out.status,
             vars::C_MODE => self.mode,
             vars::C_INPUTS => self.input_set,
+            vars::C_ONLINE => self.online,
             vars::C_HORIZON_UPPER => self.params.upper.horizon as i32,
             vars::C_HORIZON_LOWER => self.params.lower.horizon as i32,
             _ => return Err(format!("no Integer variable with value reference {vr}")),
@@ -324,6 +340,12 @@ impl Model for ControllerFmu {
             vars::C_INPUTS => {
                 return Err(format!(
                     "parameter inputs = {value} is outside the allowed values 0 (states: vx, vy and mu are inputs), 1 (measured: the FMU estimates them)"
+                ))
+            }
+            vars::C_ONLINE if allowed("online") => self.online = value,
+            vars::C_ONLINE => {
+                return Err(format!(
+                    "parameter online = {value} is outside the allowed values 0 (off), 1 (on), 2 (on unless a calibration is given)"
                 ))
             }
             vars::C_HORIZON_UPPER => self.params.upper.horizon = value as f64,
@@ -351,7 +373,7 @@ impl Model for ControllerFmu {
         }
     }
 
-    fn initialize(&mut self, start_time: f64) -> Result<(), String> {
+    fn initialize(&mut self, start_time: f64) -> Result<Option<String>, String> {
         let mut p = if self.config_file.is_empty() {
             Params::default()
         } else {
@@ -369,7 +391,11 @@ impl Model for ControllerFmu {
             match vr {
                 vars::C_HORIZON_UPPER if upper != d.upper.horizon => p.upper.horizon = upper,
                 vars::C_HORIZON_LOWER if lower != d.lower.horizon => p.lower.horizon = lower,
-                vars::C_HORIZON_UPPER | vars::C_HORIZON_LOWER | vars::C_MODE | vars::C_INPUTS => {}
+                vars::C_HORIZON_UPPER
+                | vars::C_HORIZON_LOWER
+                | vars::C_MODE
+                | vars::C_INPUTS
+                | vars::C_ONLINE => {}
                 _ => {
                     let (mut from, mut start) = (*set, d);
                     if let (Some(dst), Some(src), Some(start)) =
@@ -382,6 +408,42 @@ impl Model for ControllerFmu {
                 }
             }
         }
+        // A calibration: a file that switched the adaptation off (as `evsc calibrate` writes), or
+        // the understeer gradient set on the FMU.
+        let calibrated = !p.online.enabled
+            || (self.set.contains(&vars::C_UNDERSTEER)
+                && self.params.upper.reference_understeer != d.upper.reference_understeer);
+        p.online.enabled = match self.online {
+            0 => false,
+            1 => true,
+            _ => !calibrated,
+        };
+        let warning = (!calibrated && self.mode != 0).then(|| {
+            let source = if self.config_file.is_empty() { "the parameters" } else { "config_file" };
+            let what = if self.mode == 3 {
+                format!(
+                    "esc's yaw-rate reference uses esc.understeer_gradient = {} rad/(m/s2), evsc's compact's, \
+                     and does not adapt",
+                    p.esc.understeer_gradient
+                )
+            } else if p.online.enabled {
+                format!(
+                    "the yaw-rate reference starts from understeer gradient {} rad/(m/s2), evsc's compact's, \
+                     and adapts it and the axle cornering stiffnesses while driving",
+                    p.upper.reference_understeer
+                )
+            } else {
+                format!(
+                    "the yaw-rate reference uses understeer gradient {} rad/(m/s2), evsc's compact's \
+                     (online = 0: no adaptation)",
+                    p.upper.reference_understeer
+                )
+            };
+            format!(
+                "running uncalibrated (no calibration in {source}): {what}. Give it your car's calibration \
+                 (evsc calibrate LOG... --out car.toml) in config_file, or set understeer_gradient"
+            )
+        });
         // Measured inputs when `inputs` is set to 1 or, left at its start value 0, when the file
         // enables the estimator: `inputs` set away from its start value wins, as every parameter.
         let measured = self.input_set == 1 || p.estimation.enabled;
@@ -420,7 +482,7 @@ impl Model for ControllerFmu {
         self.start = start_time;
         self.samples = 0;
         self.out = Outputs::default();
-        Ok(())
+        Ok(warning)
     }
 
     fn do_step(&mut self, t: f64, h: f64) -> Result<Option<String>, String> {
@@ -446,5 +508,54 @@ impl Model for ControllerFmu {
             self.samples += 1;
         }
         Ok(warning)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Model;
+
+    #[test]
+    fn it_warns_once_when_uncalibrated_and_not_when_given_a_calibration() {
+        // Uncalibrated: a warning, and the adaptation on.
+        let mut c = ControllerFmu::new();
+        let w = c.initialize(0.0).unwrap().expect("a warning");
+        assert!(w.contains("uncalibrated") && w.contains("evsc calibrate"), "{w}");
+        assert!(c.params.online.enabled);
+        // The understeer gradient set: a calibration, adaptation off, no warning.
+        let mut c = ControllerFmu::new();
+        c.set_real(vars::C_UNDERSTEER, 0.003).unwrap();
+        assert_eq!(c.initialize(0.0).unwrap(), None);
+        assert!(!c.params.online.enabled);
+        assert_eq!(c.params.upper.reference_understeer, 0.003);
+        // online = 1 keeps adapting from the calibration; 0 switches it off and still warns.
+        let mut c = ControllerFmu::new();
+        c.set_real(vars::C_UNDERSTEER, 0.003).unwrap();
+        c.set_integer(vars::C_ONLINE, 1).unwrap();
+        assert_eq!(c.initialize(0.0).unwrap(), None);
+        assert!(c.params.online.enabled);
+        let mut c = ControllerFmu::new();
+        c.set_integer(vars::C_ONLINE, 0).unwrap();
+        assert!(c.initialize(0.0).unwrap().is_some_and(|w| w.contains("online = 0")));
+        assert!(!c.params.online.enabled);
+        // Out of range: refused with the allowed values.
+        let e = ControllerFmu::new().set_integer(vars::C_ONLINE, 3).unwrap_err();
+        assert!(e.contains("online = 3"), "{e}");
+    }
+
+    #[test]
+    fn a_calibration_file_is_a_calibration() {
+        let dir = std::env::temp_dir().join(format!("evsc-fmu-cal-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("car.toml");
+        std::fs::write(&f, "[upper]\nreference_understeer = 0.0031\n\n[online]\nenabled = false\n").unwrap();
+        let mut c = ControllerFmu::new();
+        c.set_string(vars::C_CONFIG, f.to_str().unwrap()).unwrap();
+        let w = c.initialize(0.0);
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(w.unwrap(), None);
+        assert_eq!(c.params.upper.reference_understeer, 0.0031);
+        assert!(!c.params.online.enabled);
     }
 }

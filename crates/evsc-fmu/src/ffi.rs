@@ -366,7 +366,9 @@ pub unsafe extern "C" fn fmi2ExitInitializationMode(c: *mut c_void) -> Fmi2Statu
     unsafe {
         with(c, "fmi2ExitInitializationMode", |i| {
             i.expect(&[Phase::Initialization], "fmi2ExitInitializationMode")?;
-            i.model.initialize(i.start_time)?;
+            if let Some(w) = i.model.initialize(i.start_time)? {
+                i.log(WARNING, &w);
+            }
             i.phase = Phase::Stepping;
             i.log(OK, &format!("{} initialized at t = {}", i.kind.model_identifier(), i.start_time));
             Ok(OK)

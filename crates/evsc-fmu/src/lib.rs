@@ -79,8 +79,9 @@ pub trait Model {
     fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), String>;
     fn get_string(&self, vr: u32) -> Result<String, String>;
     fn set_string(&mut self, vr: u32, value: &str) -> Result<(), String>;
-    /// Applies the parameters (config file, then the values set) and prepares the run.
-    fn initialize(&mut self, start_time: f64) -> Result<(), String>;
+    /// Applies the parameters (config file, then the values set) and prepares the run;
+    /// `Ok(Some(msg))` is a warning for the logger.
+    fn initialize(&mut self, start_time: f64) -> Result<Option<String>, String>;
     /// Advances from `t` by `h`; `Ok(Some(msg))` is a warning.
     fn do_step(&mut self, t: f64, h: f64) -> Result<Option<String>, String>;
 }

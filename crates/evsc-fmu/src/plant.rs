@@ -218,12 +218,12 @@ impl Model for PlantFmu {
         }
     }
 
-    fn initialize(&mut self, start_time: f64) -> Result<(), String> {
+    fn initialize(&mut self, start_time: f64) -> Result<Option<String>, String> {
         let (p, plant) = self.build(start_time)?;
         self.params = p;
         self.out = plant.outputs(&self.input());
         self.plant = Some(plant);
-        Ok(())
+        Ok(None)
     }
 
     fn do_step(&mut self, t: f64, h: f64) -> Result<Option<String>, String> {

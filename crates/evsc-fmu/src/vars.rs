@@ -38,7 +38,7 @@ use Type::{Integer, Real, String};
 /// Wheel order everywhere: front-left, front-right, rear-left, rear-right.
 pub const WHEELS: [&str; 4] = ["fl", "fr", "rl", "rr"];
 
-// Controller: inputs 0–11, outputs 100–113 and 200, parameters 300–317, 400–403, 500.
+// Controller: inputs 0–11, outputs 100–114 and 200, parameters 300–318, 400–404, 500.
 pub const C_VX: u32 = 0;
 pub const C_OMEGA: u32 = 5;
 pub const C_TORQUE_DRIVER: u32 = 9;
@@ -58,11 +58,15 @@ pub const C_YAW_REF: u32 = 109;
 pub const C_UPPER_TIME: u32 = 110;
 /// The estimate outputs `vx_est`, `vy_est`, `mu_est` (111–113).
 pub const C_EST: u32 = 111;
+/// The understeer gradient the reference uses (online-adapted or declared), `understeer` (114).
+pub const C_UNDERSTEER_OUT: u32 = 114;
 pub const C_STATUS: u32 = 200;
 pub const C_MODE: u32 = 400;
 pub const C_HORIZON_UPPER: u32 = 401;
 pub const C_HORIZON_LOWER: u32 = 402;
 pub const C_INPUTS: u32 = 403;
+pub const C_ONLINE: u32 = 404;
+pub const C_UNDERSTEER: u32 = 318;
 pub const C_CONFIG: u32 = 500;
 
 pub const CONTROLLER: &[Var] = &[
@@ -90,7 +94,7 @@ pub const CONTROLLER: &[Var] = &[
         Real,
         Input,
         "m/s2",
-        "lateral acceleration (accelerometer); measured mode only (inputs = 1), not read with inputs = 0",
+        "lateral acceleration (accelerometer); with inputs = 0 read once the importer sets it (the online adaptation's regressor; unset: Vx times the yaw rate)",
     ),
     v("delta_f", 4, Real, Input, "rad", "front road-wheel steering angle"),
     v("omega_fl", 5, Real, Input, "rad/s", "wheel spin speed, front left"),
@@ -135,6 +139,14 @@ pub const CONTROLLER: &[Var] = &[
         "estimated road friction, the lower side's (inputs = 1); 0 in states mode",
     ),
     v(
+        "understeer",
+        114,
+        Real,
+        Output,
+        "rad.s2/m",
+        "understeer gradient the yaw-rate reference uses: learnt online (online adaptation) or the calibration's; 0 for off and esc. What an ECU keeps from one drive to the next: set it as understeer_gradient with online = 1",
+    ),
+    v(
         "status",
         200,
         Integer,
@@ -167,6 +179,14 @@ pub const CONTROLLER: &[Var] = &[
     v("stribeck_c3", 315, Real, Parameter, "m/s", "LuGre Stribeck velocity"),
     v("decay_c1", 316, Real, Parameter, "", "lateral-force decay rho = c1 mu + c2: c1"),
     v("decay_c2", 317, Real, Parameter, "", "lateral-force decay rho = c1 mu + c2: c2"),
+    v(
+        "understeer_gradient",
+        318,
+        Real,
+        Parameter,
+        "rad.s2/m",
+        "the car's understeer gradient (evsc calibrate; upper.reference_understeer): set away from its start value it is a calibration, and online = 2 then adapts no more",
+    ),
     v("mode", 400, Integer, Parameter, "", "0 off, 1 fixed (controller B), 2 adaptive (controller A), 3 esc (ESC baseline)"),
     v("horizon_upper", 401, Integer, Parameter, "", "upper-layer horizon N (5-50)"),
     v("horizon_lower", 402, Integer, Parameter, "", "lower-layer horizon n (1-10)"),
@@ -179,12 +199,20 @@ pub const CONTROLLER: &[Var] = &[
         "0 states (vx, vy, mu are inputs); 1 measured: Vx, Vy and mu estimated inside from yaw_rate, ax, ay, the wheel speeds, delta_f and torque_driver (vx, vy, mu not read). Left at 0, [estimation] enabled = true in config_file selects 1",
     ),
     v(
+        "online",
+        404,
+        Integer,
+        Parameter,
+        "",
+        "online adaptation of the understeer gradient and axle cornering stiffnesses: 0 off, 1 on, 2 on unless a calibration is given (config_file with [online] enabled = false, as evsc calibrate writes, or understeer_gradient set); uncalibrated, the FMU warns once through the logger",
+    ),
+    v(
         "config_file",
         500,
         String,
         Parameter,
         "",
-        "TOML parameter file (evsc params show) over the defaults; parameters set here away from their start values override it",
+        "TOML parameter file (evsc params show, or the car's calibration from evsc calibrate) over the defaults; parameters set here away from their start values override it",
     ),
 ];
 
@@ -256,6 +284,7 @@ pub fn range(kind: crate::Kind, name: &str) -> Option<(f64, f64)> {
     match (kind, name) {
         (crate::Kind::Controller, "mode") => Some((0.0, 3.0)),
         (crate::Kind::Controller, "inputs") => Some((0.0, 1.0)),
+        (crate::Kind::Controller, "online") => Some((0.0, 2.0)),
         (crate::Kind::Controller, "horizon_upper") => Some((5.0, 50.0)),
         (crate::Kind::Controller, "horizon_lower") => Some((1.0, 10.0)),
         (crate::Kind::Controller, "Ts") => Some((1e-3, 0.1)),

@@ -252,8 +252,10 @@ fn a_non_finite_input_gives_status_2_zero_torque_and_a_warning() {
         assert_eq!(f.get_int("status"), 2);
         assert_eq!(torques(&f), [0.0; 4]);
         let m = logged(&name);
-        let w = m.iter().find(|(s, _)| *s == WARNING).expect("a warning");
-        assert!(w.1.contains("yaw_rate") && w.1.contains("status 2"), "{w:?}");
+        // The first warning is initialization's (the controller runs uncalibrated), then the input's.
+        let w: Vec<_> = m.iter().filter(|(s, _)| *s == WARNING).collect();
+        assert!(w[0].1.contains("uncalibrated"), "{w:?}");
+        assert!(w.len() == 2 && w[1].1.contains("yaw_rate") && w[1].1.contains("status 2"), "{w:?}");
         // Once the input is finite again the controller carries on.
         measure(&f, 0.3);
         assert_eq!(f.step(0.02, 0.01), OK);

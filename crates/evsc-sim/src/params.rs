@@ -5,7 +5,8 @@
 use crate::car::{Car, PlantVehicle};
 use crate::magic_formula::Coefficients;
 use evsc_core::params::{
-    Adaptive, Esc, Estimation, Field, Lower, ParamError, Params, Road, Stability, Tire, Upper, Vehicle,
+    Adaptive, Esc, Estimation, Field, Lower, Online, ParamError, Params, Road, Stability, Tire, Upper,
+    Vehicle,
 };
 use serde::{Deserialize, Serialize};
 
@@ -83,6 +84,7 @@ pub struct SimParams {
     pub lower: Lower,
     pub esc: Esc,
     pub estimation: Estimation,
+    pub online: Online,
     pub plant: Plant,
     /// What the car's sensors make of the plant's signals (off by default).
     pub sensors: crate::sensors::SensorParams,
@@ -101,6 +103,7 @@ impl SimParams {
             lower: self.lower,
             esc: self.esc,
             estimation: self.estimation,
+            online: self.online,
         }
     }
 
@@ -369,11 +372,13 @@ mod tests {
         );
         assert!(p.adaptive.tighten_unloaded && !p.lower.slip_control);
         assert_eq!((p.lower.vx_active, p.lower.vx_full, p.lower.gamma_t), (5.0, 5.0, 1.0));
+        assert!(d.online.enabled && !p.online.enabled);
         // Everything else is the default.
         let mut q = p;
         q.upper = d.upper;
         q.adaptive = d.adaptive;
         q.lower = d.lower;
+        q.online = d.online;
         assert_eq!(q, d);
         assert!(builtin("nonesuch").is_none());
         assert!(load(Some(std::path::Path::new("nonesuch.toml"))).is_err());

@@ -173,7 +173,7 @@ def open_loop(ctrl_fmu, native, config, work, measured=False):
         # The states the FMU estimates are columns of NaN: not read (they would give status 2).
         names = SENSORS + ["torque_driver", "vx", "vy", "mu"]
     else:
-        # Every input has a column (FMPy warns of a missing one); `ay` is not read in states mode.
+        # Every input has a column (FMPy warns of a missing one); `ay` feeds the online adaptation.
         names = ["vx", "vy", "yaw_rate", "ax", "ay", "delta_f"] + [f"omega_{w}" for w in WHEELS] + ["torque_driver", "mu"]
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
