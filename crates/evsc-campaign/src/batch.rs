@@ -275,6 +275,20 @@ struct Cancelled;
 /// Runs every specification, in parallel on `threads` threads (0: one per core), in the given
 /// order of results; `done` is called after each run with the number finished. A set `cancel`
 /// stops the runs under way (their records say `cancelled`) and skips the rest.
+/// Most threads a batch starts: more only queue the same cores and starve the machine (and its
+/// signal handling).
+pub const MAX_THREADS: usize = 256;
+
+/// The threads a batch runs on for a request (0: one per core), and a warning when the request
+/// was capped at [`MAX_THREADS`].
+pub fn thread_count(requested: usize) -> (usize, Option<String>) {
+    if requested > MAX_THREADS {
+        (MAX_THREADS, Some(format!("--threads {requested}: capped at {MAX_THREADS}")))
+    } else {
+        (requested, None)
+    }
+}
+
 pub fn run_all(
     specs: &[RunSpec],
     threads: usize,
@@ -296,6 +310,7 @@ pub fn run_all(
         return specs.iter().map(one).collect();
     }
     let work = || specs.par_iter().map(one).collect();
+    let (threads, _) = thread_count(threads);
     match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
         Ok(pool) => pool.install(work),
         Err(_) => work(),

@@ -33,13 +33,17 @@ pub enum UnknownController {
 /// the sensors rather than the measurement's own.
 pub fn make(name: &str, p: &SimParams) -> Result<Box<dyn Controller + Send>, UnknownController> {
     let c = make_on_states(name, p)?;
-    if !p.estimation.enabled || name == "off" {
-        return Ok(c);
-    }
     let core = p.core();
+    // Every controller behind the plausibility checks (docs/reliability.md).
+    if !p.estimation.enabled || name == "off" {
+        return Ok(Box::new(Plausible::new(&core, Dyn(c), false)));
+    }
     let observer = evsc_core::estimation::Observer::new(&core);
-    Ok(Box::new(evsc_core::estimation::Estimated::new(&core, observer, Dyn(c))))
+    let estimated = evsc_core::estimation::Estimated::new(&core, observer, Dyn(c));
+    Ok(Box::new(Plausible::new(&core, estimated, true)))
 }
+
+use evsc_core::plausibility::Plausible;
 
 /// A boxed controller as a [`Controller`] (the estimator's wrapper is generic over it).
 struct Dyn(Box<dyn Controller + Send>);

@@ -133,14 +133,19 @@ fn sensor_faults_are_flagged_the_estimate_stays_bounded_and_the_controller_goes_
                 "{fault:?} {controller}: {:?}",
                 out.failure
             );
-            let flagged = out.log.iter().find(|l| l.est_faults > 0.0);
+            // Flagged by the estimator's checks, or (a non-finite signal) by the plausibility
+            // checks in front of it, which hold the last value and latch after their fault time:
+            // then the estimator is not stepped and has no estimate to log.
+            let flagged =
+                out.log.iter().find(|l| l.est_faults > 0.0 || l.status == Status::SensorFault.code() as f64);
             let first = flagged.unwrap_or_else(|| panic!("{fault:?} {controller}: never flagged")).t;
             assert!(first > at && first < latest, "{fault:?} {controller}: flagged at {first}");
             for l in out.log.iter().filter(|l| l.t > first) {
                 assert_eq!(l.status, Status::SensorFault.code() as f64, "{fault:?} {controller} at {}", l.t);
                 assert_eq!(l.torque_add, [0.0; 4]);
+                let latched = fault == Fault::Nan && l.est_vx.is_nan();
                 assert!(
-                    l.est_vx.is_finite() && (l.est_vx - l.vx).abs() < 2.0,
+                    latched || (l.est_vx.is_finite() && (l.est_vx - l.vx).abs() < 2.0),
                     "{fault:?}: {} vs {}",
                     l.est_vx,
                     l.vx

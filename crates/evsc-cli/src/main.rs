@@ -53,6 +53,12 @@ enum Command {
 fn main() -> ExitCode {
     // A bug must still end in one line, not a backtrace.
     std::panic::set_hook(Box::new(|info| {
+        // A closed stdout (`evsc … | head -1`): stop quietly as Unix tools do; whatever was
+        // written to files is complete (every output is written atomically).
+        let text = info.to_string();
+        if text.contains("failed printing to stdout") && text.contains("Broken pipe") {
+            std::process::exit(0);
+        }
         eprintln!("error: internal error: {info} (please report this)");
     }));
     let cli = Cli::parse();

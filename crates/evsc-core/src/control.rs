@@ -103,13 +103,16 @@ pub enum Status {
     InvalidInput,
     /// Below the activation speed; zero additional torque.
     Inactive,
-    /// The estimator found a sensor fault: passive, zero additional torque.
+    /// A sensor fault (the estimator's checks, or a signal implausible for longer than
+    /// `plausibility.fault_time`): passive, zero additional torque.
     SensorFault,
+    /// A signal was implausible this period: the controller ran on its last plausible value.
+    Substituted,
 }
 
 impl Status {
     /// Numeric code for logs and the FMU (0 ok, 1 fallback, 2 invalid input, 3 inactive, 4 sensor
-    /// fault).
+    /// fault, 5 a signal substituted by its last plausible value).
     pub fn code(self) -> u8 {
         match self {
             Status::Ok => 0,
@@ -117,6 +120,7 @@ impl Status {
             Status::InvalidInput => 2,
             Status::Inactive => 3,
             Status::SensorFault => 4,
+            Status::Substituted => 5,
         }
     }
 }
@@ -140,6 +144,10 @@ pub struct Diagnostics {
     pub estimate: Option<EstimateDiag>,
     /// Understeer gradient the yaw-rate reference uses [rad/(m/s²)] (online-adapted or declared).
     pub understeer: Option<f64>,
+    /// The signals the plausibility checks rejected this period, a bit each
+    /// (`crate::plausibility::SIGNALS`), and how long the longest of them has been rejected [s].
+    pub rejected: u16,
+    pub rejected_for: f64,
 }
 
 /// The estimator's output as the logs record it.

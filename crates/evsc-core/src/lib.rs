@@ -21,6 +21,7 @@ pub mod math;
 pub mod nmpc;
 pub mod online;
 pub mod params;
+pub mod plausibility;
 pub mod reference;
 pub mod slip_control;
 pub mod stability;

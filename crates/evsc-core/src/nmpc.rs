@@ -374,6 +374,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
                 lower_time: Some(t2 - t1),
                 estimate: None,
                 understeer: Some(handling.understeer),
+                ..Diagnostics::default()
             },
         }
     }

@@ -16,6 +16,7 @@ use evsc_core::estimation::{Estimated, Observer};
 use evsc_core::lower::hinge::HingeNewton;
 use evsc_core::nmpc::{Mode, Nmpc};
 use evsc_core::params::Params;
+use evsc_core::plausibility::Plausible;
 use evsc_core::reference::{Bicycle, YawReference};
 use evsc_core::stability::stability_index;
 use evsc_core::upper::newton::NewtonSolver;
@@ -218,11 +219,11 @@ impl ControllerFmu {
         let bad = vars::C_MEASURED_INPUTS.into_iter().find(|&k| !self.inputs[k as usize].is_finite());
         let warning = bad.map(|k| {
             format!(
-                "input {} = {} is not finite: status 2, zero additional torque (a sensor fault, \
-                 status 4, if it lasts {} s)",
+                "input {} = {} is not finite: its last plausible value is used (status 5; a sensor \
+                 fault, status 4, passive, if it lasts {} s)",
                 name(k, Type::Real),
                 self.inputs[k as usize],
-                self.params.estimation.fault_time
+                self.params.plausibility.fault_time
             )
         });
         let Some(c) = self.controller.as_deref_mut() else {
@@ -454,11 +455,12 @@ impl Model for ControllerFmu {
         self.input_set = measured as i32;
         self.reference = YawReference::new(p.upper.ts);
         // As `evsc_campaign::controllers::make` with `estimation.enabled`: behind the observer.
+        // Behind the plausibility checks, as every controller (docs/reliability.md).
         fn on<C: Controller + 'static>(p: &Params, measured: bool, c: C) -> Box<dyn Controller> {
             if measured {
-                Box::new(Estimated::new(p, Observer::new(p), c))
+                Box::new(Plausible::new(p, Estimated::new(p, Observer::new(p), c), true))
             } else {
-                Box::new(c)
+                Box::new(Plausible::new(p, c, false))
             }
         }
         let nmpc = |mode, name| {

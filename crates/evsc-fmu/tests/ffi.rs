@@ -653,23 +653,36 @@ fn a_lasting_non_finite_sensor_is_a_sensor_fault_status_4() {
     }
     assert_ne!(torques(&f), [0.0; 4]);
     let vx_est = f.get("vx_est");
-    // A NaN gyro: status 2 and a warning naming it, the estimate held ...
+    // A NaN gyro: a warning naming it, the controller on its last plausible value (status 5) ...
     assert_eq!(f.set("yaw_rate", f64::NAN), OK);
     assert_eq!(f.step(t, 0.01), WARNING);
     t += 0.01;
-    assert_eq!((f.get_int("status"), torques(&f)), (2, [0.0; 4]));
-    assert_eq!(f.get("vx_est"), vx_est);
+    assert_eq!(f.get_int("status"), 5);
+    assert_ne!(torques(&f), [0.0; 4]);
+    assert!((f.get("vx_est") - vx_est).abs() < 0.1, "the estimate goes on");
     let m = logged("sensor-fault");
     assert!(
         m.iter().any(|(s, w)| *s == WARNING && w.contains("yaw_rate") && w.contains("status 4")),
         "{m:?}"
     );
-    // ... and once it has lasted `estimation.fault_time` (0.3 s), a sensor fault: passive, latched.
+    // ... and once it has lasted `plausibility.fault_time` (0.2 s), a sensor fault: passive, latched.
     for _ in 0..40 {
         assert_eq!(f.step(t, 0.01), WARNING);
         t += 0.01;
     }
+    assert_eq!((f.get_int("status"), torques(&f)), (4, [0.0; 4]));
     sense(&f, 0.3);
     assert_eq!(f.step(t, 0.01), OK);
+    t += 0.01;
     assert_eq!((f.get_int("status"), torques(&f)), (4, [0.0; 4]));
+    // Plausible again: normal operation within 0.5 s.
+    let mut back = 0;
+    while f.get_int("status") != 0 {
+        sense(&f, 0.3);
+        assert_eq!(f.step(t, 0.01), OK);
+        t += 0.01;
+        back += 1;
+        assert!(back < 50, "no recovery within 0.5 s");
+    }
+    assert_ne!(torques(&f), [0.0; 4]);
 }

@@ -377,6 +377,7 @@ fn status_name(s: Status) -> &'static str {
         Status::InvalidInput => "invalid_input",
         Status::Inactive => "inactive",
         Status::SensorFault => "sensor_fault",
+        Status::Substituted => "substituted",
     }
 }
 

@@ -55,19 +55,22 @@ def test_stepping_from_python_reproduces_the_closed_loop(name, steady_params):
     assert replay(steps[:400])[0] < 1e-9
 
 
-def test_non_finite_measurements_give_zero_torque_and_say_so():
+def test_non_finite_measurements_are_held_over_and_say_so():
     c = evsc.Controller("adaptive")
     m = {"t": 0.0, "vx": 20.0, "vy": 0.0, "yaw_rate": 0.1, "ax": 0.0, "ay": 2.0, "delta_f": 0.02,
          "omega": [66.0] * 4, "torque_driver": 0.0, "mu": 0.9}
     torques, diag = c.step(m)
     assert diag["status"] == "ok" and any(abs(t) > 0 for t in torques)
     assert -1.0 <= diag["stability_index"] <= 1.0 and diag["estimate"] is None
-    for field in ("vx", "yaw_rate", "mu"):
-        bad = dict(m, **{field: math.nan})
+    # A non-finite sample never reaches the controller: its last plausible value does (status 5,
+    # docs/reliability.md), and the torques stay finite.
+    for k, field in enumerate(("vx", "yaw_rate", "mu")):
+        bad = dict(m, t=0.01 * (k + 1), **{field: math.nan})
         torques, diag = c.step(bad)
-        assert torques == (0.0, 0.0, 0.0, 0.0) and diag["status"] == "invalid_input" and diag["status_code"] == 2
-    torques, diag = c.step(dict(m, omega=[66.0, math.inf, 66.0, 66.0]))
-    assert diag["status"] == "invalid_input"
+        assert diag["status"] == "substituted" and diag["status_code"] == 5, diag
+        assert all(math.isfinite(t) for t in torques)
+    torques, diag = c.step(dict(m, t=0.04, omega=[66.0, math.inf, 66.0, 66.0]))
+    assert diag["status"] == "substituted"
 
 
 def test_bad_measurements_are_refused_with_the_field_named():

@@ -5,8 +5,8 @@
 use crate::car::{Car, PlantVehicle};
 use crate::magic_formula::Coefficients;
 use evsc_core::params::{
-    Adaptive, Esc, Estimation, Field, Lower, Online, ParamError, Params, Road, Stability, Tire, Upper,
-    Vehicle,
+    Adaptive, Esc, Estimation, Field, Lower, Online, ParamError, Params, Plausibility, Road, Stability, Tire,
+    Upper, Vehicle,
 };
 use serde::{Deserialize, Serialize};
 
@@ -85,6 +85,7 @@ pub struct SimParams {
     pub esc: Esc,
     pub estimation: Estimation,
     pub online: Online,
+    pub plausibility: Plausibility,
     pub plant: Plant,
     /// What the car's sensors make of the plant's signals (off by default).
     pub sensors: crate::sensors::SensorParams,
@@ -104,6 +105,7 @@ impl SimParams {
             esc: self.esc,
             estimation: self.estimation,
             online: self.online,
+            plausibility: self.plausibility,
         }
     }
 
@@ -206,22 +208,20 @@ pub fn builtin_names() -> String {
 /// names no file but a built-in set ([`BUILTIN`]) loads that set; a file of that name wins. A bare
 /// name (no folder) that is neither is refused with the built-in names.
 pub fn load(path: Option<&std::path::Path>) -> Result<SimParams, evsc_config::ConfigError> {
-    match path {
-        Some(p) if !p.exists() => match p.to_str().and_then(builtin) {
-            Some(set) => Ok(set),
-            None if p.components().count() == 1 && p.extension().is_none() => {
-                Err(evsc_config::ConfigError::Refused {
-                    path: p.to_path_buf(),
-                    reason: format!(
-                        "no such file, and no built-in parameter set of that name ({})",
-                        builtin_names()
-                    ),
-                })
-            }
-            None => load_file(p, 0),
-        },
-        Some(p) => load_file(p, 0),
-        None => Ok(SimParams::default()),
+    let Some(p) = path else { return Ok(SimParams::default()) };
+    // A bare name (no folder, no extension) is a built-in set unless a regular file of that name
+    // is here: a folder called `paper` does not hide the built-in.
+    let bare = p.components().count() == 1 && p.extension().is_none();
+    if p.is_file() || !bare {
+        return load_file(p, 0);
+    }
+    match p.to_str().and_then(builtin) {
+        Some(set) => Ok(set),
+        None if !p.exists() => Err(evsc_config::ConfigError::Refused {
+            path: p.to_path_buf(),
+            reason: format!("no such file, and no built-in parameter set of that name ({})", builtin_names()),
+        }),
+        None => load_file(p, 0),
     }
 }
 

@@ -14,7 +14,7 @@ pub struct Args {
     /// `{"scenario", "controller", "mu", "speed", "params", "overrides", "seed", "id"}` (only
     /// `scenario` is needed; `docs/python.md`).
     specs: PathBuf,
-    /// Threads (0: one per core).
+    /// Threads (0: one per core; at most 256).
     #[arg(long, default_value_t = 0)]
     threads: usize,
     /// Parent directory of the batch folder (a new `batch-<name>-NNN` every time).
@@ -36,9 +36,13 @@ pub fn run(a: Args) -> Result<()> {
         }
         eprintln!("\ninterrupted: stopping the runs under way, then writing the finished ones");
     });
+    let (threads, capped) = evsc_campaign::batch::thread_count(a.threads);
+    if let Some(w) = capped {
+        eprintln!("warning: {w}");
+    }
     let bar = progress_bar(specs.len() as u64, "batch");
     let start = std::time::Instant::now();
-    let records = run_all(&specs, a.threads, &|n| bar.set_position(n as u64), &CANCEL);
+    let records = run_all(&specs, threads, &|n| bar.set_position(n as u64), &CANCEL);
     let elapsed = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
     let interrupted = CANCEL.load(Ordering::SeqCst);

@@ -1,0 +1,173 @@
+//! No burst of bad samples corrupts a controller (docs/reliability.md).
+//!
+//! Measurement sequences are recorded on the plant (a lane change, a sine with dwell, a μ-split
+//! stop; true states, and the car's sensors for the controllers on estimates) and replayed open
+//! loop into each controller as `evsc_campaign::controllers::make` builds it (behind the
+//! plausibility checks), undisturbed and with random bursts of 1 to 50 bad samples on one signal:
+//! ±1e300, ±1e6, NaN, ±∞, ×1000 spikes, a stuck value, a sign flip, a frozen timestamp. Every
+//! output must be finite and within its limits throughout; 0.5 s after the burst the torques must
+//! equal the undisturbed run's within 1 N·m — asserted on true states for bursts shorter than the
+//! fault time, measured and reported for the others.
+
+use evsc_core::control::{additional_torque_range, Controller, Measurement, Output};
+use evsc_sim::params::SimParams;
+use evsc_sim::scenario::Scenario;
+
+/// Rides along as the uncontrolled car and keeps the measurements.
+struct Tap(Vec<Measurement>);
+
+impl Controller for Tap {
+    fn name(&self) -> &'static str {
+        "off"
+    }
+    fn reset(&mut self) {
+        self.0.clear();
+    }
+    fn step(&mut self, m: &Measurement) -> Output {
+        self.0.push(*m);
+        Output::default()
+    }
+}
+
+fn record(scenario: &str, p: &SimParams) -> Vec<Measurement> {
+    let s = Scenario::builtin(scenario).unwrap();
+    let mut tap = Tap(Vec::new());
+    let _ = evsc_sim::runner::run(&s, p, &mut tap, &mut |_| {});
+    tap.0
+}
+
+/// xorshift64*: the same bursts on every machine.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn below(&mut self, n: usize) -> usize {
+        ((self.next() * n as f64) as usize).min(n - 1)
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Kind {
+    Value(f64),
+    Spike,
+    Stuck,
+    Flip,
+    FrozenTime,
+}
+
+const KINDS: [Kind; 11] = [
+    Kind::Value(1e300),
+    Kind::Value(-1e300),
+    Kind::Value(1e6),
+    Kind::Value(-1e6),
+    Kind::Value(f64::NAN),
+    Kind::Value(f64::INFINITY),
+    Kind::Value(f64::NEG_INFINITY),
+    Kind::Spike,
+    Kind::Stuck,
+    Kind::Flip,
+    Kind::FrozenTime,
+];
+
+/// The signals a controller reads in each mode (Vx, Vy and μ are the estimator's when measured).
+fn signals(measured: bool) -> Vec<usize> {
+    (1..Measurement::FIELDS).filter(|&i| !(measured && [1, 2, 12].contains(&i))).collect()
+}
+
+fn replay(c: &mut dyn Controller, ms: &[Measurement]) -> Vec<Output> {
+    c.reset();
+    ms.iter().map(|m| c.step(m)).collect()
+}
+
+#[test]
+fn bursts_of_bad_samples_leave_every_controller_as_it_was_half_a_second_later() {
+    let mut rng = Rng(0x005E_ED0F_B0A5);
+    let (mut misses, mut hard) = (Vec::new(), Vec::new());
+    let mut trials = 0;
+    for measured in [false, true] {
+        let mut p = SimParams::default();
+        // The same iterations on any machine: no wall-clock cap on the upper layer.
+        p.upper.max_time = 1.0;
+        p.sensors.enabled = measured;
+        p.estimation.enabled = measured;
+        let recordings: Vec<(&str, Vec<Measurement>)> =
+            ["dlc-decel", "sine-dwell", "mu-split-braking"].iter().map(|s| (*s, record(s, &p))).collect();
+        for name in ["off", "esc", "fixed", "adaptive"] {
+            let mut c = evsc_campaign::controllers::make(name, &p).unwrap();
+            for (scenario, ms) in &recordings {
+                let clean = replay(c.as_mut(), ms);
+                for _ in 0..4 {
+                    let kind = KINDS[rng.below(KINDS.len())];
+                    let sigs = signals(measured);
+                    let signal =
+                        if matches!(kind, Kind::FrozenTime) { 0 } else { sigs[rng.below(sigs.len())] };
+                    let len = 1 + rng.below(50);
+                    let start = 50 + rng.below(ms.len() - 150);
+                    let end = (start + len).min(ms.len());
+                    let mut bad = ms.clone();
+                    let stuck = ms[start].to_fields()[signal];
+                    for (k, m) in bad.iter_mut().enumerate().take(end).skip(start) {
+                        let mut f = m.to_fields();
+                        f[signal] = match kind {
+                            Kind::Value(v) => v,
+                            Kind::Spike => f[signal] * 1000.0,
+                            Kind::Stuck => stuck,
+                            Kind::Flip => -f[signal],
+                            Kind::FrozenTime => ms[start].t,
+                        };
+                        let _ = k;
+                        *m = Measurement::from_fields(&f);
+                    }
+                    let out = replay(c.as_mut(), &bad);
+                    trials += 1;
+                    let what = format!(
+                        "{name} ({}) on {scenario}: {kind:?} on {} for {len} samples from t = {:.2} s",
+                        if measured { "measured" } else { "states" },
+                        evsc_core::plausibility::SIGNALS[signal],
+                        ms[start].t
+                    );
+                    for (k, (o, m)) in out.iter().zip(ms).enumerate() {
+                        let (lo, hi) = additional_torque_range(m.torque_driver, p.vehicle.torque_add_max);
+                        for &x in &o.torque_add {
+                            assert!(
+                                x.is_finite() && x >= lo - 1e-9 && x <= hi + 1e-9,
+                                "{what}: step {k}: {x}"
+                            );
+                        }
+                        for v in o.diag.slip_ref.into_iter().flatten().chain(o.diag.yaw_rate_ref) {
+                            assert!(v.is_finite(), "{what}: step {k}: non-finite diagnostics");
+                        }
+                    }
+                    // 0.5 s after the burst: the undisturbed run's torques within 1 N·m.
+                    let after = end + (0.5 / p.upper.ts).round() as usize;
+                    let worst = (after..ms.len())
+                        .flat_map(|k| (0..4).map(move |w| (k, w)))
+                        .map(|(k, w)| (out[k].torque_add[w] - clean[k].torque_add[w]).abs())
+                        .fold(0.0, f64::max);
+                    if worst > 1.0 {
+                        // Latched (longer than the fault time) or on estimates: measured, reported.
+                        let latched = len as f64 * p.upper.ts > p.plausibility.fault_time;
+                        if measured || latched {
+                            misses.push(format!("{what}: {worst:.2} N·m"));
+                        } else {
+                            hard.push(format!("{what}: {worst:.2} N·m"));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    for m in &misses {
+        eprintln!("not recovered (measured or latched): {m}");
+    }
+    eprintln!("{} of {trials} bursts recovered within 1 N·m after 0.5 s", trials - misses.len() - hard.len());
+    // On true states a burst shorter than the fault time is held over and forgotten. Longer ones
+    // latch the safe mode and restart the controller, and on estimates the held samples move the
+    // estimator: those are measured and reported (docs/reliability.md), not yet within 1 N·m.
+    assert!(hard.is_empty(), "short bursts on true states not recovered: {hard:#?}");
+}

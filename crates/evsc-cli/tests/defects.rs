@@ -1,0 +1,73 @@
+//! The defects found on the new surfaces (docs/reliability.md), each with the test that failed
+//! before its fix.
+
+mod common;
+
+use common::TmpDir;
+use std::process::Command;
+
+fn evsc_in(dir: &std::path::Path, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_evsc")).current_dir(dir).args(args).output().expect("evsc runs")
+}
+
+fn key(out: &[u8], name: &str) -> String {
+    let text = String::from_utf8_lossy(out);
+    text.lines()
+        .find_map(|l| l.strip_prefix(&format!("{name} = ")))
+        .map(|v| v.split_whitespace().next().unwrap_or("").to_string())
+        .unwrap_or_else(|| panic!("no {name} in {text}"))
+}
+
+#[test]
+fn a_folder_named_like_a_built_in_set_does_not_hide_it_but_a_file_does() {
+    let d = TmpDir::new("evsc-defects", "builtin-folder");
+    std::fs::create_dir(d.join("paper")).unwrap();
+    let o = evsc_in(&d, &["params", "show", "--params", "paper"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(key(&o.stdout, "vy_reference"), "false", "the built-in paper set");
+    // A regular file of that name is the user's: it wins.
+    std::fs::remove_dir(d.join("paper")).unwrap();
+    std::fs::write(d.join("paper"), "[upper]\nhorizon = 12\n").unwrap();
+    let o = evsc_in(&d, &["params", "show", "--params", "paper"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(key(&o.stdout, "horizon"), "12.0");
+    assert_eq!(key(&o.stdout, "vy_reference"), "true", "the file, over the defaults");
+}
+
+#[test]
+fn a_closed_stdout_ends_quietly() {
+    use std::process::Stdio;
+    // `evsc params show | head -0`: the reader is gone before evsc writes.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_evsc"))
+        .args(["params", "show"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{:?}: {err}", o.status);
+    assert!(!err.contains("panicked") && !err.contains("internal error"), "{err}");
+    // The command itself still works when read.
+    let o = common::evsc(&["params", "show"]);
+    assert!(o.status.success() && !o.stdout.is_empty());
+}
+
+#[test]
+fn a_huge_thread_count_is_capped_with_a_warning() {
+    let d = TmpDir::new("evsc-defects", "threads");
+    let specs = d.join("runs.jsonl");
+    std::fs::write(&specs, "{\"scenario\": \"step-steer\", \"controller\": \"off\"}\n").unwrap();
+    let o = common::evsc(&[
+        "batch",
+        specs.to_str().unwrap(),
+        "--threads",
+        "100000",
+        "--out",
+        d.join("out").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("--threads 100000: capped at 256"), "{err}");
+}

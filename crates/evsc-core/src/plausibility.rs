@@ -1,0 +1,462 @@
+//! Plausibility in front of every controller: no single sample can corrupt it.
+//!
+//! A production ESC treats every signal as suspect. [`Plausible`] checks each sample of each
+//! signal the controller reads against its physical range, its rate limit (the distance from the
+//! last plausible value may grow by the limit times the time since) and, for the yaw rate, against
+//! the two redundant references a car has (the rear wheels' speed difference and Ay/Vx: when they
+//! agree with each other and not with the gyro for 0.15 s, below 0.4 g). A frozen
+//! or non-finite timestamp is replaced by the last one plus a period. A rejected sample is
+//! replaced by the signal's last plausible value and never reaches the controller: its filters,
+//! integrators, warm starts and adaptive estimates see only plausible values (status 5 while
+//! any is substituted). A signal rejected for longer than `plausibility.fault_time` is a latched
+//! fault: passive, zero additional torque, status 4, the controller not stepped; once every
+//! signal has been plausible for `plausibility.recovery_time` the controller starts afresh. The
+//! diagnostics say which signals are being rejected (a bit per [`SIGNALS`] entry) and for how
+//! long. Ranges and their sources: `docs/reliability.md`.
+//!
+//! With measured inputs (the estimator behind it) Vx, Vy and μ are the estimator's and are not
+//! checked here. No heap: a few numbers per signal.
+
+use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
+use crate::params::{Params, Plausibility, MU_RANGE};
+
+/// The signals, in [`Measurement::to_fields`] order: bit `i` of `Diagnostics::rejected` is
+/// `SIGNALS[i]`.
+pub const SIGNALS: [&str; Measurement::FIELDS] = [
+    "t",
+    "vx",
+    "vy",
+    "yaw_rate",
+    "ax",
+    "ay",
+    "delta_f",
+    "omega_fl",
+    "omega_fr",
+    "omega_rl",
+    "omega_rr",
+    "torque_driver",
+    "mu",
+];
+
+const T: usize = 0;
+const VX: usize = 1;
+const VY: usize = 2;
+const YAW: usize = 3;
+const AX: usize = 4;
+const AY: usize = 5;
+const DELTA: usize = 6;
+const OMEGA: usize = 7;
+const TD: usize = 11;
+const MU: usize = 12;
+/// The signals an estimator in front of the controller computes (not checked with measured inputs).
+const ESTIMATED: [usize; 3] = [VX, VY, MU];
+/// Reverse wheel speed still plausible [m/s] (a car rolling back).
+const WHEEL_REVERSE: f64 = 20.0;
+/// Below this speed the yaw rate's cross-check is not made [m/s].
+const CROSS_SPEED: f64 = 5.0;
+/// The cross-check's relative tolerance [-].
+const CROSS_SHARE: f64 = 0.3;
+/// The cross-check must fail this long before the yaw rate is rejected [s]: in a quick lane
+/// change the sideslip rate parts Ay/Vx from γ and the controller's own torques part the rear
+/// wheels, for a few periods, while a stuck or flipped gyro disagrees for good.
+const CROSS_TIME: f64 = 0.15;
+/// The rear wheels tell the yaw rate only while rolling within this share of Vx [-].
+const CROSS_ROLLING: f64 = 0.1;
+/// The cross-check is made only below this |Ay| [m/s²]: in a spin or at the limit the sideslip
+/// parts both references from γ at once (a spinning car's Ay/Vx and wheels agree at half its γ).
+const CROSS_AY_MAX: f64 = 4.0;
+
+/// A controller behind the plausibility checks.
+pub struct Plausible<C: Controller> {
+    pub inner: C,
+    cfg: Plausibility,
+    ts: f64,
+    steering_ratio: f64,
+    wheel_radius: f64,
+    track: f64,
+    /// Vx, Vy and μ are the estimator's (not checked).
+    measured: bool,
+    /// Each signal's last plausible value and when it was taken [s] (NaN: none yet).
+    held: [f64; Measurement::FIELDS],
+    held_t: [f64; Measurement::FIELDS],
+    /// Since when each signal has been rejected [s] (NaN: it is not).
+    rejected_since: [f64; Measurement::FIELDS],
+    last_t: f64,
+    /// Since when the yaw rate's cross-check has failed [s] (NaN: it has not).
+    cross_since: f64,
+    latched: bool,
+    /// Since when every signal has been plausible while latched [s].
+    plausible_since: f64,
+}
+
+impl<C: Controller> Plausible<C> {
+    /// `measured`: the inner controller estimates Vx, Vy and μ itself.
+    pub fn new(p: &Params, inner: C, measured: bool) -> Self {
+        let mut s = Plausible {
+            inner,
+            cfg: p.plausibility,
+            ts: p.upper.ts,
+            steering_ratio: p.vehicle.steering_ratio,
+            wheel_radius: p.vehicle.wheel_radius,
+            track: p.vehicle.track,
+            measured,
+            held: [f64::NAN; Measurement::FIELDS],
+            held_t: [f64::NAN; Measurement::FIELDS],
+            rejected_since: [f64::NAN; Measurement::FIELDS],
+            last_t: f64::NAN,
+            cross_since: f64::NAN,
+            latched: false,
+            plausible_since: f64::NAN,
+        };
+        s.clear();
+        s
+    }
+
+    fn clear(&mut self) {
+        self.held = [f64::NAN; Measurement::FIELDS];
+        self.held_t = [f64::NAN; Measurement::FIELDS];
+        self.rejected_since = [f64::NAN; Measurement::FIELDS];
+        self.last_t = f64::NAN;
+        self.cross_since = f64::NAN;
+        self.latched = false;
+        self.plausible_since = f64::NAN;
+    }
+
+    fn checked(&self, i: usize) -> bool {
+        !(self.measured && ESTIMATED.contains(&i))
+    }
+
+    /// Signal `i`'s range.
+    fn range(&self, i: usize) -> (f64, f64) {
+        let c = &self.cfg;
+        let w = c.wheel_speed_max / self.wheel_radius;
+        match i {
+            VX => (c.vx_min, c.vx_max),
+            VY => (-c.vy_max, c.vy_max),
+            YAW => (-c.yaw_rate_max, c.yaw_rate_max),
+            AX | AY => (-c.accel_max, c.accel_max),
+            DELTA => (-c.handwheel_max / self.steering_ratio, c.handwheel_max / self.steering_ratio),
+            TD => (-c.torque_driver_max, c.torque_driver_max),
+            MU => MU_RANGE,
+            _ if (OMEGA..OMEGA + 4).contains(&i) => (-WHEEL_REVERSE / self.wheel_radius, w),
+            _ => (f64::NEG_INFINITY, f64::INFINITY),
+        }
+    }
+
+    /// Signal `i`'s rate limit [unit/s] (infinite: none).
+    fn rate(&self, i: usize) -> f64 {
+        let c = &self.cfg;
+        match i {
+            VX => c.vx_rate_max,
+            VY => c.vy_rate_max,
+            YAW => c.yaw_accel_max,
+            AX | AY => c.jerk_max,
+            DELTA => c.handwheel_rate_max / self.steering_ratio,
+            _ if (OMEGA..OMEGA + 4).contains(&i) => c.wheel_accel_max,
+            _ => f64::INFINITY,
+        }
+    }
+
+    /// Whether value `x` of signal `i` at time `t` is plausible against its range and rate.
+    fn plausible(&self, i: usize, x: f64, t: f64) -> bool {
+        let (lo, hi) = self.range(i);
+        if !(x.is_finite() && (lo..=hi).contains(&x)) {
+            return false;
+        }
+        let (h, ht) = (self.held[i], self.held_t[i]);
+        !h.is_finite() || libm::fabs(x - h) <= self.rate(i) * (t - ht).max(self.ts)
+    }
+
+    /// The yaw rate against the rear wheels' speed difference and Ay/Vx: implausible when both,
+    /// agreeing with each other, disagree with it (the wheels only while they roll).
+    fn yaw_disagrees(&self, f: &[f64; Measurement::FIELDS]) -> bool {
+        let (vx, gamma) = (f[VX], f[YAW]);
+        if !(vx.is_finite() && vx > CROSS_SPEED && libm::fabs(f[AY]) <= CROSS_AY_MAX) {
+            return false;
+        }
+        let (rl, rr) = (f[OMEGA + 2] * self.wheel_radius, f[OMEGA + 3] * self.wheel_radius);
+        let rolling = |v: f64| libm::fabs(v - vx) <= CROSS_ROLLING * vx;
+        if !(rolling(rl) && rolling(rr)) {
+            return false;
+        }
+        let wheels = (rr - rl) / self.track;
+        let lateral = f[AY] / vx;
+        let tol = self.cfg.yaw_cross_tolerance + CROSS_SHARE * libm::fabs(gamma);
+        // The two references must agree with each other: in a limit manoeuvre the sideslip rate
+        // and the controller's braking part them from γ and from each other.
+        libm::fabs(wheels - lateral) <= tol
+            && libm::fabs(gamma - wheels) > tol
+            && libm::fabs(gamma - lateral) > tol
+    }
+
+    fn passive(&self, status: Status, rejected: u16, longest: f64) -> Output {
+        Output {
+            torque_add: [0.0; 4],
+            diag: Diagnostics { status, rejected, rejected_for: longest, ..Diagnostics::default() },
+        }
+    }
+}
+
+impl<C: Controller> Controller for Plausible<C> {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+
+    fn reset(&mut self) {
+        self.inner.reset();
+        self.clear();
+    }
+
+    fn step(&mut self, m: &Measurement) -> Output {
+        let mut f = m.to_fields();
+        let mut rejected: u16 = 0;
+        // Time: finite and increasing, else the last plus a period.
+        let t = if f[T].is_finite() && (self.last_t.is_nan() || f[T] > self.last_t) {
+            f[T]
+        } else {
+            rejected |= 1 << T;
+            if self.last_t.is_finite() {
+                self.last_t + self.ts
+            } else {
+                0.0
+            }
+        };
+        f[T] = t;
+        let mut ok = [true; Measurement::FIELDS];
+        for (i, k) in ok.iter_mut().enumerate().skip(1) {
+            *k = !self.checked(i) || self.plausible(i, f[i], t);
+        }
+        // The cross-check on values that passed their own checks (the speed and wheels held ones).
+        let mut suspect = false;
+        if ok[YAW] && self.checked(VX) {
+            let mut g = f;
+            for i in [VX, AY, OMEGA + 2, OMEGA + 3] {
+                if !ok[i] {
+                    g[i] = self.held[i];
+                }
+            }
+            if self.yaw_disagrees(&g) {
+                if self.cross_since.is_nan() {
+                    self.cross_since = t;
+                }
+                ok[YAW] = t - self.cross_since + self.ts < CROSS_TIME;
+                // Suspect: passed on, but not held (the held value stays the last consistent one).
+                suspect = ok[YAW];
+            } else {
+                self.cross_since = f64::NAN;
+            }
+        }
+        let mut missing = false;
+        for i in 0..Measurement::FIELDS {
+            if i == T || !self.checked(i) {
+                continue;
+            }
+            if ok[i] {
+                if !(i == YAW && suspect) {
+                    self.held[i] = f[i];
+                    self.held_t[i] = t;
+                }
+                self.rejected_since[i] = f64::NAN;
+            } else {
+                rejected |= 1 << i;
+                if self.rejected_since[i].is_nan() {
+                    self.rejected_since[i] = t;
+                }
+                missing |= self.held[i].is_nan();
+                f[i] = self.held[i];
+            }
+        }
+        if rejected & (1 << T) != 0 {
+            self.rejected_since[T] = if self.rejected_since[T].is_nan() { t } else { self.rejected_since[T] };
+        } else {
+            self.rejected_since[T] = f64::NAN;
+        }
+        self.last_t = t;
+        let longest =
+            self.rejected_since.iter().filter(|s| s.is_finite()).map(|s| t - s + self.ts).fold(0.0, f64::max);
+        if longest > self.cfg.fault_time {
+            self.latched = true;
+        }
+        if self.latched {
+            if rejected != 0 {
+                self.plausible_since = f64::NAN;
+                return self.passive(Status::SensorFault, rejected, longest);
+            }
+            if self.plausible_since.is_nan() {
+                self.plausible_since = t;
+            }
+            if t - self.plausible_since + self.ts < self.cfg.recovery_time {
+                return self.passive(Status::SensorFault, 0, 0.0);
+            }
+            // Recovered: the controller starts afresh from plausible values.
+            self.latched = false;
+            self.plausible_since = f64::NAN;
+            self.inner.reset();
+        }
+        if missing {
+            // A signal that has never been plausible has nothing to hold.
+            return self.passive(Status::InvalidInput, rejected, longest);
+        }
+        let mut out = self.inner.step(&Measurement::from_fields(&f));
+        if rejected != 0 && out.diag.status == Status::Ok {
+            out.diag.status = Status::Substituted;
+        }
+        out.diag.rejected = rejected;
+        out.diag.rejected_for = longest;
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::Off;
+
+    /// Counts its steps and keeps the last measurement it saw.
+    #[derive(Default)]
+    struct Probe {
+        seen: Option<Measurement>,
+        steps: usize,
+        resets: usize,
+    }
+
+    impl Controller for Probe {
+        fn name(&self) -> &'static str {
+            "probe"
+        }
+        fn reset(&mut self) {
+            self.resets += 1;
+        }
+        fn step(&mut self, m: &Measurement) -> Output {
+            self.seen = Some(*m);
+            self.steps += 1;
+            Output { torque_add: [10.0; 4], diag: Diagnostics::default() }
+        }
+    }
+
+    fn cruise(t: f64) -> Measurement {
+        let p = Params::default();
+        let w = 20.0 / p.vehicle.wheel_radius;
+        Measurement {
+            t,
+            vx: 20.0,
+            vy: 0.1,
+            yaw_rate: 0.2,
+            ax: 0.0,
+            ay: 4.0,
+            delta_f: 0.02,
+            omega: [w - 0.4, w + 0.4, w - 0.5, w + 0.5],
+            torque_driver: 50.0,
+            mu: 0.9,
+        }
+    }
+
+    #[test]
+    fn an_absurd_sample_is_replaced_by_the_held_value_and_never_reaches_the_controller() {
+        let p = Params::default();
+        let mut c = Plausible::new(&p, Probe::default(), false);
+        assert_eq!(c.step(&cruise(0.0)).diag.status, Status::Ok);
+        for (k, bad) in [1e300, -1e300, 1e6, f64::NAN, f64::INFINITY, 200.0].into_iter().enumerate() {
+            let mut m = cruise(0.01 * (k + 1) as f64);
+            m.yaw_rate = bad;
+            let o = c.step(&m);
+            assert_eq!(o.diag.status, Status::Substituted, "{bad}");
+            assert_eq!(o.diag.rejected, 1 << YAW, "{bad}");
+            assert_eq!(c.inner.seen.unwrap().yaw_rate, 0.2, "{bad}: the controller saw the held value");
+        }
+    }
+
+    #[test]
+    fn a_sign_flip_and_a_stuck_gyro_fail_the_rate_limit_and_the_cross_check() {
+        let p = Params::default();
+        let mut c = Plausible::new(&p, Probe::default(), false);
+        c.step(&cruise(0.0));
+        let mut m = cruise(0.01);
+        m.yaw_rate = -0.25;
+        assert_eq!(c.step(&m).diag.rejected, 1 << YAW, "beyond the yaw acceleration's limit");
+        // A flip the rate limit lets through (0.4 rad/s in 10 ms) fails the cross-check once it lasts.
+        let mut c = Plausible::new(&p, Probe::default(), false);
+        c.step(&cruise(0.0));
+        let flips: std::vec::Vec<u16> = (1..30)
+            .map(|k| {
+                let mut m = cruise(0.01 * k as f64);
+                m.yaw_rate = -0.2;
+                c.step(&m).diag.rejected
+            })
+            .collect();
+        let n = (CROSS_TIME / p.upper.ts).round() as usize;
+        assert!(
+            flips[..n - 1].iter().all(|&r| r == 0) && flips[n + 1..].iter().all(|&r| r == 1 << YAW),
+            "{flips:?}"
+        );
+        assert_eq!(c.inner.seen.unwrap().yaw_rate, 0.2, "the last consistent value is held");
+        // A gyro stuck at 0 in the turn: plausible by range and rate once it got there slowly, but
+        // the wheels and Ay/Vx both say 0.2 rad/s.
+        let mut c = Plausible::new(&p, Probe::default(), false);
+        for k in 0..70 {
+            let mut m = cruise(0.01 * k as f64);
+            m.yaw_rate = (0.2 - 0.004 * k as f64).max(0.0);
+            let o = c.step(&m);
+            if k > 40 + (CROSS_TIME / p.upper.ts) as usize {
+                assert_ne!(o.diag.rejected & (1 << YAW), 0, "{k}: {}", m.yaw_rate);
+            }
+        }
+    }
+
+    #[test]
+    fn a_lasting_fault_latches_passive_and_recovers_once_plausible() {
+        let p = Params::default();
+        let mut c = Plausible::new(&p, Probe::default(), false);
+        let dt = p.upper.ts;
+        c.step(&cruise(0.0));
+        let mut k = 1;
+        let mut status = Status::Ok;
+        while k as f64 * dt < 0.5 {
+            let mut m = cruise(k as f64 * dt);
+            m.ay = 1e300;
+            let o = c.step(&m);
+            status = o.diag.status;
+            assert!(o.diag.rejected_for <= k as f64 * dt + 1e-9);
+            if k as f64 * dt > p.plausibility.fault_time + dt {
+                assert_eq!(status, Status::SensorFault, "{k}");
+                assert_eq!(o.torque_add, [0.0; 4]);
+            }
+            k += 1;
+        }
+        assert_eq!(status, Status::SensorFault);
+        let steps = c.inner.steps;
+        let resets = c.inner.resets;
+        // Plausible again: passive for the recovery time, then the controller afresh, well within 0.5 s.
+        let back = k;
+        loop {
+            let o = c.step(&cruise(k as f64 * dt));
+            if o.diag.status == Status::Ok {
+                break;
+            }
+            assert_eq!(o.diag.status, Status::SensorFault);
+            k += 1;
+            assert!(((k - back) as f64) * dt < 0.5, "no recovery");
+        }
+        assert_eq!(c.inner.resets, resets + 1);
+        assert_eq!(c.inner.steps, steps + 1);
+    }
+
+    #[test]
+    fn a_frozen_timestamp_is_advanced_and_measured_mode_leaves_the_estimates_alone() {
+        let p = Params::default();
+        let mut c = Plausible::new(&p, Probe::default(), true);
+        let mut m = cruise(1.0);
+        m.vx = f64::NAN;
+        m.vy = f64::NAN;
+        m.mu = f64::NAN;
+        assert_eq!(c.step(&m).diag.status, Status::Ok);
+        let o = c.step(&m);
+        assert_eq!(o.diag.rejected, 1 << T);
+        assert_eq!(c.inner.seen.unwrap().t, 1.0 + p.upper.ts);
+        // Never plausible from the start: nothing to hold, passive.
+        let mut c = Plausible::new(&p, Off, false);
+        let mut m = cruise(0.0);
+        m.vx = 1e9;
+        assert_eq!(c.step(&m).diag.status, Status::InvalidInput);
+    }
+}
