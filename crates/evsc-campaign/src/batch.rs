@@ -159,8 +159,18 @@ impl RunSpec {
         let files =
             [named_file(&self.scenario, true), self.params.as_deref().and_then(|p| named_file(p, false))];
         for file in files.into_iter().flatten() {
-            if let Ok(bytes) = std::fs::read(file) {
-                eat(&bytes);
+            // A regular file within the size a parameter or scenario file may have, and no more
+            // read than that: anything else is refused when the run loads it (its error record).
+            use std::io::Read;
+            let limit = evsc_config::MAX_TEXT_BYTES;
+            let regular = std::fs::metadata(file).is_ok_and(|m| m.is_file() && m.len() <= limit);
+            let mut bytes = Vec::new();
+            if regular {
+                if let Ok(f) = std::fs::File::open(file) {
+                    if f.take(limit + 1).read_to_end(&mut bytes).is_ok() && bytes.len() as u64 <= limit {
+                        eat(&bytes);
+                    }
+                }
             }
         }
         format!("{h:016x}")
@@ -375,6 +385,21 @@ mod tests {
         assert_eq!(n.id.as_deref(), Some(k1.as_str()));
         std::fs::write(&file, "[vehicle]\nmass = 1600\n").unwrap();
         assert_ne!(s.key(), k1, "an edited parameter file is another run");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_file_beyond_the_size_limit_is_not_read_into_the_key() {
+        let dir = std::env::temp_dir().join(format!("evsc-batch-big-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("big.toml");
+        // Sparse: 17 MiB of zeros on no disk.
+        std::fs::File::create(&file).unwrap().set_len(evsc_config::MAX_TEXT_BYTES + (1 << 20)).unwrap();
+        let s = RunSpec { params: Some(file.display().to_string()), ..spec(r#"{"scenario":"dlc-decel"}"#) };
+        let big = s.key();
+        std::fs::remove_file(&file).unwrap();
+        // The same key as with no file there: its contents were not hashed (nor read).
+        assert_eq!(s.key(), big);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -71,3 +71,37 @@ fn a_huge_thread_count_is_capped_with_a_warning() {
     assert!(o.status.success(), "{err}");
     assert!(err.contains("--threads 100000: capped at 256"), "{err}");
 }
+
+#[cfg(unix)]
+#[test]
+fn a_fifo_named_as_an_output_is_refused_and_left_alone() {
+    use std::os::unix::fs::FileTypeExt;
+    let d = TmpDir::new("evsc-defects", "fifo");
+    let fifo = d.join("car.fmu");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let o = common::evsc(&["export-fmu", "--out", fifo.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("not a regular file"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(std::fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());
+    // And through the atomic writer every other output goes through (a calibration's file).
+    let toml = d.join("cal.toml");
+    assert!(Command::new("mkfifo").arg(&toml).status().unwrap().success());
+    let logs = d.join("logs");
+    let o = common::evsc(&["calibrate", "--drive", "compact", "--out", logs.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csvs: Vec<String> = std::fs::read_dir(&logs)
+        .unwrap()
+        .map(|e| e.unwrap().path().display().to_string())
+        .filter(|p| p.ends_with(".csv"))
+        .collect();
+    let mut args = vec!["calibrate"];
+    args.extend(csvs.iter().map(String::as_str));
+    args.extend(["--params", "compact", "--out", toml.to_str().unwrap()]);
+    let o = common::evsc(&args);
+    assert!(!o.status.success());
+    assert!(std::fs::symlink_metadata(&toml).unwrap().file_type().is_fifo());
+}

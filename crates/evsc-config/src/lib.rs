@@ -150,6 +150,9 @@ pub fn to_toml<T: Serialize>(value: &T) -> String {
 /// key or a value of the wrong kind is refused with the message a file gets (naming the key
 /// rather than a line); then the edited set is validated as a whole. `origin` names the edits in
 /// messages (`parameter overrides`).
+/// Most dotted parts of a parameter key (the deepest are three: `plant.tire_front.scale_mu_y`).
+pub const MAX_KEY_PARTS: usize = 8;
+
 pub fn with_edits<T>(base: &T, edits: &[(String, toml::Value)], origin: &str) -> Result<T, ConfigError>
 where
     T: Serialize + DeserializeOwned + Validate,
@@ -157,6 +160,15 @@ where
     let edit = |message: String| ConfigError::Edit { origin: origin.to_string(), message };
     let mut table = toml::Table::try_from(base).map_err(|e| edit(e.to_string()))?;
     for (key, value) in edits {
+        // Bounded before anything nests it: a key of thousands of parts would overflow the stack
+        // of the TOML serializer below.
+        let n = key.split('.').count();
+        if n > MAX_KEY_PARTS {
+            return Err(edit(format!(
+                "`{}` has {n} dotted parts; parameter keys have at most {MAX_KEY_PARTS}",
+                shorten(key, MAX_ECHO)
+            )));
+        }
         let parts: Vec<&str> = key.split('.').collect();
         if parts.iter().any(|p| p.is_empty()) {
             return Err(edit(format!(
@@ -669,6 +681,14 @@ mod tests {
         let total: usize =
             table.values().map(|s| s.as_table().unwrap().values().filter(|v| !v.is_bool()).count()).sum();
         assert_eq!(n, total, "every numeric TOML key needs a range");
+    }
+
+    #[test]
+    fn a_key_of_thousands_of_parts_is_refused_not_a_stack_overflow() {
+        let key = std::iter::repeat_n("a", 5000).collect::<std::vec::Vec<_>>().join(".");
+        let e = with_edits(&Params::default(), &[(key, toml::Value::Float(1.0))], "overrides").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("has 5000 dotted parts") && msg.contains("at most 8"), "{msg}");
     }
 
     #[test]

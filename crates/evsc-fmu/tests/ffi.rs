@@ -686,3 +686,38 @@ fn a_lasting_non_finite_sensor_is_a_sensor_fault_status_4() {
     }
     assert_ne!(torques(&f), [0.0; 4]);
 }
+
+#[test]
+fn one_absurd_sample_does_not_corrupt_the_measured_controller() {
+    // The defect: one yaw_rate = 1e6 sent the speed estimate to −3516 m/s and left the
+    // controller inactive for good. Now the sample is replaced by the last plausible one.
+    for (name, signal, value) in [("absurd-gyro", "yaw_rate", 1e6), ("absurd-ay", "ay", 1000.0)] {
+        let f = measured_controller(name, 2, &deterministic_config());
+        let mut t = 0.0;
+        for _ in 0..30 {
+            sense(&f, 0.3);
+            assert_eq!(f.step(t, 0.01), OK);
+            t += 0.01;
+        }
+        let (vx_est, clean) = (f.get("vx_est"), torques(&f));
+        sense(&f, 0.3);
+        assert_eq!(f.set(signal, value), OK);
+        assert_eq!(f.step(t, 0.01), OK);
+        t += 0.01;
+        assert_eq!(f.get_int("status"), 5, "{name}: substituted");
+        for _ in 0..30 {
+            sense(&f, 0.3);
+            assert_eq!(f.step(t, 0.01), OK);
+            t += 0.01;
+        }
+        assert_eq!(f.get_int("status"), 0, "{name}");
+        assert!((f.get("vx_est") - vx_est).abs() < 0.5, "{name}: {} against {vx_est}", f.get("vx_est"));
+        let now = torques(&f);
+        for w in 0..4 {
+            assert!(
+                now[w].is_finite() && (now[w] - clean[w]).abs() < 50.0,
+                "{name}: {now:?} against {clean:?}"
+            );
+        }
+    }
+}

@@ -1,6 +1,7 @@
 //! Atomic file writing: every file is written under a temporary name in its own folder and then
 //! renamed over the final name, so a file under its final name is always complete, even when a
 //! campaign is interrupted mid-write. A failed write leaves neither a partial file nor the temporary.
+//! Only a regular file is ever replaced: anything else under the final name is refused.
 
 use anyhow::{anyhow, Context, Result};
 use std::fs::{File, OpenOptions};
@@ -37,6 +38,13 @@ pub fn write(path: &Path, bytes: &[u8]) -> Result<PathBuf> {
 pub fn replace_with(path: &Path, fill: impl FnOnce(&Path) -> Result<()>) -> Result<PathBuf> {
     if path.file_name().is_none() {
         return Err(anyhow!("cannot write {}: not a file name", path.display()));
+    }
+    // Only a regular file (or nothing) is replaced: a FIFO, a device, a socket or a folder named
+    // as the output is left as it is.
+    if let Ok(m) = std::fs::symlink_metadata(path) {
+        if !m.is_file() {
+            return Err(anyhow!("cannot write {}: it exists and is not a regular file", path.display()));
+        }
     }
     let tmp = temp_path(path);
     let done = fill(&tmp).and_then(|()| commit(&tmp, path));
@@ -128,5 +136,19 @@ mod tests {
         assert!(format!("{e:#}").contains("figure.svg"));
         assert_eq!(std::fs::read(&p).unwrap(), b"old");
         assert_eq!(names(&d.0), ["figure.svg"]);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_fifo_named_as_the_output_is_refused_and_left_alone() {
+        use std::os::unix::fs::FileTypeExt;
+        let d = dir("fifo");
+        let p = d.0.join("scorecard.json");
+        let made = std::process::Command::new("mkfifo").arg(&p).status().expect("mkfifo runs");
+        assert!(made.success());
+        let e = write(&p, b"{}").unwrap_err();
+        assert!(format!("{e:#}").contains("not a regular file"), "{e:#}");
+        assert!(std::fs::symlink_metadata(&p).unwrap().file_type().is_fifo(), "still the FIFO");
+        assert_eq!(names(&d.0), ["scorecard.json"], "no temporary left");
     }
 }

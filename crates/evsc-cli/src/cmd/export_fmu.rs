@@ -218,6 +218,10 @@ pub fn run(a: Args) -> Result<()> {
         (format!("binaries/{folder}/{id}.{ext}"), &binary),
         ("documentation/index.html".into(), doc.as_bytes()),
     ];
+    // Only a regular file is replaced: a FIFO or a device named as --out is left as it is.
+    if let Ok(m) = std::fs::symlink_metadata(&out) {
+        anyhow::ensure!(m.is_file(), "--out {}: exists and is not a regular file", out.display());
+    }
     // Written beside the target and renamed, so that a failed export leaves no broken archive.
     let tmp = out.with_extension("fmu.part");
     let write = || -> Result<()> {
