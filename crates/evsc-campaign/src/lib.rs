@@ -510,22 +510,54 @@ pub fn slug(id: &str) -> String {
     }
 }
 
-/// The rows of a campaign, with unique ids that are safe folder names.
+/// The names of the files a campaign writes into its folder (and their stems): no run folder takes
+/// one of them, whatever the tests are called.
+const CAMPAIGN_FILES: [&str; 8] = [
+    "scorecard",
+    "scorecard.json",
+    "scorecard.png",
+    "scorecard.svg",
+    "report",
+    "report.html",
+    "summary.png",
+    "summary.svg",
+];
+
+/// The rows of a campaign, with unique ids that are safe folder names. Linear in the number of
+/// rows. A campaign without tests, or with a test that plans no run (every level beyond the car's
+/// limit, say), is refused, naming the tests: it would "pass" having run nothing.
 pub fn plan(campaign: &Campaign, params: &SimParams) -> Result<Vec<Row>> {
+    anyhow::ensure!(!campaign.tests.is_empty(), "the campaign has no tests: nothing to run");
     let mut rows: Vec<Row> = Vec::new();
+    let mut taken: std::collections::HashSet<String> = std::collections::HashSet::new();
+    let mut next: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
+    let mut empty = Vec::new();
     for (i, t) in campaign.tests.iter().enumerate() {
         let made = battery::rows(t, params).with_context(|| format!("test[{i}] ({})", t.kind()))?;
+        if made.is_empty() {
+            empty.push(format!("test[{i}] ({})", t.kind()));
+        }
         for mut r in made {
             r.id = slug(&r.id);
-            let base = r.id.clone();
-            let mut n = 2;
-            while rows.iter().any(|x| x.id == r.id) {
-                r.id = format!("{base}-{n}");
-                n += 1;
+            if CAMPAIGN_FILES.iter().any(|f| f.eq_ignore_ascii_case(&r.id)) {
+                r.id = format!("test-{}", r.id);
             }
+            let base = r.id.clone();
+            let n = next.entry(base.clone()).or_insert(2);
+            while taken.contains(&r.id) {
+                r.id = format!("{base}-{n}");
+                *n += 1;
+            }
+            taken.insert(r.id.clone());
             rows.push(r);
         }
     }
+    anyhow::ensure!(
+        empty.is_empty(),
+        "{} plan no run (every level beyond what the car can do, or none given): {}",
+        if empty.len() == 1 { "this test would" } else { "these tests would" },
+        empty.join(", ")
+    );
     Ok(rows)
 }
 

@@ -223,3 +223,23 @@ def test_ctrl_c_keeps_the_finished_runs_and_the_rest_resumes(tmp_path):
     df = dist.run(runs, out=out, threads=2, progress=lambda d, t: calls.append(d))
     assert len(df) == 100 and calls[-1] == 100 and df.error.isna().all()
     assert calls[0] > len(kept), "the stored runs were skipped, not run again"
+
+
+def test_duplicate_ids_and_a_foreign_output_are_refused_before_any_run(tmp_path):
+    specs = specs_small()
+    # The same id twice: refused, nothing run, nothing written.
+    twice = [dict(specs[0], id="a"), dict(specs[1], id="a")]
+    with pytest.raises(evsc.EvscError, match="runs 0 and 1 have the same id 'a'"):
+        dist.run(twice, out=tmp_path / "r.parquet")
+    assert os.listdir(tmp_path) == []
+    # An unrelated Parquet file at the output path: refused and left as it was.
+    foreign = tmp_path / "mine.parquet"
+    pd.DataFrame({"x": [1, 2, 3]}).to_parquet(foreign)
+    before = foreign.read_bytes()
+    with pytest.raises(evsc.EvscError, match="not evsc's results file"):
+        dist.run(specs, out=foreign)
+    assert foreign.read_bytes() == before
+    # Not a file at all (a folder under that name): refused before the runs.
+    (tmp_path / "d.parquet").mkdir()
+    with pytest.raises(evsc.EvscError, match="not a regular file"):
+        dist.run(specs, out=tmp_path / "d.parquet")

@@ -177,6 +177,16 @@ class _Store:
             d, name = os.path.split(os.path.abspath(self.out))
             if not os.path.isdir(d):
                 raise EvscError(f"cannot write {self.out}: the folder {d} does not exist")
+            # Before the first run, not after the last: a folder it cannot write into, or a file
+            # there that is not evsc's results (it would be merged into and replaced).
+            if not os.access(d, os.W_OK | os.X_OK):
+                raise EvscError(f"cannot write {self.out}: the folder {d} is not writable")
+            if os.path.lexists(self.out):
+                if not os.path.isfile(self.out):
+                    raise EvscError(f"cannot write {self.out}: it exists and is not a regular file")
+                if os.path.exists(self.out) and not os.access(self.out, os.W_OK):
+                    raise EvscError(f"cannot write {self.out}: the file is not writable")
+                _check_results_file(self.out)
             self.parts = os.path.join(d, f".{name}.parts")
 
     def done_ids(self) -> set:
@@ -232,6 +242,21 @@ class _Store:
         os.replace(tmp, self.out)
         shutil.rmtree(self.parts, ignore_errors=True)
         return table
+
+
+def _check_results_file(path: str) -> None:
+    """Refuses a Parquet file that is not one of evsc's results (or not Parquet at all)."""
+    import pyarrow.parquet as pq
+
+    try:
+        names = set(pq.read_schema(path).names)
+    except Exception as e:  # not Parquet
+        raise EvscError(f"{path} exists and is not evsc's results file (not Parquet: {e}); "
+                        "choose another path or remove it") from None
+    mine = {"id", "scenario", "controller", "error"}
+    if not mine <= names:
+        raise EvscError(f"{path} exists and is not evsc's results file (it lacks the columns "
+                        f"{sorted(mine - names)}); choose another path or remove it")
 
 
 def _stored_files(out: str, parts: str) -> List[str]:
@@ -313,6 +338,12 @@ def run(
     total = len(runs) if hasattr(runs, "__len__") else None
     if total is not None:  # a list is checked whole before anything runs
         runs = [_normalize(s, k) for k, s in enumerate(runs)]
+        first: Dict[str, int] = {}
+        for k, s in enumerate(runs):
+            if s["id"] in first:
+                raise EvscError(f"runs {first[s['id']]} and {k} have the same id {s['id']!r}: "
+                                "each run needs its own (give \"id\", or drop the repeated run)")
+            first[s["id"]] = k
         pending = (s for s in runs)
     else:
         pending = (_normalize(s, k) for k, s in enumerate(runs))
