@@ -252,7 +252,8 @@ impl Default for Upper {
             barrier_steepness: 10.0,
             max_iter: 30.0,
             tol: 1e-8,
-            max_time: 0.002,
+            // No wall-clock cap: the iterations are the budget, the same on any machine.
+            max_time: 0.0,
             // The compact's calibration: `evsc calibrate` on its `--drive` logs, realistic sensors
             // (docs/calibration.md); the online adaptation takes it as its prior.
             reference_understeer: 0.00117,
@@ -289,7 +290,7 @@ impl Upper {
             Field::new("upper.barrier_steepness", self.barrier_steepness, 0.1, 100.0, "-"),
             Field::new("upper.max_iter", self.max_iter, 1.0, 1000.0, "-"),
             Field::new("upper.tol", self.tol, 1e-14, 1e-2, "-"),
-            Field::new("upper.max_time", self.max_time, 1e-5, 1.0, "s"),
+            Field::new("upper.max_time", self.max_time, 0.0, 1.0, "s"),
             Field::new("upper.reference_understeer", self.reference_understeer, 0.0, 0.02, "rad/(m/s²)"),
             Field::new(
                 "upper.reference_understeer_speed",

@@ -1008,9 +1008,9 @@ pub fn report(m: &Measured) -> String {
     let _ = writeln!(
         w,
         "* **Host replay.** A fresh controller A, zero clock, on the same measurements: the expected \
-         torques. (The zero clock means that the upper layer's {} ms time cap never cuts a solve \
-         short, on the host or on the target.)",
-        Params::default().upper.max_time * 1e3
+         torques. (The upper layer's budget is its iterations, `upper.max_iter` = {}: no wall-clock \
+         cap cuts a solve short, on the host or on the target.)",
+        Params::default().upper.max_iter
     );
     let _ = writeln!(
         w,

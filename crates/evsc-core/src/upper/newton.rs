@@ -332,7 +332,8 @@ impl NewtonSolver {
                 st.converged = true;
                 break;
             }
-            if st.iterations >= self.settings.max_iter || clock() - t0 > self.settings.max_time {
+            let late = self.settings.max_time > 0.0 && clock() - t0 > self.settings.max_time;
+            if st.iterations >= self.settings.max_iter || late {
                 break;
             }
             self.backward(ocp);

@@ -30,13 +30,14 @@ pub struct Settings {
     pub max_iter: u32,
     /// Converged when ‖λ(N+1)‖ ≤ tol · (1 + ‖λ(1)‖).
     pub tol: f64,
-    /// Time cap per solve [s] (checked between iterations; needs a clock).
+    /// Time cap per solve [s] (checked between iterations; needs a clock); 0: none, the
+    /// iterations are the budget (deterministic).
     pub max_time: f64,
 }
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { max_iter: 30, tol: 1e-8, max_time: 2e-3 }
+        Settings { max_iter: 30, tol: 1e-8, max_time: 0.0 }
     }
 }
 
@@ -216,7 +217,7 @@ impl PmpSolver {
         let tol_rel = self.settings.tol;
         let tol = move |l: &Vector3<f64>| tol_rel * (1.0 + l.norm());
         while p.residual.norm() > tol(&lam) && st.iterations < self.settings.max_iter {
-            if clock() - t0 > self.settings.max_time {
+            if self.settings.max_time > 0.0 && clock() - t0 > self.settings.max_time {
                 break;
             }
             st.iterations += 1;
