@@ -105,3 +105,22 @@ fn a_fifo_named_as_an_output_is_refused_and_left_alone() {
     assert!(!o.status.success());
     assert!(std::fs::symlink_metadata(&toml).unwrap().file_type().is_fifo());
 }
+
+#[test]
+fn a_run_on_true_states_writes_no_estimator_columns() {
+    let d = TmpDir::new("evsc-defects", "est-columns");
+    let header = |extra: &[&str]| -> String {
+        let out = d.join(extra.join("-"));
+        let mut args = vec!["simulate", "step-steer", "--controller", "esc", "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let o = common::evsc(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let run = std::fs::read_dir(&out).unwrap().next().unwrap().unwrap().path();
+        let text = std::fs::read_to_string(run.join("timeseries.csv")).unwrap();
+        text.lines().next().unwrap().to_string()
+    };
+    let states = header(&[]);
+    assert!(!states.contains("est_"), "{states}");
+    let measured = header(&["--estimation", "on", "--sensors", "on"]);
+    assert!(measured.contains("est_vx_mps") && measured.contains("est_faults"), "{measured}");
+}

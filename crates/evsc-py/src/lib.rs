@@ -273,13 +273,16 @@ fn simulate(
         .detach(|| -> anyhow::Result<_> {
             let out = run.run(&mut |_| {})?;
             let summary = serde_json::to_string(&evsc_sim::indices::summarize(&out))?;
-            let header = evsc_sim::log::Sample::header();
+            // The same columns as the CLI's timeseries.csv (no `est_*` without the estimator).
+            let all = evsc_sim::log::Sample::header();
+            let keep = evsc_sim::log::Sample::columns_in_use(&out.log);
+            let header: Vec<String> = keep.iter().map(|&i| all[i].clone()).collect();
             let mut bytes = Vec::with_capacity(out.log.len() * header.len() * 8);
-            let mut row = Vec::with_capacity(header.len());
+            let mut row = Vec::with_capacity(all.len());
             for s in &out.log {
                 s.values(&mut row);
-                for v in &row {
-                    bytes.extend_from_slice(&v.to_le_bytes());
+                for &i in &keep {
+                    bytes.extend_from_slice(&row[i].to_le_bytes());
                 }
             }
             Ok((summary, header, bytes, out.log.len()))

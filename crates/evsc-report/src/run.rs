@@ -18,12 +18,16 @@ const CONE: RGBColor = RGBColor(255, 127, 14);
 /// Writes a run's log as CSV.
 pub fn write_timeseries(out: &RunOutput, path: &Path) -> Result<PathBuf> {
     let header = Sample::header();
-    let refs: Vec<&str> = header.iter().map(String::as_str).collect();
+    // The columns of the parts that ran (no `est_*` without the estimator).
+    let keep = Sample::columns_in_use(&out.log);
+    let refs: Vec<&str> = keep.iter().map(|&i| header[i].as_str()).collect();
     let mut w = CsvWriter::create(path, &refs)?;
-    let mut row = Vec::with_capacity(header.len());
+    let (mut row, mut kept) = (Vec::with_capacity(header.len()), Vec::with_capacity(keep.len()));
     for s in &out.log {
         s.values(&mut row);
-        w.nums(&row)?;
+        kept.clear();
+        kept.extend(keep.iter().map(|&i| row[i]));
+        w.nums(&kept)?;
     }
     w.finish()
 }

@@ -143,6 +143,21 @@ impl Sample {
         out.clear();
         self.visit(&mut |_, _, _, v| out.push(v));
     }
+
+    /// The columns (indices into [`Sample::header`]) a run's time series holds: all but those of
+    /// a part that was off for the whole run — the estimator's `est_*` when the controller ran on
+    /// true states. A NaN left in a written column is undefined by design (`docs/indices.md`).
+    pub fn columns_in_use(log: &[Sample]) -> Vec<usize> {
+        let header = Sample::header();
+        let est: Vec<usize> = (0..header.len()).filter(|&i| header[i].starts_with("est_")).collect();
+        let mut row = Vec::with_capacity(header.len());
+        let est_off = !log.is_empty()
+            && log.iter().all(|s| {
+                s.values(&mut row);
+                est.iter().all(|&i| row[i].is_nan())
+            });
+        (0..header.len()).filter(|i| !(est_off && est.contains(i))).collect()
+    }
 }
 
 #[cfg(test)]
