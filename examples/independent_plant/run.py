@@ -774,16 +774,16 @@ def declared_car(path):
     return path
 
 
-def calibrate(evsc, work, jobs):
+def calibrate(evsc, work, jobs, decl):
     """The calibration: drives the manoeuvres, runs `evsc calibrate` on their logs over the
-    declared car; returns (the parameter file's path, its text, evsc's report, the logs' facts)."""
+    declared car `decl` (a parameter file); returns (the parameter file's path, its text, evsc's
+    report, the logs' facts)."""
     folder = os.path.join(work, "logs")
     os.makedirs(folder, exist_ok=True)
     runs = run_all([("cal", m + (folder,)) for m in calibration_manoeuvres()], jobs)
     failed = [r for r in runs if r["failure"]]
     if failed:
         raise RuntimeError(f"calibration manoeuvre {failed[0]['name']}: {failed[0]['failure']}")
-    decl = declared_car(os.path.join(work, "declared.toml"))
     out = os.path.join(work, "car.toml")
     import subprocess
 
@@ -1072,14 +1072,14 @@ def _main(args, controllers, work, wall):
     decl = declared_car(os.path.join(work, "declared.toml"))
     calibration = {"mode": args.calibration}
     if args.calibration == "calibrated":
-        cal_file, cal_text, cal_report, cal_logs = calibrate(args.evsc_path, work, args.jobs)
+        cal_file, cal_text, cal_report, cal_logs = calibrate(args.evsc_path, work, args.jobs, decl)
         calibration.update(file=cal_text, report=cal_report, logs=cal_logs)
         config = cal_file
     else:
         config = decl
     with open(config) as f:
         cfg = f.read()
-    SETUP = Setup(unzip_dir, config)
+    SETUP.config_file = config
     if args.calibration == "online":
         # Each NMPC controller drives the learning drive once; every later instance starts from
         # what it learnt (as an ECU restores it), adapting on.

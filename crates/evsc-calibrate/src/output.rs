@@ -135,7 +135,7 @@ pub fn to_toml(cal: &Calibration, base: &str, logs: &[String], report: &str) -> 
             Err(why) => refused.push(format!("# {}: {why}", k.key)),
         }
     }
-    if understeer_identified(cal) {
+    if understeer_identified(&keys) {
         out.push_str(
             "\n[online]\n# Calibrated: the controllers no longer adapt the car's handling while driving. Set true to\n\
              # follow load and tire changes from this calibration on.\nenabled = false\n",
@@ -153,20 +153,20 @@ pub fn to_toml(cal: &Calibration, base: &str, logs: &[String], report: &str) -> 
 
 /// A calibration that identified the understeer gradient switches the online adaptation off (it
 /// is on by default, for cars without one).
-fn understeer_identified(cal: &Calibration) -> bool {
-    keys(cal).iter().any(|k| k.key == "upper.reference_understeer" && k.value.is_ok() && !k.advisory)
+fn understeer_identified(keys: &[Key]) -> bool {
+    keys.iter().any(|k| k.key == "upper.reference_understeer" && k.value.is_ok() && !k.advisory)
 }
 
 /// `params` with the identified keys set: the controllers on this calibration, the plant as it
 /// was. Refused keys keep their value.
 pub fn apply(cal: &Calibration, params: &SimParams) -> Result<SimParams, Error> {
-    let edits: Vec<(String, toml::Value)> = keys(cal)
+    let keys = keys(cal);
+    let calibrated = understeer_identified(&keys);
+    let edits: Vec<(String, toml::Value)> = keys
         .into_iter()
         .filter(|k| !k.advisory)
         .filter_map(|k| k.value.ok().map(|e| (k.key.to_string(), toml::Value::Float(e.value))))
-        .chain(
-            understeer_identified(cal).then(|| ("online.enabled".to_string(), toml::Value::Boolean(false))),
-        )
+        .chain(calibrated.then(|| ("online.enabled".to_string(), toml::Value::Boolean(false))))
         .collect();
     evsc_config::with_edits(params, &edits, "the calibration").map_err(|e| Error(e.to_string()))
 }

@@ -186,22 +186,21 @@ pub fn learning_drive(params: &SimParams, mode: Mode) -> Result<(OnlineCar, f64)
         Steering::Sweep { amplitude_deg: deg, f_start: 0.1, f_end: 1.0, length: 60.0, t_start: LEAD },
         LEAD + 60.0,
     );
-    let mut c = Learning::new(params, mode, None);
+    let drive = |c: &mut dyn Controller| match run(&s, params, c, &mut |_| {}).failure {
+        Some(why) => Err(anyhow!("learning drive: {why}")),
+        None => Ok(()),
+    };
+    let c = Learning::new(params, mode, None);
     let learnt = if params.estimation.enabled {
         let core = params.core();
         let mut e = Estimated::new(&core, Observer::new(&core), c);
-        let out = run(&s, params, &mut e, &mut |_| {});
-        if let Some(why) = &out.failure {
-            return Err(anyhow!("learning drive: {why}"));
-        }
+        drive(&mut e)?;
         e.inner.learnt()
     } else {
-        let out = run(&s, params, &mut c, &mut |_| {});
-        if let Some(why) = &out.failure {
-            return Err(anyhow!("learning drive: {why}"));
-        }
+        let mut c = c;
+        drive(&mut c)?;
         c.learnt()
     };
-    let kus = learnt.handling(SPEED_KMH / 3.6).understeer;
+    let kus = learnt.handling(&params.core(), SPEED_KMH / 3.6).understeer;
     Ok((learnt, kus))
 }

@@ -26,7 +26,7 @@ fn online_adaptation_learns_the_understeer_of_a_car_it_was_not_told() {
     assert!(p.upper.reference_understeer < 0.5 * plant);
     assert!((kus / plant - 1.0).abs() <= 0.10, "learnt {kus:.6} against the plant's {plant:.6}");
     assert!(car.excited_time() > 20.0, "only {:.1} s in the linear range", car.excited_time());
-    assert_eq!(car.handling(22.0).weight, 1.0);
+    assert_eq!(car.handling(&p.core(), 22.0).weight, 1.0);
 }
 
 #[test]

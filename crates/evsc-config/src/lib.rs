@@ -145,14 +145,14 @@ pub fn to_toml<T: Serialize>(value: &T) -> String {
     toml::to_string(value).unwrap_or_default()
 }
 
+/// Most dotted parts of a parameter key (the deepest are three: `plant.tire_front.scale_mu_y`).
+pub const MAX_KEY_PARTS: usize = 8;
+
 /// `base` with `edits` applied: each a dotted key (`vehicle.mass`) and the value a file would
 /// give it. Each edit is first read on its own, as a one-line file would be, so that an unknown
 /// key or a value of the wrong kind is refused with the message a file gets (naming the key
 /// rather than a line); then the edited set is validated as a whole. `origin` names the edits in
 /// messages (`parameter overrides`).
-/// Most dotted parts of a parameter key (the deepest are three: `plant.tire_front.scale_mu_y`).
-pub const MAX_KEY_PARTS: usize = 8;
-
 pub fn with_edits<T>(base: &T, edits: &[(String, toml::Value)], origin: &str) -> Result<T, ConfigError>
 where
     T: Serialize + DeserializeOwned + Validate,
@@ -162,14 +162,14 @@ where
     for (key, value) in edits {
         // Bounded before anything nests it: a key of thousands of parts would overflow the stack
         // of the TOML serializer below.
-        let n = key.split('.').count();
-        if n > MAX_KEY_PARTS {
+        let parts: Vec<&str> = key.split('.').collect();
+        if parts.len() > MAX_KEY_PARTS {
             return Err(edit(format!(
-                "`{}` has {n} dotted parts; parameter keys have at most {MAX_KEY_PARTS}",
-                shorten(key, MAX_ECHO)
+                "`{}` has {} dotted parts; parameter keys have at most {MAX_KEY_PARTS}",
+                shorten(key, MAX_ECHO),
+                parts.len()
             )));
         }
-        let parts: Vec<&str> = key.split('.').collect();
         if parts.iter().any(|p| p.is_empty()) {
             return Err(edit(format!(
                 "`{}` is not a dotted key such as `vehicle.mass`",

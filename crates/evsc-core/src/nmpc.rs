@@ -17,7 +17,7 @@ use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
 use crate::esc::ramp;
 use crate::estimation::spin_balance_force;
 use crate::lower::{condense, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS};
-use crate::online::{prior_bicycle, Handling, OnlineCar};
+use crate::online::{Handling, OnlineCar};
 use crate::params::Params;
 use crate::reference::YawReference;
 use crate::slip_control::{slip_fade, slip_threshold, SlipControl};
@@ -62,16 +62,6 @@ pub fn measured_driver_slip(
             model[i]
         }
     })
-}
-
-/// The controller's tire with each axle's lateral scale moved so that the prediction model's
-/// bicycle at `vx` [m/s] has the axle stiffnesses of `bike` (the reference's).
-pub fn model_tire(p: &Params, bike: &crate::reference::Bicycle, vx: f64) -> crate::params::Tire {
-    let own = crate::reference::Bicycle::from_params(&p.vehicle, &p.tire, vx);
-    let mut t = p.tire;
-    t.lateral_scale_front *= bike.cf / own.cf;
-    t.lateral_scale_rear *= bike.cr / own.cr;
-    t
 }
 
 /// Which weights and limits the controller uses.
@@ -173,17 +163,10 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
     fn handling(&mut self, m: &Measurement) -> Handling {
         let p = &self.p;
         if p.online.enabled {
-            self.online.update(m, &self.last_torque);
-            self.online.handling(m.vx)
+            self.online.update(p, m, &self.last_torque);
+            self.online.handling(p, m.vx)
         } else {
-            let b = prior_bicycle(p, m.vx);
-            Handling {
-                understeer: p.upper.understeer_at(m.vx),
-                cf: b.cf,
-                cr: b.cr,
-                weight: 0.0,
-                understeer_sd: f64::INFINITY,
-            }
+            Handling::declared(p, m.vx)
         }
     }
 
@@ -216,7 +199,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         self.last_torque = [0.0; 4];
         self.last_omega = None;
         self.slip.reset();
-        self.online.reset();
+        self.online.reset(&self.p);
         self.ay_ref = 0.0;
     }
 
@@ -232,7 +215,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
             };
         }
         let handling = self.handling(m);
-        let bike = handling.bicycle(&p, m.vx, self.ay_ref);
+        let bike = handling.bicycle(&p, self.ay_ref);
         let gamma_ref = self.reference.step(&bike, m.vx, m.mu, m.delta_f);
         // The reference's own lateral acceleration sets next period's secant understeer.
         self.ay_ref = (m.vx * gamma_ref).clamp(-m.mu * crate::G, m.mu * crate::G);
@@ -252,8 +235,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
             };
             return Output { torque_add: torque, diag };
         }
-        let space_tire =
-            if p.online.enabled && p.online.stability_space { handling.tire(&p, m.vx) } else { *t };
+        let space_tire = if p.online.enabled && p.online.stability_space { handling.tire(&p) } else { *t };
         let xi = stability_index(v, &space_tire, &p.stability, m.vx, m.ax, m.delta_f, m.mu, m.vy, m.yaw_rate)
             .map_or(-2.0, |i| i.xi);
         let (gr, gy, limits) = match self.mode {
@@ -299,7 +281,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         }
         // The prediction model steers like the car the reference carries (its axle stiffnesses
         // moved to the reference bicycle's), so that it does not predict yaw the car does not have.
-        let model_tire = if p.upper.model_understeer { model_tire(&p, &bike, m.vx) } else { *t };
+        let model_tire = if p.upper.model_understeer { handling.tire_for(&p, bike.cf, bike.cr) } else { *t };
         let st = self.upper.solve(&ocp, v, &model_tire, &self.clock);
         let t1 = (self.clock)();
         let n = ocp.horizon();

@@ -68,6 +68,9 @@ pub struct Handling {
     pub weight: f64,
     /// One standard deviation of the understeer estimate [rad/(m/s²)] (∞ before any update).
     pub understeer_sd: f64,
+    /// The declared tire's bicycle at this speed, before any understeer: what the stiffnesses
+    /// above are set against.
+    pub own: Bicycle,
 }
 
 /// A critically damped second-order low-pass filter x'' = ωc² (u − x) − 2 ωc x', with its
@@ -86,7 +89,7 @@ impl LowPass {
 
     fn step(&mut self, u: f64, wc: f64, dt: f64) {
         // Semi-implicit Euler: the same linear map for every signal keeps the regression exact.
-        self.v += dt * (wc * wc * (u - self.x) - 2.0 * wc * self.v);
+        self.v += dt * self.accel(u, wc);
         self.x += dt * self.v;
     }
 }
@@ -94,7 +97,6 @@ impl LowPass {
 /// The online estimator; its state is the prior until the car has been seen in the linear range.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OnlineCar {
-    p: Params,
     /// Prior (declared) cornering stiffnesses [N/rad] at the reference's speed.
     prior_cf: f64,
     prior_cr: f64,
@@ -114,11 +116,10 @@ const PRIOR_SPEED: f64 = 20.0;
 
 impl OnlineCar {
     pub fn new(p: &Params) -> Self {
-        let bike = prior_bicycle(p, PRIOR_SPEED);
+        let prior = Handling::declared(p, PRIOR_SPEED);
         let mut c = OnlineCar {
-            p: *p,
-            prior_cf: bike.cf,
-            prior_cr: bike.cr,
+            prior_cf: prior.cf,
+            prior_cr: prior.cr,
             theta: Vector::zeros(),
             cov: Matrix::zeros(),
             filters: [LowPass::default(); 4],
@@ -126,13 +127,13 @@ impl OnlineCar {
             excited: 0.0,
             residual: 1.0,
         };
-        c.reset();
+        c.reset(p);
         c
     }
 
-    /// Back to the prior.
-    pub fn reset(&mut self) {
-        let kus = self.p.upper.understeer_at(PRIOR_SPEED);
+    /// Back to the prior (of the parameters `p` it was made with).
+    pub fn reset(&mut self, p: &Params) {
+        let kus = p.upper.understeer_at(PRIOR_SPEED);
         let s = 1.0 / self.prior_cf + 1.0 / self.prior_cr;
         let (k, s) = (kus * Y_SCALE, s / S_SCALE);
         self.theta = Vector::from([k, s, 0.0, k * PRIOR_RELAXATION, s * PRIOR_RELAXATION]);
@@ -155,8 +156,8 @@ impl OnlineCar {
 
     /// One control period: the measurement (Vx may be estimated; Ay, γ and δf are the sensors')
     /// and the additional torques applied over the last period [N·m], fl, fr, rl, rr.
-    pub fn update(&mut self, m: &Measurement, torque_add: &[f64; 4]) {
-        let (v, o, dt) = (&self.p.vehicle, &self.p.online, self.p.upper.ts);
+    pub fn update(&mut self, p: &Params, m: &Measurement, torque_add: &[f64; 4]) {
+        let (v, o, dt) = (&p.vehicle, &p.online, p.upper.ts);
         let l = v.lf + v.lr;
         let vx = m.vx.max(1.0);
         let y = (m.delta_f - l * m.yaw_rate / vx) * Y_SCALE;
@@ -174,7 +175,7 @@ impl OnlineCar {
         // The friction that bounds the linear range: the road's when the controller is told it;
         // an estimate is no lower bound in the linear range (it tells little of μ there), so on
         // estimates the estimator's prior at least, and the residual gate below catches the limit.
-        let mu = if self.p.estimation.enabled { m.mu.max(self.p.estimation.mu_initial) } else { m.mu };
+        let mu = if p.estimation.enabled { m.mu.max(p.estimation.mu_initial) } else { m.mu };
         let ay_limit = o.ay_share * mu.max(0.05) * crate::G;
         let linear = m.vx >= o.speed_min
             && libm::fabs(ay) >= o.ay_min
@@ -218,11 +219,11 @@ impl OnlineCar {
     }
 
     /// The car as the controller should see it at speed `vx` [m/s].
-    pub fn handling(&self, vx: f64) -> Handling {
-        let p = &self.p;
+    pub fn handling(&self, p: &Params, vx: f64) -> Handling {
         let v = &p.vehicle;
         let l = v.lf + v.lr;
-        let prior = prior_bicycle(p, vx);
+        let declared = Handling::declared(p, vx);
+        let (own, prior) = (declared.own, Bicycle { cf: declared.cf, ..declared.own });
         let w = (self.excited / p.online.settle).clamp(0.0, 1.0);
         let kus_hat = (self.theta[0] / Y_SCALE).clamp(KUS_RANGE.0, KUS_RANGE.1);
         let s_hat = self.theta[1] * S_SCALE;
@@ -240,7 +241,7 @@ impl OnlineCar {
         // The estimate is a speed-independent ratio to the prior's stiffness at PRIOR_SPEED; Cf
         // follows from Cr and the understeer gradient (the identity that defines Kus).
         let cr = prior.cr * (1.0 - w + w * cr_hat / self.prior_cr);
-        let understeer = (1.0 - w) * p.upper.understeer_at(vx) + w * kus_hat;
+        let understeer = (1.0 - w) * declared.understeer + w * kus_hat;
         let mut bike = prior;
         bike.cr = cr;
         let cf = bike.with_understeer(understeer).cf.clamp(prior.cf / b, prior.cf * b);
@@ -249,34 +250,40 @@ impl OnlineCar {
         } else {
             f64::INFINITY
         };
-        Handling { understeer, cf, cr, weight: w, understeer_sd }
+        Handling { understeer, cf, cr, weight: w, understeer_sd, own }
     }
 }
 
-/// The declared car's bicycle at speed `vx`: the controller's tire, with the reference's
-/// understeer gradient.
-pub fn prior_bicycle(p: &Params, vx: f64) -> Bicycle {
-    Bicycle::from_params(&p.vehicle, &p.tire, vx).with_understeer(p.upper.understeer_at(vx))
-}
-
 impl Handling {
-    /// The reference's bicycle for this handling at speed `vx` [m/s] and the reference's lateral
-    /// acceleration `ay` [m/s²]: the declared mass, inertia and geometry with these stiffnesses,
-    /// Cf set by the secant understeer gradient there (`upper.reference_understeer_cubic`).
-    pub fn bicycle(&self, p: &Params, vx: f64, ay: f64) -> Bicycle {
-        let mut b = Bicycle::from_params(&p.vehicle, &p.tire, vx);
+    /// The declared car at speed `vx` [m/s], no adaptation.
+    pub fn declared(p: &Params, vx: f64) -> Handling {
+        let own = Bicycle::from_params(&p.vehicle, &p.tire, vx);
+        let understeer = p.upper.understeer_at(vx);
+        let b = own.with_understeer(understeer);
+        Handling { understeer, cf: b.cf, cr: b.cr, weight: 0.0, understeer_sd: f64::INFINITY, own }
+    }
+
+    /// The reference's bicycle for this handling at the reference's lateral acceleration `ay`
+    /// [m/s²]: the declared mass, inertia and geometry with these stiffnesses, Cf set by the
+    /// secant understeer gradient there (`upper.reference_understeer_cubic`).
+    pub fn bicycle(&self, p: &Params, ay: f64) -> Bicycle {
+        let mut b = self.own;
         b.cr = self.cr;
         b.with_understeer(p.upper.understeer_at_level(self.understeer, ay))
     }
 
-    /// The controller's tire with each axle's lateral scale moved so that the stability space's
-    /// bicycle at `vx` has these stiffnesses.
-    pub fn tire(&self, p: &Params, vx: f64) -> crate::params::Tire {
-        let model = Bicycle::from_params(&p.vehicle, &p.tire, vx);
+    /// The controller's tire with each axle's lateral scale moved so that its bicycle has the
+    /// axle stiffnesses `cf`, `cr` [N/rad].
+    pub fn tire_for(&self, p: &Params, cf: f64, cr: f64) -> crate::params::Tire {
         let mut t = p.tire;
-        t.lateral_scale_front *= self.cf / model.cf;
-        t.lateral_scale_rear *= self.cr / model.cr;
+        t.lateral_scale_front *= cf / self.own.cf;
+        t.lateral_scale_rear *= cr / self.own.cr;
         t
+    }
+
+    /// The tire whose bicycle has these stiffnesses (the stability space's, `online.stability_space`).
+    pub fn tire(&self, p: &Params) -> crate::params::Tire {
+        self.tire_for(p, self.cf, self.cr)
     }
 }
 
@@ -308,19 +315,19 @@ mod tests {
             let ay = vx * gamma;
             let delta = l * gamma / vx + kus * ay + s * v.yaw_inertia * dgamma / l;
             let m = Measurement { vx, ay, yaw_rate: gamma, delta_f: delta, mu: 1.0, ..Default::default() };
-            c.update(&m, &[0.0; 4]);
+            c.update(p, &m, &[0.0; 4]);
         }
     }
 
     #[test]
     fn recovers_a_bicycle_it_was_not_told() {
         let p = Params::default();
-        let prior = prior_bicycle(&p, PRIOR_SPEED);
+        let prior = Handling::declared(&p, PRIOR_SPEED);
         let (cf, cr) = (0.7 * prior.cf, 1.3 * prior.cr);
         let mut c = OnlineCar::new(&p);
-        assert_eq!(c.handling(PRIOR_SPEED).weight, 0.0);
+        assert_eq!(c.handling(&p, PRIOR_SPEED).weight, 0.0);
         drive(&mut c, &p, cf, cr, 120.0);
-        let h = c.handling(PRIOR_SPEED);
+        let h = c.handling(&p, PRIOR_SPEED);
         let v = &p.vehicle;
         let l = v.lf + v.lr;
         let kus = v.mass * (v.lr / cf - v.lf / cr) / l;
@@ -338,7 +345,7 @@ mod tests {
     fn straight_driving_and_the_limit_leave_the_prior() {
         let p = Params::default();
         let mut c = OnlineCar::new(&p);
-        let prior = c.handling(25.0);
+        let prior = c.handling(&p, 25.0);
         for k in 0..3000 {
             // Straight, then at 0.8 g: neither is the linear range.
             let ay = if k < 1500 { 0.0 } else { 0.8 * crate::G };
@@ -350,10 +357,10 @@ mod tests {
                 mu: 1.0,
                 ..Default::default()
             };
-            c.update(&m, &[0.0; 4]);
+            c.update(&p, &m, &[0.0; 4]);
         }
         assert_eq!(c.excited_time(), 0.0);
-        assert_eq!(c.handling(25.0), prior);
+        assert_eq!(c.handling(&p, 25.0), prior);
     }
 
     #[test]
@@ -362,7 +369,7 @@ mod tests {
         // takes it out.
         let p = Params::default();
         let v = p.vehicle;
-        let prior = prior_bicycle(&p, PRIOR_SPEED);
+        let prior = Handling::declared(&p, PRIOR_SPEED);
         let (cf, cr) = (prior.cf, 1.2 * prior.cr);
         let l = v.lf + v.lr;
         let kus = v.mass * (v.lr / cf - v.lf / cr) / l;
@@ -382,9 +389,9 @@ mod tests {
             // Iz γ' = lf Fyf − lr Fyr + Mz: the tires carry Iz γ' − Mz.
             let delta = l * gamma / vx + kus * ay + s * (v.yaw_inertia * dgamma - mz) / l;
             let m = Measurement { vx, ay, yaw_rate: gamma, delta_f: delta, mu: 1.0, ..Default::default() };
-            c.update(&m, &[-torque, torque, -torque, torque]);
+            c.update(&p, &m, &[-torque, torque, -torque, torque]);
         }
-        let h = c.handling(PRIOR_SPEED);
+        let h = c.handling(&p, PRIOR_SPEED);
         assert!((h.understeer / kus - 1.0).abs() < 0.02, "{} against {kus}", h.understeer);
         assert!((h.cr / cr - 1.0).abs() < 0.05, "{} against {cr}", h.cr);
     }
@@ -403,10 +410,10 @@ mod tests {
                 mu: 1.0,
                 ..Default::default()
             };
-            c.update(&m, &[0.0; 4]);
+            c.update(&p, &m, &[0.0; 4]);
         }
-        let h = c.handling(20.0);
-        let prior = prior_bicycle(&p, 20.0);
+        let h = c.handling(&p, 20.0);
+        let prior = Handling::declared(&p, 20.0);
         let b = p.online.stiffness_bound;
         assert!(h.understeer >= KUS_RANGE.0 && h.understeer <= KUS_RANGE.1);
         assert!(h.cr >= prior.cr / b * 0.999 && h.cr <= prior.cr * b * 1.001);

@@ -768,7 +768,6 @@ impl Road {
 /// Ranges for the friction coefficient μ wherever it is given (road, command line, sweeps).
 pub const MU_RANGE: (f64, f64) = (0.05, 1.5);
 
-/// Allowed range of the decay coefficient ρ = c1 μ + c2 over [`MU_RANGE`].
 /// Online adaptation of the car's linear handling (`crate::online`): the understeer gradient
 /// and the axle cornering stiffnesses estimated while driving, used by the NMPC controllers in
 /// the yaw-rate reference and the stability space.
@@ -923,6 +922,7 @@ impl Plausibility {
     }
 }
 
+/// Allowed range of the decay coefficient ρ = c1 μ + c2 over [`MU_RANGE`].
 pub const RHO_RANGE: (f64, f64) = (0.0, 2.0);
 
 impl Params {

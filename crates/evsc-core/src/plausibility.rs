@@ -92,7 +92,7 @@ pub struct Plausible<C: Controller> {
 impl<C: Controller> Plausible<C> {
     /// `measured`: the inner controller estimates Vx, Vy and μ itself.
     pub fn new(p: &Params, inner: C, measured: bool) -> Self {
-        let mut s = Plausible {
+        Plausible {
             inner,
             cfg: p.plausibility,
             ts: p.upper.ts,
@@ -107,9 +107,7 @@ impl<C: Controller> Plausible<C> {
             cross_since: f64::NAN,
             latched: false,
             plausible_since: f64::NAN,
-        };
-        s.clear();
-        s
+        }
     }
 
     fn clear(&mut self) {
