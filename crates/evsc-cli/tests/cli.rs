@@ -446,6 +446,44 @@ fn bench_controller_times_controllers_side_by_side() {
 }
 
 #[test]
+fn bench_step_times_each_stage_and_the_whole() {
+    let o = evsc(&["bench", "step", "step-steer", "--repeat", "1", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!(v["inputs"].as_str().unwrap().starts_with("measured"), "measured inputs by default");
+    let rows = v["rows"].as_array().unwrap();
+    let names: Vec<&str> = rows.iter().map(|r| r["stage"].as_str().unwrap()).collect();
+    assert_eq!(names.first(), Some(&"plausibility"));
+    assert_eq!(names.last(), Some(&"whole step"));
+    assert!(names.contains(&"estimator") && names.contains(&"upper") && names.contains(&"lower"));
+    let median = |r: &serde_json::Value| r["us"]["median"].as_f64().unwrap();
+    let whole = median(rows.last().unwrap());
+    for r in rows {
+        let m = median(r);
+        assert!(m >= 0.0 && m <= r["us"]["p99"].as_f64().unwrap(), "{r}");
+    }
+    // Every stage runs inside the step.
+    assert!(rows.iter().all(|r| median(r) <= whole), "{rows:?}");
+    // On true states there is no estimator stage.
+    let o = evsc(&[
+        "bench",
+        "step",
+        "step-steer",
+        "--repeat",
+        "1",
+        "--json",
+        "--estimation",
+        "off",
+        "--sensors",
+        "off",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!(v["rows"][1]["us"]["median"].is_null(), "{}", v["rows"][1]);
+    let bad = evsc(&["bench", "step", "--controller", "esc"]);
+    assert!(!bad.status.success() && stderr(&bad).contains("adaptive"));
+}
+
+#[test]
 fn campaign_show_prints_a_file_that_runs_as_it_is() {
     let o = evsc(&["campaign", "--show", "default"]);
     assert!(o.status.success(), "{}", stderr(&o));

@@ -1,6 +1,11 @@
 //! `evsc bench`: solver benchmarks measured side by side in one run.
 
 use anyhow::{Context, Result};
+use evsc_core::control::{Controller, Measurement, Output, Status};
+use evsc_core::estimation::{Estimated, Observer};
+use evsc_core::lower::hinge::HingeNewton;
+use evsc_core::nmpc::{Mode, Nmpc, Stage};
+use evsc_core::plausibility::Plausible;
 use evsc_core::upper::newton::NewtonSolver;
 use evsc_core::upper::pmp::PmpSolver;
 use evsc_core::upper::UpperSolver;
@@ -25,6 +30,28 @@ pub enum BenchCommand {
     /// Whole controller steps in closed loop, controllers side by side: step, upper- and
     /// lower-layer times and the ratio to the first controller.
     Controller(ControllerArgs),
+    /// The time of each stage of one controller's step — plausibility, estimator, then the NMPC's
+    /// stages — and of the whole, on a closed-loop run's measurements replayed. On measured inputs
+    /// (sensors and estimator on) unless --params, --sensors or --estimation say otherwise.
+    Step(StepArgs),
+}
+
+#[derive(clap::Args)]
+pub struct StepArgs {
+    /// Scenario (built-in name or file).
+    #[arg(default_value = "dlc-decel")]
+    scenario: String,
+    /// The two-layer controller: `adaptive` (A) or `fixed` (B).
+    #[arg(long, default_value = "adaptive")]
+    controller: String,
+    /// Replays of the recorded run (the statistics pool their steps).
+    #[arg(long, default_value_t = 5)]
+    repeat: usize,
+    /// Print the JSON instead of the table.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    params: super::ParamsArg,
 }
 
 #[derive(clap::Args)]
@@ -281,6 +308,7 @@ pub fn run(c: BenchCommand) -> Result<()> {
         BenchCommand::Upper(a) => upper(a),
         BenchCommand::RecordUpper(a) => record_upper(a),
         BenchCommand::Controller(a) => controller(a),
+        BenchCommand::Step(a) => step(a),
     }
 }
 
@@ -487,5 +515,172 @@ fn upper(a: UpperArgs) -> Result<()> {
         files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "),
         a.out.join("upper_bench.json").display()
     );
+    Ok(())
+}
+
+/// Times its inner controller's step [s].
+struct Timed<C> {
+    inner: C,
+    last: f64,
+}
+
+impl<C: Controller> Controller for Timed<C> {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+    fn reset(&mut self) {
+        self.inner.reset()
+    }
+    fn step(&mut self, m: &Measurement) -> Output {
+        let t0 = Instant::now();
+        let out = self.inner.step(m);
+        self.last = t0.elapsed().as_secs_f64();
+        out
+    }
+}
+
+/// Rides along a controller in closed loop and keeps what it was given.
+struct Tap<'a>(&'a mut dyn Controller, Vec<Measurement>);
+
+impl Controller for Tap<'_> {
+    fn name(&self) -> &'static str {
+        self.0.name()
+    }
+    fn reset(&mut self) {
+        self.1.clear();
+        self.0.reset()
+    }
+    fn step(&mut self, m: &Measurement) -> Output {
+        self.1.push(*m);
+        self.0.step(m)
+    }
+}
+
+type Layers = Nmpc<NewtonSolver, HingeNewton>;
+/// Plausibility → estimator → NMPC, the estimator and the NMPC each timed.
+type MeasuredChain = Plausible<Timed<Estimated<Observer, Timed<Layers>>>>;
+
+/// The controller as `evsc_campaign::controllers::make` builds it, with a clock around the
+/// estimator and the NMPC.
+enum Staged {
+    States(Box<Plausible<Timed<Layers>>>),
+    Measured(Box<MeasuredChain>),
+}
+
+impl Staged {
+    /// One step: its status and the times [s] of plausibility, estimator, the NMPC's stages and
+    /// the whole.
+    fn step(&mut self, m: &Measurement) -> (Status, [f64; 2 + 7 + 1]) {
+        let t0 = Instant::now();
+        let (out, outer, estimated, layers) = match self {
+            Staged::States(c) => {
+                let out = c.step(m);
+                (out, c.inner.last, None, &c.inner.inner)
+            }
+            Staged::Measured(c) => {
+                let out = c.step(m);
+                let est = &c.inner.inner;
+                (out, c.inner.last, Some(est.inner.last), &est.inner.inner)
+            }
+        };
+        let whole = t0.elapsed().as_secs_f64();
+        let mut t = [f64::NAN; 10];
+        t[0] = whole - outer;
+        t[1] = estimated.map_or(f64::NAN, |nmpc| outer - nmpc);
+        t[2..9].copy_from_slice(&layers.stage_times());
+        t[9] = whole;
+        (out.diag.status, t)
+    }
+}
+
+#[derive(Serialize)]
+struct StageRow {
+    stage: &'static str,
+    us: Stats,
+}
+
+fn step(a: StepArgs) -> Result<()> {
+    let mut params = a.params.load()?;
+    if a.params.params.is_none() && a.params.estimation.is_none() && a.params.sensors.is_none() {
+        params.sensors.enabled = true;
+        params.estimation.enabled = true;
+    }
+    let scenario = evsc_sim::scenario::Scenario::resolve(&a.scenario)?;
+    evsc_sim::params::check_run(&scenario, &params)?;
+    anyhow::ensure!(
+        (1..=100).contains(&a.repeat),
+        "--repeat {} is outside the allowed range [1, 100]",
+        a.repeat
+    );
+    let mode = match a.controller.as_str() {
+        "adaptive" => Mode::Adaptive,
+        "fixed" => Mode::Fixed,
+        other => anyhow::bail!("--controller {other}: `bench step` times `adaptive` or `fixed`"),
+    };
+    let measured = params.estimation.enabled;
+    let mut closed = super::make_controller(&a.controller, &params)?;
+    let mut tap = Tap(closed.as_mut(), Vec::new());
+    let _ = evsc_sim::runner::run(&scenario, &params, &mut tap, &mut |_| {});
+    let recorded = tap.1;
+    let core = params.core();
+    let name = if mode == Mode::Adaptive { "adaptive" } else { "fixed" };
+    let layers = || Timed {
+        inner: Nmpc::new(
+            &core,
+            mode,
+            name,
+            NewtonSolver::from_params(&core),
+            HingeNewton::default(),
+            evsc_sim::runner::wall_clock,
+        ),
+        last: 0.0,
+    };
+    let mut times: Vec<Vec<f64>> = vec![Vec::new(); 10];
+    for _ in 0..a.repeat {
+        let mut c = if measured {
+            let est = Estimated::new(&core, Observer::new(&core), layers());
+            Staged::Measured(Box::new(Plausible::new(&core, Timed { inner: est, last: 0.0 }, true)))
+        } else {
+            Staged::States(Box::new(Plausible::new(&core, layers(), false)))
+        };
+        for m in &recorded {
+            let (status, t) = c.step(m);
+            if matches!(status, Status::Ok | Status::Fallback | Status::Substituted) {
+                for (v, x) in times.iter_mut().zip(t) {
+                    v.push(x * 1e6);
+                }
+            }
+        }
+    }
+    let mut names = vec!["plausibility", "estimator"];
+    names.extend(Stage::ALL.iter().map(|s| s.name()));
+    names.push("whole step");
+    let rows: Vec<StageRow> =
+        names.iter().zip(times).map(|(stage, v)| StageRow { stage, us: stats(v) }).collect();
+    let inputs = if measured { "measured inputs (sensors, estimator)" } else { "true states" };
+    if a.json {
+        let j = serde_json::json!({
+            "scenario": scenario.name, "controller": a.controller, "inputs": inputs,
+            "steps": recorded.len(), "repeat": a.repeat, "machine": machine(), "rows": rows,
+        });
+        println!("{}", serde_json::to_string_pretty(&j)?);
+        return Ok(());
+    }
+    println!(
+        "{} — {} on {inputs}: {} closed-loop steps replayed {}×, active steps, µs ({})",
+        scenario.name,
+        a.controller,
+        recorded.len(),
+        a.repeat,
+        machine()
+    );
+    println!("{:<14} {:>9} {:>9} {:>9}", "stage", "median", "p99", "max");
+    for r in &rows {
+        if r.us.median.is_finite() {
+            println!("{:<14} {:>9.2} {:>9.2} {:>9.2}", r.stage, r.us.median, r.us.p99, r.us.max);
+        } else {
+            println!("{:<14} {:>9} {:>9} {:>9}", r.stage, "-", "-", "-");
+        }
+    }
     Ok(())
 }

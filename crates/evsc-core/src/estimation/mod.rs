@@ -306,101 +306,177 @@ impl Estimator for Observer {
         *self = Observer::new(&self.p);
     }
 
+    /// Sensors → corrected signals → wheels → speed → gyro check → slips → lateral filter →
+    /// axle forces → friction, each a stage below.
     fn step(&mut self, s: &Sensors, torque: &[f64; 4]) -> Estimate {
-        let (v, e) = (self.p.vehicle, self.p.estimation);
-        let ts = self.p.upper.ts;
-        if !s.is_finite() {
-            // Hold the estimate; a channel that stays non-finite is a fault.
-            self.non_finite_time += ts;
-            if self.non_finite_time > e.fault_time {
-                self.faults.non_finite = true;
-            }
-            return Estimate { valid: false, faults: self.faults, ..self.last_estimate };
+        if let Some(held) = self.refuse(s) {
+            return held;
         }
-        self.non_finite_time = 0.0;
-        if !self.started {
-            self.started = true;
-            self.last = *s;
-            self.torque = *torque;
-            self.speed = Speed::start(&v, &s.omega, &self.faults.wheel);
-            self.omega = s.omega;
+        self.start(s, torque);
+        self.check_wheels(s, self.p.upper.ts);
+        let (ax, ay, gamma) = self.corrected(s);
+        let fx = self.filter_wheels(s, torque);
+        self.filter_yaw_accel(s);
+        let fz = wheel_loads(&self.p.vehicle, ax, ay);
+        self.speed_step(ax, gamma, s.delta_f, &fx, &fz, torque);
+        self.check_gyro(s, ay, &fx, &fz, self.p.upper.ts);
+        let kappa = self.slips(s.delta_f, gamma);
+        let tires = tire::WheelTire::four(&self.p.estimation, &fz);
+        let mu = self.friction.mu[self.lowest()];
+        let data =
+            LateralData { vx: self.speed.vx, yaw_rate: gamma, ay, delta: s.delta_f, kappa, fz, tires, mu };
+        self.lateral.step(&self.p.estimation, &self.p.vehicle, self.p.upper.ts, &data);
+        let force = self.axle_forces(ay, s.delta_f, &fx, &fz);
+        self.friction_step(gamma, s.delta_f, &kappa, &fz, &tires, &force);
+        self.last = *s;
+        self.estimate(gamma, ax, ay, fx)
+    }
+}
+
+/// The observer's stages.
+impl Observer {
+    /// A sample with a non-finite channel: the last estimate held (invalid); a channel that stays
+    /// non-finite is a fault.
+    fn refuse(&mut self, s: &Sensors) -> Option<Estimate> {
+        if s.is_finite() {
+            self.non_finite_time = 0.0;
+            return None;
         }
-        self.check_wheels(s, ts);
-        // Roll and pitch make the accelerometers read g sin(angle) more (docs/sensors.md).
+        self.non_finite_time += self.p.upper.ts;
+        if self.non_finite_time > self.p.estimation.fault_time {
+            self.faults.non_finite = true;
+        }
+        Some(Estimate { valid: false, faults: self.faults, ..self.last_estimate })
+    }
+
+    /// The first usable sample starts the filters: the speed from the wheels.
+    fn start(&mut self, s: &Sensors, torque: &[f64; 4]) {
+        if self.started {
+            return;
+        }
+        self.started = true;
+        self.last = *s;
+        self.torque = *torque;
+        self.speed = Speed::start(&self.p.vehicle, &s.omega, &self.faults.wheel);
+        self.omega = s.omega;
+    }
+
+    /// The accelerations less pitch and roll (they make the accelerometers read g sin(angle) more,
+    /// docs/sensors.md), the yaw rate less the gyro's learnt offset.
+    fn corrected(&self, s: &Sensors) -> (f64, f64, f64) {
+        let e = &self.p.estimation;
         let ax = s.ax / (1.0 + G * e.pitch_gradient);
         let ay = s.ay / (1.0 + G * e.roll_gradient);
-        let gamma = s.yaw_rate - self.gyro_bias;
-        // Motors: first-order lag behind the commands.
+        (ax, ay, s.yaw_rate - self.gyro_bias)
+    }
+
+    /// Wheel speeds through an α–β filter (the speed and its rate: the sensors' tooth and timer
+    /// noise out of the slips, the spin accelerations and the forces), the motors' torques through
+    /// their lag; each wheel's longitudinal force from its spin balance [N].
+    fn filter_wheels(&mut self, s: &Sensors, torque: &[f64; 4]) -> [f64; 4] {
+        let (v, ts) = (&self.p.vehicle, self.p.upper.ts);
         let tau = v.motor_time_constant;
         let c = if tau > 0.0 { 1.0 - libm::exp(-ts / tau) } else { 1.0 };
-        // Wheel speeds: an α–β filter (the speed and its rate) takes the sensors' tooth and timer
-        // noise out of the slips, the spin accelerations and the forces the controllers see.
         for i in 0..4 {
             let predicted = self.omega[i] + ts * self.omega_rate[i];
             let r = s.omega[i] - predicted;
             self.omega[i] = predicted + WHEEL_ALPHA * r;
             self.omega_rate[i] += WHEEL_BETA * r / ts;
         }
-        let fx: [f64; 4] = core::array::from_fn(|i| {
+        core::array::from_fn(|i| {
             self.torque[i] += c * (torque[i] - self.torque[i]);
             (self.torque[i] - v.wheel_inertia * self.omega_rate[i]) / v.wheel_radius
-        });
-        let omega = self.omega;
+        })
+    }
+
+    /// The yaw acceleration from the gyro, low-passed lightly and over 0.1 s.
+    fn filter_yaw_accel(&mut self, s: &Sensors) {
+        let ts = self.p.upper.ts;
         let yaw_accel = (s.yaw_rate - self.last.yaw_rate) / ts;
         self.yaw_accel += YAW_ACCEL_FILTER * (yaw_accel - self.yaw_accel);
         self.yaw_accel_slow += (ts / 0.1).min(1.0) * (yaw_accel - self.yaw_accel_slow);
-        let fz = wheel_loads(&v, ax, ay);
+    }
+
+    /// The vehicle speed from the wheels that can be trusted and the accelerometer.
+    fn speed_step(
+        &mut self,
+        ax: f64,
+        gamma: f64,
+        delta: f64,
+        fx: &[f64; 4],
+        fz: &[f64; 4],
+        torque: &[f64; 4],
+    ) {
+        let (v, e) = (&self.p.vehicle, &self.p.estimation);
         let wheels = WheelData {
-            omega,
+            omega: self.omega,
             accel: self.omega_rate.map(|r| v.wheel_radius * r),
-            fx,
-            fz,
+            fx: *fx,
+            fz: *fz,
             faulty: self.faults.wheel,
             torque_sum: torque.iter().sum(),
         };
-        self.speed.step(&e, &v, ts, ax, self.lateral.vy, gamma, s.delta_f, &wheels);
-        self.check_gyro(s, ay, &fx, &fz, ts);
-        let vx = self.speed.vx;
-        // Slip ratios at the estimated speed.
-        let coeffs = wheel_speed_coeffs(&v, s.delta_f);
-        let kappa: [f64; 4] = core::array::from_fn(|i| {
-            let k = slip_ratio(v.wheel_radius * omega[i], vx + coeffs[i] * gamma);
+        self.speed.step(e, v, self.p.upper.ts, ax, self.lateral.vy, gamma, delta, &wheels);
+    }
+
+    /// Slip ratios at the estimated speed (zero on a faulty wheel).
+    fn slips(&self, delta: f64, gamma: f64) -> [f64; 4] {
+        let v = &self.p.vehicle;
+        let coeffs = wheel_speed_coeffs(v, delta);
+        core::array::from_fn(|i| {
+            let k = slip_ratio(v.wheel_radius * self.omega[i], self.speed.vx + coeffs[i] * gamma);
             if self.faults.wheel[i] {
                 0.0
             } else {
                 k.clamp(-1.0, 1.0)
             }
-        });
-        let mu = self.friction.mu[self.lowest()];
-        let tires = tire::WheelTire::four(&e, &fz);
-        let data = LateralData { vx, yaw_rate: gamma, ay, delta: s.delta_f, kappa, fz, tires, mu };
-        self.lateral.step(&e, &v, ts, &data);
-        // Lateral forces per axle from the body's balance, shared by load; then friction.
+        })
+    }
+
+    /// Each wheel's (Fx, Fy): the lateral force per axle from the body's balance, shared by load.
+    fn axle_forces(&self, ay: f64, delta: f64, fx: &[f64; 4], fz: &[f64; 4]) -> [[f64; 2]; 4] {
+        let v = &self.p.vehicle;
         let l = v.wheelbase();
         let m_ay = v.mass * ay;
         let axle = [
-            (m_ay * v.lr + v.yaw_inertia * self.yaw_accel) / l / libm::cos(s.delta_f),
+            (m_ay * v.lr + v.yaw_inertia * self.yaw_accel) / l / libm::cos(delta),
             (m_ay * v.lf - v.yaw_inertia * self.yaw_accel) / l,
         ];
-        let force: [[f64; 2]; 4] = core::array::from_fn(|i| {
+        core::array::from_fn(|i| {
             let (a, b) = (i / 2 * 2, i / 2 * 2 + 1);
             let share = fz[i] / (fz[a] + fz[b]).max(1.0);
             [fx[i], axle[i / 2] * share]
-        });
-        let x = [vx, self.lateral.vy, gamma];
+        })
+    }
+
+    /// The friction under each wheel from its forces against the tire model; a faulty wheel's
+    /// readings say nothing of its road. Every period: updating every other one (half the
+    /// estimator's cost) let A on estimates spin in FMVSS 126 on μ 0.35 (the estimate came down
+    /// too slowly).
+    fn friction_step(
+        &mut self,
+        gamma: f64,
+        delta: f64,
+        kappa: &[f64; 4],
+        fz: &[f64; 4],
+        tires: &[tire::WheelTire; 4],
+        force: &[[f64; 2]; 4],
+    ) {
+        let x = [self.speed.vx, self.lateral.vy, gamma];
         let before = self.friction;
         let transient = self.yaw_accel.abs() > TRANSIENT_YAW_ACCEL;
-        // Every period: updating every other one (half the estimator's cost) let A on estimates spin
-        // in FMVSS 126 on μ 0.35 (the estimate came down too slowly).
-        self.friction.step(&e, &v, ts, x, s.delta_f, &kappa, &fz, &tires, &force, transient);
-        // A faulty wheel's readings say nothing of its road.
+        let (e, v) = (&self.p.estimation, &self.p.vehicle);
+        self.friction.step(e, v, self.p.upper.ts, x, delta, kappa, fz, tires, force, transient);
         for i in (0..4).filter(|&i| self.faults.wheel[i]) {
             self.friction.mu[i] = before.mu[i];
         }
-        self.last = *s;
+    }
+
+    /// This period's estimate, kept to hold over an invalid sample.
+    fn estimate(&mut self, gamma: f64, ax: f64, ay: f64, fx: [f64; 4]) -> Estimate {
         let low = self.lowest();
         let est = Estimate {
-            vx,
+            vx: self.speed.vx,
             vy: self.lateral.vy,
             yaw_rate: gamma,
             ax,
@@ -409,7 +485,7 @@ impl Estimator for Observer {
             mu_wheel: self.friction.mu,
             mu_confidence: self.friction.confidence(low),
             fx,
-            omega,
+            omega: self.omega,
             valid: true,
             faults: self.faults,
         };
@@ -512,6 +588,80 @@ mod tests {
             est = obs.step(&s, &[0.0; 4]);
         }
         est
+    }
+
+    #[test]
+    fn the_corrected_stage_takes_out_roll_pitch_and_the_gyro_offset() {
+        let p = Params::default();
+        let mut obs = Observer::new(&p);
+        obs.gyro_bias = 0.01;
+        let e = &p.estimation;
+        let (ax, ay) = (-3.0, 5.0);
+        let s = Sensors {
+            ax: ax * (1.0 + G * e.pitch_gradient),
+            ay: ay * (1.0 + G * e.roll_gradient),
+            yaw_rate: 0.3,
+            ..straight(&p, 0.0)
+        };
+        let (cx, cy, gamma) = obs.corrected(&s);
+        assert!((cx - ax).abs() < 1e-12 && (cy - ay).abs() < 1e-12, "{cx} {cy}");
+        assert!((gamma - 0.29).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_wheel_stage_settles_on_the_spin_balance() {
+        // A wheel turning steadily under a torque T: no spin acceleration, so Fx = T / Re.
+        let p = Params::default();
+        let mut obs = Observer::new(&p);
+        let s = straight(&p, 0.0);
+        obs.start(&s, &[0.0; 4]);
+        let torque = [200.0, -100.0, 0.0, 50.0];
+        let mut fx = [0.0; 4];
+        for _ in 0..2000 {
+            fx = obs.filter_wheels(&s, &torque);
+        }
+        for i in 0..4 {
+            let expected = torque[i] / p.vehicle.wheel_radius;
+            assert!(
+                (fx[i] - expected).abs() < 1e-6 * expected.abs().max(1.0),
+                "{i}: {} vs {expected}",
+                fx[i]
+            );
+            assert!(obs.omega_rate[i].abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn the_axle_forces_balance_the_body_in_a_steady_turn() {
+        let p = Params::default();
+        let v = &p.vehicle;
+        let obs = Observer::new(&p);
+        let (ay, delta) = (4.0, 0.05);
+        let fz = wheel_loads(v, 0.0, ay);
+        let f = obs.axle_forces(ay, delta, &[0.0; 4], &fz);
+        let front = (f[0][1] + f[1][1]) * libm::cos(delta);
+        let rear = f[2][1] + f[3][1];
+        assert!((front + rear - v.mass * ay).abs() < 1e-9 * v.mass * ay, "Σ Fy = m Ay");
+        assert!((v.lf * front - v.lr * rear).abs() < 1e-9 * v.mass * ay, "no yaw moment");
+        // Shared by load: the outer wheel carries more.
+        assert!((f[1][1] / f[0][1] - fz[1] / fz[0]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_slip_stage_reads_the_wheels_against_the_speed_and_drops_a_faulty_wheel() {
+        let p = Params::default();
+        let mut obs = Observer::new(&p);
+        obs.speed.vx = VX;
+        obs.omega = [
+            1.1 * VX / p.vehicle.wheel_radius,
+            VX / p.vehicle.wheel_radius,
+            0.9 * VX / p.vehicle.wheel_radius,
+            0.0,
+        ];
+        obs.faults.wheel[3] = true;
+        let k = obs.slips(0.0, 0.0);
+        assert!((k[0] - 0.1).abs() < 1e-12 && k[1].abs() < 1e-12 && (k[2] + 0.1).abs() < 1e-12, "{k:?}");
+        assert_eq!(k[3], 0.0, "a faulty wheel says nothing");
     }
 
     #[test]
