@@ -58,6 +58,15 @@ impl Controller for Dyn {
     fn step(&mut self, m: &evsc_core::control::Measurement) -> evsc_core::control::Output {
         self.0.step(m)
     }
+    fn step_held(&mut self, m: &evsc_core::control::Measurement, held: u16) -> evsc_core::control::Output {
+        self.0.step_held(m, held)
+    }
+    fn idle(&mut self, m: &evsc_core::control::Measurement, held: u16) {
+        self.0.idle(m, held)
+    }
+    fn restart(&mut self) {
+        self.0.restart()
+    }
 }
 
 /// The lower layer's solver.

@@ -161,6 +161,18 @@ impl Controller for Learning {
     fn step(&mut self, m: &Measurement) -> Output {
         self.nmpc.step(m)
     }
+
+    fn step_held(&mut self, m: &Measurement, held: u16) -> Output {
+        self.nmpc.step_held(m, held)
+    }
+
+    fn idle(&mut self, m: &Measurement, held: u16) {
+        self.nmpc.idle(m, held)
+    }
+
+    fn restart(&mut self) {
+        self.nmpc.restart()
+    }
 }
 
 /// `c` behind the estimator when `params` enable it.

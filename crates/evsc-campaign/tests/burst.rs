@@ -89,6 +89,8 @@ fn bursts_of_bad_samples_leave_every_controller_as_it_was_half_a_second_later() 
     let mut rng = Rng(0x005E_ED0F_B0A5);
     let (mut misses, mut hard) = (Vec::new(), Vec::new());
     let mut trials = 0;
+    let (mut at_half, mut estimated, mut estimates_back) = (0, 0, 0);
+    let mut estimate_apart = [0.0f64; 3];
     for measured in [false, true] {
         let mut p = SimParams::default();
         // The same iterations on any machine: no wall-clock cap on the upper layer.
@@ -143,12 +145,33 @@ fn bursts_of_bad_samples_leave_every_controller_as_it_was_half_a_second_later() 
                             assert!(v.is_finite(), "{what}: step {k}: non-finite diagnostics");
                         }
                     }
-                    // 0.5 s after the burst: the undisturbed run's torques within 1 N·m.
+                    // 0.5 s after the burst: the undisturbed run's torques within 1 N·m, from then
+                    // on (the criterion) and over the next 0.1 s (where the rest of the run differs).
                     let after = end + (0.5 / p.upper.ts).round() as usize;
-                    let worst = (after..ms.len())
-                        .flat_map(|k| (0..4).map(move |w| (k, w)))
-                        .map(|(k, w)| (out[k].torque_add[w] - clean[k].torque_add[w]).abs())
-                        .fold(0.0, f64::max);
+                    let apart = |range: std::ops::Range<usize>| {
+                        range
+                            .flat_map(|k| (0..4).map(move |w| (k, w)))
+                            .map(|(k, w)| (out[k].torque_add[w] - clean[k].torque_add[w]).abs())
+                            .fold(0.0, f64::max)
+                    };
+                    let worst = apart(after..ms.len());
+                    if apart(after..(after + 10).min(ms.len())) <= 1.0 {
+                        at_half += 1;
+                    }
+                    // The estimates 0.5 s after the burst.
+                    if let (Some(a), Some(b)) = (
+                        clean.get(after).and_then(|o| o.diag.estimate),
+                        out.get(after).and_then(|o| o.diag.estimate),
+                    ) {
+                        let d = [(a.vx - b.vx).abs(), (a.vy - b.vy).abs(), (a.mu - b.mu).abs()];
+                        for (x, y) in estimate_apart.iter_mut().zip(d) {
+                            *x = f64::max(*x, if y.is_finite() { y } else { f64::INFINITY });
+                        }
+                        estimated += 1;
+                        if d[0] <= 0.05 && d[1] <= 0.05 && d[2] <= 0.02 {
+                            estimates_back += 1;
+                        }
+                    }
                     if worst > 1.0 {
                         // Latched (longer than the fault time) or on estimates: measured, reported.
                         let latched = len as f64 * p.upper.ts > p.plausibility.fault_time;
@@ -166,6 +189,12 @@ fn bursts_of_bad_samples_leave_every_controller_as_it_was_half_a_second_later() 
         eprintln!("not recovered (measured or latched): {m}");
     }
     eprintln!("{} of {trials} bursts recovered within 1 N·m after 0.5 s", trials - misses.len() - hard.len());
+    eprintln!("{at_half} of {trials} within 1 N·m over 0.5–0.6 s after the burst");
+    eprintln!(
+        "estimates 0.5 s after the burst: {estimates_back} of {estimated} within 0.05 m/s and 0.02 of μ; \
+         worst apart: Vx {:.3} m/s, Vy {:.3} m/s, μ {:.3}",
+        estimate_apart[0], estimate_apart[1], estimate_apart[2]
+    );
     // On true states a burst shorter than the fault time is held over and forgotten. Longer ones
     // latch the safe mode and restart the controller, and on estimates the held samples move the
     // estimator: those are measured and reported (docs/reliability.md), not yet within 1 N·m.

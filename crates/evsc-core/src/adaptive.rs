@@ -45,7 +45,7 @@ pub fn relaxation(a: &Adaptive, ax: f64, mu: f64) -> f64 {
 /// trouble; there the rise would trade the driver's yaw rate for lateral speed the car does not need.
 pub fn sideslip_gate(a: &Adaptive, beta: f64, mu: f64) -> f64 {
     let (lo, hi) = a.sideslip_gate_band(mu);
-    crate::esc::ramp(beta.abs(), lo, hi)
+    crate::math::ramp(beta.abs(), lo, hi)
 }
 
 /// Weights and limits for stability index `xi`, acceleration `ax` [m/s²], friction `mu` and

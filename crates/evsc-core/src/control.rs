@@ -33,6 +33,11 @@ impl Measurement {
     /// Number of values in [`Measurement::to_fields`].
     pub const FIELDS: usize = 13;
 
+    /// Bits of a mask over [`Measurement::to_fields`] (held or rejected signals).
+    pub const fn bit(field: usize) -> u16 {
+        1 << field
+    }
+
     /// The measurement as a flat array in declaration order (t, vx, vy, yaw_rate, ax, ay, delta_f,
     /// omega fl…rr, torque_driver, mu): the layout of recordings that cross to a target.
     pub fn to_fields(&self) -> [f64; Self::FIELDS] {
@@ -161,6 +166,21 @@ pub struct EstimateDiag {
     pub faults: u8,
 }
 
+/// Indices of [`Measurement::to_fields`].
+pub mod field {
+    pub const T: usize = 0;
+    pub const VX: usize = 1;
+    pub const VY: usize = 2;
+    pub const YAW_RATE: usize = 3;
+    pub const AX: usize = 4;
+    pub const AY: usize = 5;
+    pub const DELTA_F: usize = 6;
+    /// The four wheel speeds, fl, fr, rl, rr, from here.
+    pub const OMEGA: usize = 7;
+    pub const TORQUE_DRIVER: usize = 11;
+    pub const MU: usize = 12;
+}
+
 /// Additional torques and diagnostics of one control step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Output {
@@ -184,6 +204,27 @@ pub trait Controller {
     fn reset(&mut self);
     /// One control step.
     fn step(&mut self, m: &Measurement) -> Output;
+    /// One control step in which the fields of `held` (a bit per [`Measurement::to_fields`]
+    /// entry, `crate::plausibility::SIGNALS`) were not measured but substituted by the
+    /// plausibility checks: an estimator does not learn from them.
+    fn step_held(&mut self, m: &Measurement, held: u16) -> Output {
+        let _ = held;
+        self.step(m)
+    }
+    /// A period of the safe mode (a latched sensor fault: no torque applied): keep what depends
+    /// only on what the car does (an estimator's estimates, a reference filter) current, forget
+    /// what depends on the controller's own torques. Nothing by default.
+    fn idle(&mut self, m: &Measurement, held: u16) {
+        let _ = (m, held);
+    }
+    /// The first period back from the safe mode. By default the controller afresh ([`reset`]);
+    /// a controller that kept itself current in [`idle`] goes on from there.
+    ///
+    /// [`reset`]: Controller::reset
+    /// [`idle`]: Controller::idle
+    fn restart(&mut self) {
+        self.reset()
+    }
 }
 
 /// No stability control: zero additional torque.

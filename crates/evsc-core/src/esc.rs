@@ -29,13 +29,7 @@ pub enum Axle {
     Rear,
 }
 
-/// Linear ramp from 0 at `lo` to 1 at `hi` (a step at `lo` when `hi <= lo`).
-pub fn ramp(x: f64, lo: f64, hi: f64) -> f64 {
-    if hi <= lo {
-        return if x >= lo { 1.0 } else { 0.0 };
-    }
-    ((x - lo) / (hi - lo)).clamp(0.0, 1.0)
-}
+pub use crate::math::ramp;
 
 /// The reference model: the NMPC's bicycle with the front cornering stiffness lowered so that its
 /// stability factor is `Kus / L`. A production ESC's reference carries the car's own understeer;
@@ -173,6 +167,18 @@ impl Controller for Esc {
         self.reference.reset();
         self.hold();
     }
+
+    /// The safe mode: the reference follows the steering, the yaw loop and the slip loops start
+    /// afresh.
+    fn idle(&mut self, m: &Measurement, _held: u16) {
+        self.hold();
+        if m.first_non_finite().is_none() && m.mu > 0.0 {
+            let bike = reference_model(&self.p.vehicle, &self.p.tire, &self.p.esc, m.vx);
+            self.reference.step(&bike, m.vx, m.mu, m.delta_f);
+        }
+    }
+
+    fn restart(&mut self) {}
 
     fn step(&mut self, m: &Measurement) -> Output {
         let p = self.p;

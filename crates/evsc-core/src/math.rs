@@ -2,6 +2,14 @@
 
 use core::ops::{Add, Div, Mul, Neg, Sub};
 
+/// Linear ramp from 0 at `lo` to 1 at `hi` (a step at `lo` when `hi <= lo`).
+pub fn ramp(x: f64, lo: f64, hi: f64) -> f64 {
+    if hi <= lo {
+        return if x >= lo { 1.0 } else { 0.0 };
+    }
+    ((x - lo) / (hi - lo)).clamp(0.0, 1.0)
+}
+
 /// A number the model functions can be evaluated in: `f64` in the controller, a dual number where
 /// exact higher derivatives are wanted (the IPOPT baseline's Hessian, `evsc-ipopt`). Constants
 /// enter on the right (`x * 2.0`), so `f64` evaluates exactly as the plain functions did.

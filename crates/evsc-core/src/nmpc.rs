@@ -18,9 +18,9 @@
 
 use crate::adaptive::requirements;
 use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
-use crate::esc::ramp;
 use crate::estimation::spin_balance_force;
 use crate::lower::{condense, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS};
+use crate::math::ramp;
 use crate::online::{Handling, OnlineCar};
 use crate::params::Params;
 use crate::reference::Bicycle;
@@ -102,6 +102,8 @@ pub struct Nmpc<U: UpperSolver, Q: QpSolver> {
     ay_ref: f64,
     /// Control steps that fell back (upper not converged or a QP failed).
     pub fallbacks: u64,
+    /// The online adaptation learns from this period (not when a signal is substituted).
+    learn: bool,
     /// The last step's stage times [s] and the clock at the last stage's end.
     times: [f64; 7],
     mark_at: f64,
@@ -151,6 +153,7 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
             online: OnlineCar::new(p),
             ay_ref: 0.0,
             fallbacks: 0,
+            learn: true,
             times: [0.0; 7],
             mark_at: 0.0,
         }
@@ -175,7 +178,9 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
     fn handling(&mut self, m: &Measurement) -> Handling {
         let p = &self.p;
         if p.online.enabled {
-            self.online.update(p, m, &self.last_torque);
+            if self.learn {
+                self.online.update(p, m, &self.last_torque);
+            }
             self.online.handling(p, m.vx)
         } else {
             Handling::declared(p, m.vx)
@@ -213,6 +218,34 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         self.slip.reset();
         self.online.reset(&self.p);
         self.ay_ref = 0.0;
+    }
+
+    /// The safe mode: the car seen and the reference follow the car; what depends on the
+    /// controller's own torques (warm start, spin balance, slip loops) starts afresh.
+    fn idle(&mut self, m: &Measurement, held: u16) {
+        if self.refuse(m).is_some() {
+            return;
+        }
+        self.last_torque = [0.0; 4];
+        self.learn = held == 0;
+        let handling = self.handling(m);
+        self.learn = true;
+        self.reference(m, &handling);
+        self.upper.reset();
+        self.u_prev = [0.0; 4];
+        self.last_omega = None;
+        self.slip.reset();
+    }
+
+    /// Idle kept the reference and the car seen current, and forgot the rest.
+    fn restart(&mut self) {}
+
+    /// A step on substituted signals: the online adaptation does not learn from it.
+    fn step_held(&mut self, m: &Measurement, held: u16) -> Output {
+        self.learn = held == 0;
+        let out = self.step(m);
+        self.learn = true;
+        out
     }
 
     /// The block diagram, stage by stage (the plausibility checks and the estimator are the
@@ -730,6 +763,29 @@ mod tests {
         p.lower.slip_control = true;
         let mut c = nmpc(&p, Mode::Fixed, 0.0);
         assert_eq!(c.slip_loops(&m, &snap, &w, [100.0, -100.0, 40.0, 0.0]), [25.0, -25.0, 10.0, 0.0]);
+    }
+
+    #[test]
+    fn the_safe_mode_keeps_the_reference_on_the_car_and_comes_back_without_a_jump() {
+        let p = Params::default();
+        let m = |k: usize| Measurement { t: k as f64 * p.upper.ts, delta_f: 0.002 * k as f64, ..rolling(&p) };
+        let (mut a, mut b) = (nmpc(&p, Mode::Adaptive, 0.0), nmpc(&p, Mode::Adaptive, 0.0));
+        let mut last = (0.0, 0.0);
+        for k in 0..40 {
+            let ra = a.step(&m(k)).diag.yaw_rate_ref.unwrap();
+            let rb = if (10..30).contains(&k) {
+                b.idle(&m(k), 0);
+                f64::NAN
+            } else {
+                if k == 30 {
+                    b.restart();
+                }
+                b.step(&m(k)).diag.yaw_rate_ref.unwrap()
+            };
+            last = (ra, rb);
+        }
+        assert_eq!(last.0, last.1, "the reference went on through the safe mode");
+        assert_eq!(b.last_torque.iter().filter(|x| x.is_nan()).count(), 0);
     }
 
     #[test]

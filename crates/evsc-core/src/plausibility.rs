@@ -38,16 +38,10 @@ pub const SIGNALS: [&str; Measurement::FIELDS] = [
     "mu",
 ];
 
-const T: usize = 0;
-const VX: usize = 1;
-const VY: usize = 2;
-const YAW: usize = 3;
-const AX: usize = 4;
-const AY: usize = 5;
-const DELTA: usize = 6;
-const OMEGA: usize = 7;
-const TD: usize = 11;
-const MU: usize = 12;
+use crate::control::field::{AX, AY, MU, OMEGA, T, VX, VY};
+const YAW: usize = crate::control::field::YAW_RATE;
+const DELTA: usize = crate::control::field::DELTA_F;
+const TD: usize = crate::control::field::TORQUE_DRIVER;
 /// The signals an estimator in front of the controller computes (not checked with measured inputs).
 const ESTIMATED: [usize; 3] = [VX, VY, MU];
 /// Reverse wheel speed still plausible [m/s] (a car rolling back).
@@ -275,7 +269,12 @@ impl<C: Controller> Controller for Plausible<C> {
         if longest > self.cfg.fault_time {
             self.latched = true;
         }
+        let seen = Measurement::from_fields(&f);
         if self.latched {
+            // The safe mode: no torque; the controller keeps what follows the car current.
+            if !missing {
+                self.inner.idle(&seen, rejected);
+            }
             if rejected != 0 {
                 self.plausible_since = f64::NAN;
                 return self.passive(Status::SensorFault, rejected, longest);
@@ -286,16 +285,16 @@ impl<C: Controller> Controller for Plausible<C> {
             if t - self.plausible_since + self.ts < self.cfg.recovery_time {
                 return self.passive(Status::SensorFault, 0, 0.0);
             }
-            // Recovered: the controller starts afresh from plausible values.
+            // Recovered: the controller goes on from plausible values.
             self.latched = false;
             self.plausible_since = f64::NAN;
-            self.inner.reset();
+            self.inner.restart();
         }
         if missing {
             // A signal that has never been plausible has nothing to hold.
             return self.passive(Status::InvalidInput, rejected, longest);
         }
-        let mut out = self.inner.step(&Measurement::from_fields(&f));
+        let mut out = self.inner.step_held(&seen, rejected);
         if rejected != 0 && out.diag.status == Status::Ok {
             out.diag.status = Status::Substituted;
         }
@@ -316,6 +315,8 @@ mod tests {
         seen: Option<Measurement>,
         steps: usize,
         resets: usize,
+        idles: usize,
+        held: u16,
     }
 
     impl Controller for Probe {
@@ -329,6 +330,15 @@ mod tests {
             self.seen = Some(*m);
             self.steps += 1;
             Output { torque_add: [10.0; 4], diag: Diagnostics::default() }
+        }
+        fn step_held(&mut self, m: &Measurement, held: u16) -> Output {
+            self.held = held;
+            self.step(m)
+        }
+        fn idle(&mut self, m: &Measurement, held: u16) {
+            self.seen = Some(*m);
+            self.held = held;
+            self.idles += 1;
         }
     }
 
@@ -361,6 +371,7 @@ mod tests {
             assert_eq!(o.diag.status, Status::Substituted, "{bad}");
             assert_eq!(o.diag.rejected, 1 << YAW, "{bad}");
             assert_eq!(c.inner.seen.unwrap().yaw_rate, 0.2, "{bad}: the controller saw the held value");
+            assert_eq!(c.inner.held, 1 << YAW, "{bad}: and was told it is held");
         }
     }
 
@@ -422,6 +433,8 @@ mod tests {
             k += 1;
         }
         assert_eq!(status, Status::SensorFault);
+        assert!(c.inner.idles > 20, "the safe mode keeps the controller current: {}", c.inner.idles);
+        assert_eq!(c.inner.seen.unwrap().ay, 4.0, "on the held value");
         let steps = c.inner.steps;
         let resets = c.inner.resets;
         // Plausible again: passive for the recovery time, then the controller afresh, well within 0.5 s.

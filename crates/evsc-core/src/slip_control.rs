@@ -91,7 +91,7 @@ impl SlipLoop {
 /// Share [0, 1] of the slip loops' corrections applied at speed `vx` [m/s]: none below
 /// `esc.vx_min`, all from `esc.vx_slip`, linear between.
 pub fn slip_fade(e: &EscParams, vx: f64) -> f64 {
-    crate::esc::ramp(vx, e.vx_min, e.vx_slip)
+    crate::math::ramp(vx, e.vx_min, e.vx_slip)
 }
 
 /// The four wheels' slip loops and the rear axle's select-low.

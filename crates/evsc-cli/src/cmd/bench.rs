@@ -532,10 +532,19 @@ impl<C: Controller> Controller for Timed<C> {
         self.inner.reset()
     }
     fn step(&mut self, m: &Measurement) -> Output {
+        self.step_held(m, 0)
+    }
+    fn step_held(&mut self, m: &Measurement, held: u16) -> Output {
         let t0 = Instant::now();
-        let out = self.inner.step(m);
+        let out = self.inner.step_held(m, held);
         self.last = t0.elapsed().as_secs_f64();
         out
+    }
+    fn idle(&mut self, m: &Measurement, held: u16) {
+        self.inner.idle(m, held)
+    }
+    fn restart(&mut self) {
+        self.inner.restart()
     }
 }
 

@@ -57,6 +57,9 @@ pub struct LateralData {
     /// The estimator's tire under each wheel's load.
     pub tires: [WheelTire; 4],
     pub mu: f64,
+    /// The measurement update is made (false: the lateral acceleration, the yaw rate or the
+    /// steering was substituted by the plausibility checks; the prediction alone).
+    pub update: bool,
 }
 
 impl Lateral {
@@ -73,6 +76,10 @@ impl Lateral {
         let p00 = p[0][0] - ts * (p[1][0] + p[0][1]) + ts * ts * p[1][1] + e.vy_process * e.vy_process * ts;
         let p01 = p[0][1] - ts * p[1][1];
         let p11 = p[1][1] + e.ay_bias_process * e.ay_bias_process * ts;
+        if !d.update {
+            self.p = [[p00, p01], [p01, p11]];
+            return;
+        }
         // Measurement: the model's lateral acceleration plus the offset.
         let ay = |vy: f64| lateral_acceleration(v, &d.tires, d, vy);
         let ay_model = ay(self.vy);

@@ -17,7 +17,7 @@ pub mod speed;
 pub mod tire;
 
 use crate::control::{
-    additional_torque_range, Controller, Diagnostics, EstimateDiag, Measurement, Output, Status,
+    additional_torque_range, field, Controller, Diagnostics, EstimateDiag, Measurement, Output, Status,
 };
 use crate::params::Params;
 use crate::vehicle::kinematics::wheel_speed_coeffs;
@@ -127,7 +127,27 @@ pub trait Estimator {
     /// One period: `s` the sensors, `torque` the total torque commanded on each wheel over the
     /// period that just ended (driver plus additional) [N·m].
     fn step(&mut self, s: &Sensors, torque: &[f64; 4]) -> Estimate;
+    /// [`Estimator::step`] on a period whose signals in `held` (a bit per
+    /// `Measurement::to_fields` entry) were substituted by the plausibility checks: a held
+    /// value is a prediction, not a measurement, and is not learnt from.
+    fn step_held(&mut self, s: &Sensors, torque: &[f64; 4], held: u16) -> Estimate {
+        let _ = held;
+        self.step(s, torque)
+    }
 }
+
+/// The held signals the observer treats specially.
+const HELD_WHEELS: [u16; 4] = [
+    Measurement::bit(field::OMEGA),
+    Measurement::bit(field::OMEGA + 1),
+    Measurement::bit(field::OMEGA + 2),
+    Measurement::bit(field::OMEGA + 3),
+];
+/// The body's motion as the lateral filter, the gyro check and the friction read it.
+const HELD_MOTION: u16 = Measurement::bit(field::YAW_RATE)
+    | Measurement::bit(field::AX)
+    | Measurement::bit(field::AY)
+    | Measurement::bit(field::DELTA_F);
 
 /// Longitudinal tire force [N] from a wheel's spin balance over one period of `ts`:
 /// `Fx = (T − Iw ω') / Re` with ω' the spin change seen.
@@ -234,11 +254,12 @@ impl Observer {
     }
 
     /// Stuck and dropped-out wheel-speed sensors, judged against the speed estimate.
-    fn check_wheels(&mut self, s: &Sensors, ts: f64) {
+    fn check_wheels(&mut self, s: &Sensors, ts: f64, held: u16) {
         let e = &self.p.estimation;
         let speed = self.speed.vx;
         let fast = speed > FAULT_SPEED;
-        for i in 0..4 {
+        // A held reading is the plausibility checks' (not stuck, not dropped out).
+        for i in (0..4).filter(|&i| held & HELD_WHEELS[i] == 0) {
             self.dropout_time[i] =
                 if fast && s.omega[i].abs() < DROPOUT_OMEGA { self.dropout_time[i] + ts } else { 0.0 };
             if s.omega[i] != self.stuck_since[i].0 {
@@ -306,28 +327,41 @@ impl Estimator for Observer {
         *self = Observer::new(&self.p);
     }
 
-    /// Sensors → corrected signals → wheels → speed → gyro check → slips → lateral filter →
-    /// axle forces → friction, each a stage below.
     fn step(&mut self, s: &Sensors, torque: &[f64; 4]) -> Estimate {
-        if let Some(held) = self.refuse(s) {
-            return held;
+        self.step_held(s, torque, 0)
+    }
+
+    /// Sensors → corrected signals → wheels → speed → gyro check → slips → lateral filter →
+    /// axle forces → friction, each a stage below. A held wheel speed is predicted by its filter
+    /// and left out of the speed and the friction; held motion signals (yaw rate, accelerations,
+    /// steering) leave the lateral filter predicting and the gyro and the friction as they were.
+    fn step_held(&mut self, s: &Sensors, torque: &[f64; 4], held: u16) -> Estimate {
+        if let Some(refused) = self.refuse(s) {
+            return refused;
         }
         self.start(s, torque);
-        self.check_wheels(s, self.p.upper.ts);
+        self.check_wheels(s, self.p.upper.ts, held);
         let (ax, ay, gamma) = self.corrected(s);
-        let fx = self.filter_wheels(s, torque);
+        let fx = self.filter_wheels(s, torque, held);
         self.filter_yaw_accel(s);
         let fz = wheel_loads(&self.p.vehicle, ax, ay);
-        self.speed_step(ax, gamma, s.delta_f, &fx, &fz, torque);
-        self.check_gyro(s, ay, &fx, &fz, self.p.upper.ts);
+        self.speed_step(ax, gamma, s.delta_f, &fx, &fz, torque, held);
+        let motion = held & HELD_MOTION == 0;
+        if motion && held & (HELD_WHEELS[2] | HELD_WHEELS[3]) == 0 {
+            self.check_gyro(s, ay, &fx, &fz, self.p.upper.ts);
+        }
         let kappa = self.slips(s.delta_f, gamma);
         let tires = tire::WheelTire::four(&self.p.estimation, &fz);
         let mu = self.friction.mu[self.lowest()];
-        let data =
-            LateralData { vx: self.speed.vx, yaw_rate: gamma, ay, delta: s.delta_f, kappa, fz, tires, mu };
+        let (vx, delta) = (self.speed.vx, s.delta_f);
+        let data = LateralData { vx, yaw_rate: gamma, ay, delta, kappa, fz, tires, mu, update: motion };
         self.lateral.step(&self.p.estimation, &self.p.vehicle, self.p.upper.ts, &data);
         let force = self.axle_forces(ay, s.delta_f, &fx, &fz);
+        let before = self.friction;
         self.friction_step(gamma, s.delta_f, &kappa, &fz, &tires, &force);
+        for i in (0..4).filter(|&i| !motion || held & HELD_WHEELS[i] != 0) {
+            self.friction.mu[i] = before.mu[i];
+        }
         self.last = *s;
         self.estimate(gamma, ax, ay, fx)
     }
@@ -373,13 +407,14 @@ impl Observer {
     /// Wheel speeds through an α–β filter (the speed and its rate: the sensors' tooth and timer
     /// noise out of the slips, the spin accelerations and the forces), the motors' torques through
     /// their lag; each wheel's longitudinal force from its spin balance [N].
-    fn filter_wheels(&mut self, s: &Sensors, torque: &[f64; 4]) -> [f64; 4] {
+    fn filter_wheels(&mut self, s: &Sensors, torque: &[f64; 4], held: u16) -> [f64; 4] {
         let (v, ts) = (&self.p.vehicle, self.p.upper.ts);
         let tau = v.motor_time_constant;
         let c = if tau > 0.0 { 1.0 - libm::exp(-ts / tau) } else { 1.0 };
         for i in 0..4 {
             let predicted = self.omega[i] + ts * self.omega_rate[i];
-            let r = s.omega[i] - predicted;
+            // A held reading: the filter's own prediction.
+            let r = if held & Measurement::bit(field::OMEGA + i) != 0 { 0.0 } else { s.omega[i] - predicted };
             self.omega[i] = predicted + WHEEL_ALPHA * r;
             self.omega_rate[i] += WHEEL_BETA * r / ts;
         }
@@ -397,7 +432,9 @@ impl Observer {
         self.yaw_accel_slow += (ts / 0.1).min(1.0) * (yaw_accel - self.yaw_accel_slow);
     }
 
-    /// The vehicle speed from the wheels that can be trusted and the accelerometer.
+    /// The vehicle speed from the wheels that can be trusted (not faulty, not held) and the
+    /// accelerometer.
+    #[allow(clippy::too_many_arguments)]
     fn speed_step(
         &mut self,
         ax: f64,
@@ -406,6 +443,7 @@ impl Observer {
         fx: &[f64; 4],
         fz: &[f64; 4],
         torque: &[f64; 4],
+        held: u16,
     ) {
         let (v, e) = (&self.p.vehicle, &self.p.estimation);
         let wheels = WheelData {
@@ -413,7 +451,7 @@ impl Observer {
             accel: self.omega_rate.map(|r| v.wheel_radius * r),
             fx: *fx,
             fz: *fz,
-            faulty: self.faults.wheel,
+            faulty: core::array::from_fn(|i| self.faults.wheel[i] || held & HELD_WHEELS[i] != 0),
             torque_sum: torque.iter().sum(),
         };
         self.speed.step(e, v, self.p.upper.ts, ax, self.lateral.vy, gamma, delta, &wheels);
@@ -532,9 +570,12 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
     }
 
     fn step(&mut self, m: &Measurement) -> Output {
-        let s = Sensors::of(m);
+        self.step_held(m, 0)
+    }
+
+    fn step_held(&mut self, m: &Measurement, held: u16) -> Output {
         let command = self.last_command.unwrap_or([m.torque_driver; 4]);
-        let est = self.estimator.step(&s, &command);
+        let est = self.estimator.step_held(&Sensors::of(m), &command, held);
         let diag = EstimateDiag { vx: est.vx, vy: est.vy, mu: est.mu, faults: est.faults.code() };
         let passive = |status| Output {
             torque_add: [0.0; 4],
@@ -549,22 +590,42 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
             self.last_command = None;
             return passive(Status::InvalidInput);
         }
-        let seen = Measurement {
-            vx: est.vx,
-            vy: est.vy,
-            yaw_rate: est.yaw_rate,
-            ax: est.ax,
-            ay: est.ay,
-            omega: est.omega,
-            mu: est.mu,
-            ..*m
-        };
-        let mut out = self.inner.step(&seen);
+        let mut out = self.inner.step_held(&seen(m, &est), held);
         out.diag.estimate = Some(diag);
         let (lo, hi) = additional_torque_range(m.torque_driver, self.torque_add_max);
         self.last_command =
             Some(out.torque_add.map(|a| m.torque_driver + if a.is_finite() { a.clamp(lo, hi) } else { 0.0 }));
         out
+    }
+
+    /// The safe mode: the estimator goes on (the driver's torque alone applied), and so does
+    /// what the controller keeps current; on the way back the estimates are there.
+    fn idle(&mut self, m: &Measurement, held: u16) {
+        let command = self.last_command.unwrap_or([m.torque_driver; 4]);
+        let est = self.estimator.step_held(&Sensors::of(m), &command, held);
+        self.last_command = Some([m.torque_driver; 4]).filter(|c| c[0].is_finite());
+        if est.valid && !est.faults.any() {
+            self.inner.idle(&seen(m, &est), held);
+        }
+    }
+
+    fn restart(&mut self) {
+        self.inner.restart();
+    }
+}
+
+/// The measurement the controller sees: the estimator's Vx, Vy, μ, corrected yaw rate,
+/// accelerations and filtered wheel speeds in place of the measurement's own.
+fn seen(m: &Measurement, est: &Estimate) -> Measurement {
+    Measurement {
+        vx: est.vx,
+        vy: est.vy,
+        yaw_rate: est.yaw_rate,
+        ax: est.ax,
+        ay: est.ay,
+        omega: est.omega,
+        mu: est.mu,
+        ..*m
     }
 }
 
@@ -618,7 +679,7 @@ mod tests {
         let torque = [200.0, -100.0, 0.0, 50.0];
         let mut fx = [0.0; 4];
         for _ in 0..2000 {
-            fx = obs.filter_wheels(&s, &torque);
+            fx = obs.filter_wheels(&s, &torque, 0);
         }
         for i in 0..4 {
             let expected = torque[i] / p.vehicle.wheel_radius;
@@ -662,6 +723,46 @@ mod tests {
         let k = obs.slips(0.0, 0.0);
         assert!((k[0] - 0.1).abs() < 1e-12 && k[1].abs() < 1e-12 && (k[2] + 0.1).abs() < 1e-12, "{k:?}");
         assert_eq!(k[3], 0.0, "a faulty wheel says nothing");
+    }
+
+    #[test]
+    fn a_held_wheel_speed_is_predicted_and_not_taken_for_a_stuck_sensor() {
+        // Braking at 6 m/s² from 25 m/s; one wheel's reading held (as the plausibility checks
+        // substitute it) for 0.19 s.
+        let p = Params::default();
+        let r = p.vehicle.wheel_radius;
+        let run = |told: bool| {
+            let mut obs = Observer::new(&p);
+            let mut est = Estimate::default();
+            let mut held_value = 0.0;
+            for k in 0..200 {
+                let t = k as f64 * p.upper.ts;
+                let v = 25.0 - 6.0 * t;
+                let mut s = Sensors { t, ax: -6.0, omega: [v / r; 4], ..Sensors::default() };
+                let holding = (100..119).contains(&k);
+                if k == 100 {
+                    held_value = s.omega[0];
+                }
+                if holding {
+                    s.omega[0] = held_value;
+                }
+                let held = if holding && told { Measurement::bit(field::OMEGA) } else { 0 };
+                est = obs.step_held(&s, &[0.0; 4], held);
+                if k == 118 {
+                    return (est, (obs.omega[0] * r - v).abs(), v);
+                }
+            }
+            (est, f64::NAN, 0.0)
+        };
+        let (told, told_err, v) = run(true);
+        let (raw, raw_err, _) = run(false);
+        assert!(!told.faults.any());
+        assert!((told.vx - v).abs() < 0.05, "{} vs {v}", told.vx);
+        assert!(
+            told_err < 0.05 && told_err < 0.2 * raw_err,
+            "the filter's prediction {told_err} vs the held reading {raw_err}"
+        );
+        let _ = raw;
     }
 
     #[test]
