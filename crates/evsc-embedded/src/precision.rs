@@ -12,9 +12,10 @@
 //! `crates/evsc-core`, unchanged. The temporary folder is removed by its owner ([`TempDir`]); the
 //! build output goes to `firmware/target/precision`, beside the f64 builds' (ignored by git).
 
+use crate::build::cargo_build_firmware;
 use crate::{
-    cargo_build_firmware, elf_sizes, firmware_dir, run_qemu, stats, Capacity, ElfSizes, FirmwareRun,
-    HostStep, Stats, Tools, NS_PER_TICK, QEMU_TIMEOUT,
+    elf_sizes, firmware_dir, run_qemu, stats, Capacity, ElfSizes, FirmwareRun, HostStep, Stats, Tools,
+    NS_PER_TICK, QEMU_TIMEOUT,
 };
 use anyhow::{bail, Context as _, Result};
 use evsc_core::control::Measurement;
@@ -443,7 +444,7 @@ pub fn report(w: &mut String, m: &crate::Measured) {
             minstr(r.instructions.median),
             minstr(r.instructions.max),
             t * 1e3,
-            crate::mark(t <= crate::MEDIAN_TARGET),
+            crate::report::mark(t <= crate::MEDIAN_TARGET),
             minstr(r.qp_solve.median),
             r.qp_iterations.median,
             r.qp_iterations.max,
