@@ -1,8 +1,8 @@
 //! Maneuvers as TOML files. The built-in ones live in `crates/evsc-sim/scenarios/` and are embedded
-//! in the binary; any file of the same form can be run instead.
+//! in the binary; any file of the same form can be run instead. The types of all its sections live
+//! here, `[speed]` and `[driver]` included (the driver's models re-export them from `driver`).
 
 use crate::course::CourseSpec;
-use crate::driver::{DriverParams, SpeedMode, SpeedProfile};
 use crate::road::Road;
 use evsc_core::params::{Field, ParamError};
 use serde::{Deserialize, Serialize};
@@ -102,6 +102,111 @@ fn sine_frequency() -> f64 {
 
 fn sine_dwell() -> f64 {
     0.5
+}
+
+/// How the driver's torque demand is set (`[speed]` in a scenario file).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SpeedMode {
+    /// Follow the speed profile.
+    Track,
+    /// Hold the initial speed until `t_start` (or until the CG reaches `release_x`), then
+    /// release (Td = 0).
+    Coast,
+    /// Hold the initial speed until `t_start`, then ask every motor for its full torque
+    /// (`plant.motor_torque_max`); the run ends at `limit_kmh`.
+    Full,
+}
+
+/// Speed profile: hold `initial_kmh`, then from `t_start` change speed at `ax` until `limit_kmh`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedProfile {
+    pub initial_kmh: f64,
+    #[serde(default = "track")]
+    pub mode: SpeedMode,
+    #[serde(default)]
+    pub t_start: f64,
+    /// Acceleration after `t_start` [m/s²].
+    #[serde(default)]
+    pub ax: f64,
+    /// Speed at which the acceleration phase ends (a floor when braking, a ceiling when
+    /// accelerating) [km/h].
+    #[serde(default)]
+    pub limit_kmh: Option<f64>,
+    /// Coasting only: the pedal is released when the CG reaches this X [m] (a course's entry
+    /// gate), in place of `t_start`.
+    #[serde(default)]
+    pub release_x: Option<f64>,
+}
+
+fn track() -> SpeedMode {
+    SpeedMode::Track
+}
+
+impl SpeedProfile {
+    /// Reference speed [m/s] and acceleration [m/s²] at time t.
+    pub fn reference(&self, t: f64) -> (f64, f64) {
+        let v0 = self.initial_kmh / 3.6;
+        if t < self.t_start || self.ax == 0.0 {
+            return (v0, 0.0);
+        }
+        let v = v0 + self.ax * (t - self.t_start);
+        match self.limit_kmh.map(|k| k / 3.6) {
+            Some(lim) if (self.ax < 0.0 && v <= lim) || (self.ax > 0.0 && v >= lim) => (lim, 0.0),
+            _ if v <= 0.0 => (0.0, 0.0),
+            _ => (v, self.ax),
+        }
+    }
+}
+
+/// Steering-driver parameters (`[driver]` in a scenario file).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DriverParams {
+    /// Preview time [s].
+    pub preview_time: f64,
+    /// Shortest preview distance [m].
+    pub preview_min: f64,
+    /// Reaction delay [s].
+    pub delay: f64,
+    /// Neuromuscular time constant [s].
+    pub lag: f64,
+    /// Understeer gradient of the driver's internal model [rad/(m/s²)].
+    pub understeer_gradient: f64,
+    /// Handwheel angle limit [deg].
+    pub max_angle_deg: f64,
+    /// Handwheel rate limit [deg/s].
+    pub max_rate_degps: f64,
+}
+
+impl Default for DriverParams {
+    fn default() -> Self {
+        DriverParams {
+            preview_time: 0.5,
+            preview_min: 6.0,
+            delay: 0.12,
+            lag: 0.1,
+            understeer_gradient: 0.002,
+            max_angle_deg: 540.0,
+            max_rate_degps: 1000.0,
+        }
+    }
+}
+
+impl DriverParams {
+    pub fn fields(&self) -> [evsc_core::params::Field; 7] {
+        use evsc_core::params::Field;
+        [
+            Field::new("driver.preview_time", self.preview_time, 0.1, 5.0, "s"),
+            Field::new("driver.preview_min", self.preview_min, 0.5, 50.0, "m"),
+            Field::new("driver.delay", self.delay, 0.0, 1.0, "s"),
+            Field::new("driver.lag", self.lag, 0.0, 1.0, "s"),
+            Field::new("driver.understeer_gradient", self.understeer_gradient, -0.05, 0.05, "rad/(m/s²)"),
+            Field::new("driver.max_angle_deg", self.max_angle_deg, 1.0, 1080.0, "deg"),
+            Field::new("driver.max_rate_degps", self.max_rate_degps, 1.0, 5000.0, "deg/s"),
+        ]
+    }
 }
 
 /// A maneuver.
@@ -429,5 +534,22 @@ mod tests {
         assert!(e.contains("speed.initial_kmh = -3"), "{e}");
         let text = format!("{}\nbogus = 1\n", BUILTIN[0].1);
         assert!(evsc_config::from_toml_str::<Scenario>(&text, "s.toml").is_err());
+    }
+
+    #[test]
+    fn speed_profile_shapes() {
+        let p = SpeedProfile {
+            initial_kmh: 72.0,
+            mode: SpeedMode::Track,
+            t_start: 2.0,
+            ax: -2.0,
+            limit_kmh: Some(36.0),
+            release_x: None,
+        };
+        assert_eq!(p.reference(1.0), (20.0, 0.0));
+        assert_eq!(p.reference(3.0), (18.0, -2.0));
+        assert_eq!(p.reference(100.0), (10.0, 0.0));
+        let q = SpeedProfile { limit_kmh: None, ..p };
+        assert_eq!(q.reference(100.0), (0.0, 0.0));
     }
 }
