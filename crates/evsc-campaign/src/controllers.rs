@@ -61,7 +61,7 @@ impl Controller for Dyn {
     fn step_held(&mut self, m: &evsc_core::control::Measurement, held: u16) -> evsc_core::control::Output {
         self.0.step_held(m, held)
     }
-    fn idle(&mut self, m: &evsc_core::control::Measurement, held: u16) {
+    fn idle(&mut self, m: &evsc_core::control::Measurement, held: u16) -> [f64; 4] {
         self.0.idle(m, held)
     }
     fn restart(&mut self) {

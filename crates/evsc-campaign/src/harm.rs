@@ -166,7 +166,7 @@ impl Controller for Learning {
         self.nmpc.step_held(m, held)
     }
 
-    fn idle(&mut self, m: &Measurement, held: u16) {
+    fn idle(&mut self, m: &Measurement, held: u16) -> [f64; 4] {
         self.nmpc.idle(m, held)
     }
 

@@ -8,6 +8,9 @@
 //! output must be finite and within its limits throughout; 0.5 s after the burst the torques must
 //! equal the undisturbed run's within 1 N·m — asserted on true states for bursts shorter than the
 //! fault time, measured and reported for the others.
+//!
+//! In closed loop on the plant the same bursts hit the measurements the controller receives:
+//! no spin the undisturbed run does not have, and at most one extra cone.
 
 use evsc_core::control::{additional_torque_range, Controller, Measurement, Output};
 use evsc_sim::params::SimParams;
@@ -199,4 +202,108 @@ fn bursts_of_bad_samples_leave_every_controller_as_it_was_half_a_second_later() 
     // latch the safe mode and restart the controller, and on estimates the held samples move the
     // estimator: those are measured and reported (docs/reliability.md), not yet within 1 N·m.
     assert!(hard.is_empty(), "short bursts on true states not recovered: {hard:#?}");
+}
+
+/// A burst on the measurements a controller receives, in closed loop.
+struct Disturbed {
+    inner: Box<dyn Controller + Send>,
+    kind: Kind,
+    signal: usize,
+    /// Steps of the burst: [start, end).
+    start: usize,
+    end: usize,
+    k: usize,
+    stuck: f64,
+    last_t: f64,
+}
+
+impl Controller for Disturbed {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+    fn reset(&mut self) {
+        self.k = 0;
+        self.inner.reset();
+    }
+    fn step(&mut self, m: &Measurement) -> Output {
+        let mut f = m.to_fields();
+        if self.k == self.start {
+            self.stuck = f[self.signal];
+        }
+        if (self.start..self.end).contains(&self.k) {
+            f[self.signal] = match self.kind {
+                Kind::Value(v) => v,
+                Kind::Spike => f[self.signal] * 1000.0,
+                Kind::Stuck => self.stuck,
+                Kind::Flip => -f[self.signal],
+                Kind::FrozenTime => self.last_t,
+            };
+        } else {
+            self.last_t = m.t;
+        }
+        self.k += 1;
+        self.inner.step(&Measurement::from_fields(&f))
+    }
+}
+
+#[test]
+fn bursts_in_closed_loop_neither_spin_the_car_nor_cost_more_than_a_cone() {
+    let mut rng = Rng(0xC105_ED10_0B57);
+    let (mut bad, mut report) = (Vec::new(), Vec::new());
+    let mut trials = 0;
+    for measured in [false, true] {
+        let mut p = SimParams::default();
+        p.sensors.enabled = measured;
+        p.estimation.enabled = measured;
+        for scenario in ["dlc-decel", "sine-dwell", "mu-split-braking"] {
+            let s = Scenario::builtin(scenario).unwrap();
+            for name in ["off", "esc", "fixed", "adaptive"] {
+                let mut c = evsc_campaign::controllers::make(name, &p).unwrap();
+                let clean =
+                    evsc_sim::indices::summarize(&evsc_sim::runner::run(&s, &p, c.as_mut(), &mut |_| {}));
+                let steps = (s.duration / s.control_period) as usize;
+                for _ in 0..2 {
+                    let kind = KINDS[rng.below(KINDS.len())];
+                    let sigs = signals(measured);
+                    let signal =
+                        if matches!(kind, Kind::FrozenTime) { 0 } else { sigs[rng.below(sigs.len())] };
+                    let len = 1 + rng.below(50);
+                    let start = 50 + rng.below(steps.saturating_sub(150).max(1));
+                    let inner = evsc_campaign::controllers::make(name, &p).unwrap();
+                    let mut d = Disturbed {
+                        inner,
+                        kind,
+                        signal,
+                        start,
+                        end: start + len,
+                        k: 0,
+                        stuck: f64::NAN,
+                        last_t: 0.0,
+                    };
+                    let run =
+                        evsc_sim::indices::summarize(&evsc_sim::runner::run(&s, &p, &mut d, &mut |_| {}));
+                    trials += 1;
+                    let what = format!(
+                        "{name} ({}) on {scenario}: {kind:?} on {} for {len} samples from step {start}",
+                        if measured { "measured" } else { "states" },
+                        evsc_core::plausibility::SIGNALS[signal],
+                    );
+                    let line = format!(
+                        "{what}: spun {} → {}, cones {} → {}",
+                        clean.spun, run.spun, clean.cone_hits, run.cone_hits
+                    );
+                    if (run.spun && !clean.spun) || run.cone_hits > clean.cone_hits + 1 {
+                        bad.push(line);
+                    } else if run.spun != clean.spun || run.cone_hits != clean.cone_hits {
+                        report.push(line);
+                    }
+                }
+            }
+        }
+    }
+    for r in &report {
+        eprintln!("changed within the bounds: {r}");
+    }
+    eprintln!("{} of {trials} closed-loop bursts within the bounds", trials - bad.len());
+    assert!(bad.is_empty(), "a burst spun the car or cost more than a cone: {bad:#?}");
 }

@@ -17,7 +17,7 @@
 //! yaw moment −y Fx, so braking a left wheel turns the car left (Mz > 0) and braking a right wheel
 //! turns it right. No heap, no state beyond a few filters and integrators.
 
-use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
+use crate::control::{Controller, Diagnostics, Measurement, Output, Status, SLIP_LOOP_SIGNALS};
 use crate::params::{Esc as EscParams, Params, Tire, Vehicle};
 use crate::reference::{Bicycle, YawReference, REFERENCE_VX_MIN};
 use crate::slip_control::{slip_fade, slip_ratios, slip_threshold, SlipControl, SlipLoop};
@@ -168,14 +168,25 @@ impl Controller for Esc {
         self.hold();
     }
 
-    /// The safe mode: the reference follows the steering, the yaw loop and the slip loops start
-    /// afresh.
-    fn idle(&mut self, m: &Measurement, _held: u16) {
-        self.hold();
-        if m.first_non_finite().is_none() && m.mu > 0.0 {
-            let bike = reference_model(&self.p.vehicle, &self.p.tire, &self.p.esc, m.vx);
-            self.reference.step(&bike, m.vx, m.mu, m.delta_f);
+    /// The safe mode: the reference follows the steering, the yaw loop starts afresh, the slip
+    /// loops go on alone (on the driver's torque) while the wheel speeds are plausible.
+    fn idle(&mut self, m: &Measurement, held: u16) -> [f64; 4] {
+        self.integral = 0.0;
+        self.primed = false;
+        let (v, e) = (&self.p.vehicle, &self.p.esc);
+        if m.first_non_finite().is_some() || m.mu <= 0.0 {
+            self.slip.reset();
+            return [0.0; 4];
         }
+        let bike = reference_model(v, &self.p.tire, e, m.vx);
+        self.reference.step(&bike, m.vx, m.mu, m.delta_f);
+        if m.vx < e.vx_min || held & SLIP_LOOP_SIGNALS != 0 {
+            self.slip.reset();
+            return [0.0; 4];
+        }
+        let thresholds = [e.slip_target_front, e.slip_target_rear].map(|k| slip_threshold(e, k, m.vx));
+        let slip = slip_ratios(v, m);
+        self.slip.apply(v, e, m, &slip, thresholds, [0.0; 4], slip_fade(e, m.vx), self.p.upper.ts)
     }
 
     fn restart(&mut self) {}

@@ -221,12 +221,12 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
     }
 
     /// The safe mode: the car seen and the reference follow the car; what depends on the
-    /// controller's own torques (warm start, spin balance, slip loops) starts afresh.
-    fn idle(&mut self, m: &Measurement, held: u16) {
+    /// controller's own torques (warm start, spin balance) starts afresh; the slip loops go on
+    /// alone while the wheel speeds are plausible.
+    fn idle(&mut self, m: &Measurement, held: u16) -> [f64; 4] {
         if self.refuse(m).is_some() {
-            return;
+            return [0.0; 4];
         }
-        self.last_torque = [0.0; 4];
         self.learn = held == 0;
         let handling = self.handling(m);
         self.learn = true;
@@ -234,7 +234,13 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         self.upper.reset();
         self.u_prev = [0.0; 4];
         self.last_omega = None;
-        self.slip.reset();
+        self.last_torque = if held & crate::control::SLIP_LOOP_SIGNALS == 0 {
+            self.slip_loops_alone(m)
+        } else {
+            self.slip.reset();
+            [0.0; 4]
+        };
+        self.last_torque
     }
 
     /// Idle kept the reference and the car seen current, and forgot the rest.

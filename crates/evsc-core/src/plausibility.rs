@@ -17,7 +17,7 @@
 //! With measured inputs (the estimator behind it) Vx, Vy and μ are the estimator's and are not
 //! checked here. No heap: a few numbers per signal.
 
-use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
+use crate::control::{additional_torque_range, Controller, Diagnostics, Measurement, Output, Status};
 use crate::params::{Params, Plausibility, MU_RANGE};
 
 /// The signals, in [`Measurement::to_fields`] order: bit `i` of `Diagnostics::rejected` is
@@ -68,6 +68,7 @@ pub struct Plausible<C: Controller> {
     steering_ratio: f64,
     wheel_radius: f64,
     track: f64,
+    torque_add_max: f64,
     /// Vx, Vy and μ are the estimator's (not checked).
     measured: bool,
     /// Each signal's last plausible value and when it was taken [s] (NaN: none yet).
@@ -93,6 +94,7 @@ impl<C: Controller> Plausible<C> {
             steering_ratio: p.vehicle.steering_ratio,
             wheel_radius: p.vehicle.wheel_radius,
             track: p.vehicle.track,
+            torque_add_max: p.vehicle.torque_add_max,
             measured,
             held: [f64::NAN; Measurement::FIELDS],
             held_t: [f64::NAN; Measurement::FIELDS],
@@ -179,6 +181,11 @@ impl<C: Controller> Plausible<C> {
         libm::fabs(wheels - lateral) <= tol
             && libm::fabs(gamma - wheels) > tol
             && libm::fabs(gamma - lateral) > tol
+    }
+
+    /// The safe mode's output: status sensor fault, the slip loops' torques alone.
+    fn degraded(&self, torque: [f64; 4], rejected: u16, longest: f64) -> Output {
+        Output { torque_add: torque, ..self.passive(Status::SensorFault, rejected, longest) }
     }
 
     fn passive(&self, status: Status, rejected: u16, longest: f64) -> Output {
@@ -271,19 +278,20 @@ impl<C: Controller> Controller for Plausible<C> {
         }
         let seen = Measurement::from_fields(&f);
         if self.latched {
-            // The safe mode: no torque; the controller keeps what follows the car current.
-            if !missing {
-                self.inner.idle(&seen, rejected);
-            }
+            // The safe mode: yaw control off; the controller keeps what follows the car current
+            // and its slip loops on while the wheel speeds are plausible.
+            let torque = if missing { [0.0; 4] } else { self.inner.idle(&seen, rejected) };
+            let (lo, hi) = additional_torque_range(seen.torque_driver, self.torque_add_max);
+            let torque = torque.map(|x| if x.is_finite() { x.clamp(lo, hi) } else { 0.0 });
             if rejected != 0 {
                 self.plausible_since = f64::NAN;
-                return self.passive(Status::SensorFault, rejected, longest);
+                return self.degraded(torque, rejected, longest);
             }
             if self.plausible_since.is_nan() {
                 self.plausible_since = t;
             }
             if t - self.plausible_since + self.ts < self.cfg.recovery_time {
-                return self.passive(Status::SensorFault, 0, 0.0);
+                return self.degraded(torque, 0, 0.0);
             }
             // Recovered: the controller goes on from plausible values.
             self.latched = false;
@@ -335,10 +343,11 @@ mod tests {
             self.held = held;
             self.step(m)
         }
-        fn idle(&mut self, m: &Measurement, held: u16) {
+        fn idle(&mut self, m: &Measurement, held: u16) -> [f64; 4] {
             self.seen = Some(*m);
             self.held = held;
             self.idles += 1;
+            [0.0; 4]
         }
     }
 
@@ -450,6 +459,41 @@ mod tests {
         }
         assert_eq!(c.inner.resets, resets + 1);
         assert_eq!(c.inner.steps, steps + 1);
+    }
+
+    #[test]
+    fn the_safe_mode_keeps_the_anti_lock_loops_unless_a_wheel_speed_is_at_fault() {
+        let p = Params::default();
+        let r = p.vehicle.wheel_radius;
+        // Braking hard straight ahead, the front-left wheel locking.
+        let braking = |k: usize| {
+            let mut m = cruise(k as f64 * p.upper.ts);
+            m.yaw_rate = 0.0;
+            m.ay = 0.0;
+            m.delta_f = 0.0;
+            m.torque_driver = -800.0;
+            m.omega = [0.6 * 20.0 / r, 20.0 / r, 20.0 / r, 20.0 / r];
+            m
+        };
+        for (signal, keeps) in [(YAW, true), (OMEGA, false)] {
+            let mut c = Plausible::new(&p, crate::esc::Esc::new(&p), false);
+            let mut last = Output::default();
+            for k in 0..60 {
+                let mut m = braking(k);
+                if k >= 10 {
+                    let mut f = m.to_fields();
+                    f[signal] = 1e300;
+                    m = Measurement::from_fields(&f);
+                }
+                last = c.step(&m);
+            }
+            assert_eq!(last.diag.status, Status::SensorFault, "{}", SIGNALS[signal]);
+            if keeps {
+                assert!(last.torque_add[0] > 100.0, "the locking wheel released: {:?}", last.torque_add);
+            } else {
+                assert_eq!(last.torque_add, [0.0; 4], "no loop on a wheel speed at fault");
+            }
+        }
     }
 
     #[test]

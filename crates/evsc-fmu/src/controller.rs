@@ -237,8 +237,9 @@ impl ControllerFmu {
         let estimate = [e.vx, e.vy, e.mu];
         let status = d.status.code() as i32;
         self.out = if matches!(d.status, Status::InvalidInput | Status::SensorFault) {
-            // Passive: zero torque; the estimate outputs hold the estimator's last.
-            Outputs { estimate, status, ..Outputs::default() }
+            // Passive, or the safe mode's slip loops alone; the estimate outputs hold the
+            // estimator's last.
+            Outputs { torque_add: o.torque_add, estimate, status, ..Outputs::default() }
         } else {
             let p = &self.params;
             let seen = Measurement { vx: e.vx, vy: e.vy, mu: e.mu, ..m };

@@ -540,7 +540,7 @@ impl<C: Controller> Controller for Timed<C> {
         self.last = t0.elapsed().as_secs_f64();
         out
     }
-    fn idle(&mut self, m: &Measurement, held: u16) {
+    fn idle(&mut self, m: &Measurement, held: u16) -> [f64; 4] {
         self.inner.idle(m, held)
     }
     fn restart(&mut self) {

@@ -598,15 +598,19 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
         out
     }
 
-    /// The safe mode: the estimator goes on (the driver's torque alone applied), and so does
-    /// what the controller keeps current; on the way back the estimates are there.
-    fn idle(&mut self, m: &Measurement, held: u16) {
+    /// The safe mode: the estimator goes on (with what was applied), and so does what the
+    /// controller keeps current; on the way back the estimates are there. A held wheel speed is
+    /// the filter's prediction, not a reading: the slip loops do not act on it.
+    fn idle(&mut self, m: &Measurement, held: u16) -> [f64; 4] {
         let command = self.last_command.unwrap_or([m.torque_driver; 4]);
         let est = self.estimator.step_held(&Sensors::of(m), &command, held);
-        self.last_command = Some([m.torque_driver; 4]).filter(|c| c[0].is_finite());
-        if est.valid && !est.faults.any() {
-            self.inner.idle(&seen(m, &est), held);
-        }
+        let torque =
+            if est.valid && !est.faults.any() { self.inner.idle(&seen(m, &est), held) } else { [0.0; 4] };
+        let (lo, hi) = additional_torque_range(m.torque_driver, self.torque_add_max);
+        self.last_command =
+            Some(torque.map(|a| m.torque_driver + if a.is_finite() { a.clamp(lo, hi) } else { 0.0 }))
+                .filter(|c| c[0].is_finite());
+        torque
     }
 
     fn restart(&mut self) {
