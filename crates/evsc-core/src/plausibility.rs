@@ -4,7 +4,8 @@
 //! signal the controller reads against its physical range, its rate limit (the distance from the
 //! last plausible value may grow by the limit times the time since) and, for the yaw rate, against
 //! the two redundant references a car has (the rear wheels' speed difference and Ay/Vx: when they
-//! agree with each other and not with the gyro for 0.15 s, below 0.4 g). A frozen
+//! agree with each other and not with the gyro for 0.15 s, below 0.4 g), and the steering angle
+//! against the yaw response (δ = Lγ/Vx + Kus·Ay in calm, quasi-steady driving, for 0.3 s). A frozen
 //! or non-finite timestamp is replaced by the last one plus a period. A rejected sample is
 //! replaced by the signal's last plausible value and never reaches the controller: its filters,
 //! integrators, warm starts and adaptive estimates see only plausible values (status 5 while
@@ -60,6 +61,27 @@ const CROSS_ROLLING: f64 = 0.1;
 /// parts both references from γ at once (a spinning car's Ay/Vx and wheels agree at half its γ).
 const CROSS_AY_MAX: f64 = 4.0;
 
+/// The steering's cross-check against the yaw response is made only up to this |Ay| [m/s²]: far
+/// below any dry or wet road's limit, where the car goes where it is steered (at the limit it
+/// plows or is countersteered, and the check stands back).
+const STEER_AY_MAX: f64 = 2.0;
+/// With μ unknown (measured inputs) more steering than the yaw asks for is judged only up to this
+/// |Ay| [m/s²]: a car plowing on wet ice is at its limit near 0.5 m/s².
+const STEER_AY_ANY_ROAD: f64 = 0.4;
+/// ... and up to this |Ax| [m/s²]: braking or driving on a μ-split road (and any yaw moment of
+/// the wheels' forces) asks for steering the yaw does not show.
+const STEER_AX_MAX: f64 = 1.0;
+/// ... and from this speed [m/s] (the wheels' mean speed: the check needs no estimate).
+const STEER_SPEED: f64 = 10.0;
+/// Tolerance of the road-wheel angle against the one the yaw response asks for [rad] plus a
+/// share of it [-] (the driver's steering leads the yaw by about 0.1 s).
+const STEER_TOLERANCE: f64 = 0.015;
+const STEER_SHARE: f64 = 0.3;
+/// The yaw rate must agree with Ay/Vx this well for the car to be quasi-steady [rad/s].
+const STEER_STEADY: f64 = 0.03;
+/// The disagreement must last this long before the steering angle is rejected [s].
+const STEER_TIME: f64 = 0.3;
+
 /// A controller behind the plausibility checks.
 pub struct Plausible<C: Controller> {
     pub inner: C,
@@ -79,6 +101,10 @@ pub struct Plausible<C: Controller> {
     last_t: f64,
     /// Since when the yaw rate's cross-check has failed [s] (NaN: it has not).
     cross_since: f64,
+    /// Since when the steering angle has disagreed with the yaw response [s] (NaN: it has not).
+    steer_since: f64,
+    wheelbase: f64,
+    understeer: f64,
     latched: bool,
     /// Since when every signal has been plausible while latched [s].
     plausible_since: f64,
@@ -101,6 +127,9 @@ impl<C: Controller> Plausible<C> {
             rejected_since: [f64::NAN; Measurement::FIELDS],
             last_t: f64::NAN,
             cross_since: f64::NAN,
+            steer_since: f64::NAN,
+            wheelbase: p.vehicle.wheelbase(),
+            understeer: p.upper.reference_understeer,
             latched: false,
             plausible_since: f64::NAN,
         }
@@ -112,6 +141,7 @@ impl<C: Controller> Plausible<C> {
         self.rejected_since = [f64::NAN; Measurement::FIELDS];
         self.last_t = f64::NAN;
         self.cross_since = f64::NAN;
+        self.steer_since = f64::NAN;
         self.latched = false;
         self.plausible_since = f64::NAN;
     }
@@ -188,6 +218,38 @@ impl<C: Controller> Plausible<C> {
         Output { torque_add: torque, ..self.passive(Status::SensorFault, rejected, longest) }
     }
 
+    /// The road-wheel angle against the one the yaw response asks for, δ = Lγ/Vx + Kus·Ay, in
+    /// quasi-steady driving well inside the linear range (the speed from the wheels, so with
+    /// measured inputs too): a stuck, flipped or offset steering sensor.
+    fn steer_disagrees(&self, f: &[f64; Measurement::FIELDS]) -> bool {
+        let w: [f64; 4] = core::array::from_fn(|i| f[OMEGA + i] * self.wheel_radius);
+        let vx = 0.25 * w.iter().sum::<f64>();
+        let rolling = w.iter().all(|&v| libm::fabs(v - vx) <= CROSS_ROLLING * vx);
+        let (gamma, ay) = (f[YAW], f[AY]);
+        if !(rolling
+            && vx > STEER_SPEED
+            && libm::fabs(ay) <= STEER_AY_MAX
+            && libm::fabs(f[AX]) <= STEER_AX_MAX)
+        {
+            return false;
+        }
+        if !self.measured && libm::fabs(ay) > 0.5 * f[MU] * crate::G {
+            return false;
+        }
+        if libm::fabs(gamma - ay / vx) > STEER_STEADY {
+            return false;
+        }
+        let expected = self.wheelbase * gamma / vx + self.understeer * ay;
+        let delta = f[DELTA];
+        if libm::fabs(delta - expected) <= STEER_TOLERANCE + STEER_SHARE * libm::fabs(expected) {
+            return false;
+        }
+        // More steering than the yaw asks for is also a car plowing at its limit: with measured
+        // inputs μ is not known here, so that side is judged only where no road's limit is.
+        let too_much = delta * expected >= 0.0 && libm::fabs(delta) > libm::fabs(expected);
+        !(too_much && self.measured && libm::fabs(ay) > STEER_AY_ANY_ROAD)
+    }
+
     fn passive(&self, status: Status, rejected: u16, longest: f64) -> Output {
         Output {
             torque_add: [0.0; 4],
@@ -245,13 +307,26 @@ impl<C: Controller> Controller for Plausible<C> {
                 self.cross_since = f64::NAN;
             }
         }
+        // The steering against the yaw response, on signals that passed their own checks.
+        let consistent = [YAW, AX, AY, DELTA, OMEGA, OMEGA + 1, OMEGA + 2, OMEGA + 3].iter().all(|&i| ok[i]);
+        let mut steer_suspect = false;
+        if consistent && !suspect && (self.measured || ok[MU]) && self.steer_disagrees(&f) {
+            if self.steer_since.is_nan() {
+                self.steer_since = t;
+            }
+            ok[DELTA] = t - self.steer_since + self.ts < STEER_TIME;
+            // Passed on while it may still be a transient, but not held.
+            steer_suspect = ok[DELTA];
+        } else if ok[DELTA] {
+            self.steer_since = f64::NAN;
+        }
         let mut missing = false;
         for i in 0..Measurement::FIELDS {
             if i == T || !self.checked(i) {
                 continue;
             }
             if ok[i] {
-                if !(i == YAW && suspect) {
+                if !(i == YAW && suspect) && !(i == DELTA && steer_suspect) {
                     self.held[i] = f[i];
                     self.held_t[i] = t;
                 }
@@ -492,6 +567,66 @@ mod tests {
                 assert!(last.torque_add[0] > 100.0, "the locking wheel released: {:?}", last.torque_add);
             } else {
                 assert_eq!(last.torque_add, [0.0; 4], "no loop on a wheel speed at fault");
+            }
+        }
+    }
+
+    #[test]
+    fn the_steering_is_checked_against_the_yaw_response_in_calm_driving() {
+        let p = Params::default();
+        let (vx, ay) = (12.0, 1.8);
+        let gamma = ay / vx;
+        let steady = p.vehicle.wheelbase() * gamma / vx + p.upper.reference_understeer * ay;
+        let turn = |t: f64, delta: f64, mu: f64, ax: f64| {
+            let w = vx / p.vehicle.wheel_radius;
+            let d = 0.5 * p.vehicle.track * gamma / p.vehicle.wheel_radius;
+            Measurement {
+                t,
+                vx,
+                vy: 0.0,
+                yaw_rate: gamma,
+                ax,
+                ay,
+                delta_f: delta,
+                omega: [w - d, w + d, w - d, w + d],
+                torque_driver: 0.0,
+                mu,
+            }
+        };
+        for measured in [false, true] {
+            // (steering seen, μ, Ax, rejected after a second)
+            let cases = [
+                (steady, 0.9, 0.0, false),
+                (-steady, 0.9, 0.0, true),
+                (0.0, 0.9, 0.0, true),
+                (steady + 0.05, 0.9, 0.0, !measured),
+                // Plowing at an icy road's limit and braking: the check stands back.
+                (steady + 0.05, 0.2, 0.0, false),
+                (steady + 0.05, 0.9, -3.0, false),
+                // Too little steering is no plowing: judged on any road once μ is not known
+                // (with μ known, the check waits for a calmer car on ice).
+                (0.0, 0.2, 0.0, measured),
+            ];
+            for (delta, mu, ax, rejected) in cases {
+                let mut c = Plausible::new(&p, Probe::default(), measured);
+                // Calm and consistent first, then the steering signal as the case says.
+                for k in 0..20 {
+                    c.step(&turn(k as f64 * p.upper.ts, steady, mu, ax));
+                }
+                let mut o = Output::default();
+                for k in 20..120 {
+                    o = c.step(&turn(k as f64 * p.upper.ts, delta, mu, ax));
+                }
+                let what = std::format!("δ {delta:.3} (car {steady:.3}) μ {mu} Ax {ax} measured {measured}");
+                assert_eq!(o.diag.rejected & (1 << DELTA) != 0, rejected, "{what}");
+                if rejected {
+                    assert_eq!(o.diag.status, Status::SensorFault, "{what}: a lasting fault latches");
+                    assert_eq!(
+                        c.inner.seen.unwrap().delta_f,
+                        steady,
+                        "{what}: the last consistent angle held"
+                    );
+                }
             }
         }
     }
