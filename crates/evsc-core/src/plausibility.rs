@@ -326,7 +326,8 @@ impl<C: Controller> Controller for Plausible<C> {
                 continue;
             }
             if ok[i] {
-                if !(i == YAW && suspect) && !(i == DELTA && steer_suspect) {
+                let suspect_now = (i == YAW && suspect) || (i == DELTA && steer_suspect);
+                if !suspect_now {
                     self.held[i] = f[i];
                     self.held_t[i] = t;
                 }
