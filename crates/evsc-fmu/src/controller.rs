@@ -10,7 +10,7 @@
 
 use crate::vars::{self, Type, CONTROLLER};
 use crate::{Kind, Model};
-use evsc_core::control::{Controller, Measurement, Off, Status};
+use evsc_core::control::{Controller, Measurement, Off, Output, Status};
 use evsc_core::esc::Esc;
 use evsc_core::estimation::{Estimated, Observer};
 use evsc_core::lower::hinge::HingeNewton;
@@ -58,11 +58,10 @@ pub struct ControllerFmu {
     out: Outputs,
     /// Measured mode: the Vx, Vy and μ inputs are not read, the controller estimates them.
     measured: bool,
-    /// The controller of modes 1–3, and in measured mode of mode 0 too (`off` behind the
-    /// estimator, for the estimates, the index and the reference); `None` for off on states.
+    /// The controller of the mode, behind the plausibility checks (and in measured mode the
+    /// estimator); for mode 0 [`OffReference`], for the reference (and the estimates); `None`
+    /// before initialization.
     controller: Option<Box<dyn Controller>>,
-    /// The reference for mode 0 (off), which has no controller.
-    reference: YawReference,
     start: f64,
     /// Samples taken so far; sample k is at start + k Ts.
     samples: u64,
@@ -123,7 +122,6 @@ impl ControllerFmu {
             out: Outputs::default(),
             measured: false,
             controller: None,
-            reference: YawReference::new(params.upper.ts),
             start: 0.0,
             samples: 0,
         }
@@ -187,11 +185,9 @@ impl ControllerFmu {
                 .map_or(-2.0, |i| i.xi)
         };
         self.out = match (self.controller.as_deref_mut(), warning.is_some()) {
-            (_, true) => Outputs { status: Status::InvalidInput.code() as i32, ..Outputs::default() },
-            (None, false) => {
-                let bike = Bicycle::from_params(&p.vehicle, &p.tire, m.vx);
-                let yaw_rate_ref = self.reference.step(&bike, m.vx, m.mu, m.delta_f);
-                Outputs { stability_index: xi(&m), yaw_rate_ref, ..Outputs::default() }
+            // None: not reached, initialization makes a controller for every mode.
+            (_, true) | (None, _) => {
+                Outputs { status: Status::InvalidInput.code() as i32, ..Outputs::default() }
             }
             (Some(c), false) => {
                 let o = c.step(&m);
@@ -257,16 +253,11 @@ impl ControllerFmu {
                 )
                 .map_or(-2.0, |i| i.xi)
             };
-            // Off (mode 0) has no reference of its own: the FMU's, on the estimates.
-            let yaw_rate_ref = d.yaw_rate_ref.unwrap_or_else(|| {
-                let bike = Bicycle::from_params(&p.vehicle, &p.tire, seen.vx);
-                self.reference.step(&bike, seen.vx, seen.mu, seen.delta_f)
-            });
             Outputs {
                 torque_add: o.torque_add,
                 slip_ref: d.slip_ref.unwrap_or([0.0; 4]),
                 stability_index: d.stability_index.unwrap_or_else(xi),
-                yaw_rate_ref,
+                yaw_rate_ref: d.yaw_rate_ref.unwrap_or(0.0),
                 upper_solve_time: d.upper_time.unwrap_or(0.0),
                 estimate,
                 understeer: d.understeer.unwrap_or(0.0),
@@ -275,6 +266,54 @@ impl ControllerFmu {
         };
         warning
     }
+}
+
+/// Mode 0: no torque (`Off`), and the yaw-rate reference the FMU hands out, computed behind the
+/// plausibility checks (and with measured inputs the estimator) like every controller's own:
+/// on the values they pass on, never on a raw input. Fed the raw `delta_f`, one sample of 1e6
+/// wound its filter up so that `yaw_rate_ref` sat at its bound μg/Vx for about 2 s (1e300: for
+/// the rest of the run), and one non-finite sample made it NaN for good (tests/burst.rs).
+struct OffReference {
+    params: Params,
+    reference: YawReference,
+}
+
+impl OffReference {
+    fn new(p: &Params) -> Self {
+        OffReference { params: *p, reference: YawReference::new(p.upper.ts) }
+    }
+
+    fn follow(&mut self, m: &Measurement) -> f64 {
+        let p = &self.params;
+        let bike = Bicycle::from_params(&p.vehicle, &p.tire, m.vx);
+        self.reference.step(&bike, m.vx, m.mu, m.delta_f)
+    }
+}
+
+impl Controller for OffReference {
+    fn name(&self) -> &'static str {
+        "off"
+    }
+
+    fn reset(&mut self) {
+        self.reference = YawReference::new(self.params.upper.ts);
+    }
+
+    fn step(&mut self, m: &Measurement) -> Output {
+        let mut o = Off.step(m);
+        o.diag.yaw_rate_ref = Some(self.follow(m));
+        o
+    }
+
+    /// The safe mode: the reference follows the car, and goes on from there (`restart`).
+    fn idle(&mut self, m: &Measurement, _held: u16) -> [f64; 4] {
+        if m.first_non_finite().is_none() && m.mu > 0.0 {
+            self.follow(m);
+        }
+        [0.0; 4]
+    }
+
+    fn restart(&mut self) {}
 }
 
 impl Model for ControllerFmu {
@@ -454,7 +493,6 @@ impl Model for ControllerFmu {
         self.params = p;
         self.measured = measured;
         self.input_set = measured as i32;
-        self.reference = YawReference::new(p.upper.ts);
         // As `evsc_campaign::controllers::make` with `estimation.enabled`: behind the observer.
         // Behind the plausibility checks, as every controller (docs/reliability.md).
         fn on<C: Controller + 'static>(p: &Params, measured: bool, c: C) -> Box<dyn Controller> {
@@ -472,13 +510,12 @@ impl Model for ControllerFmu {
                 Nmpc::new(&p, mode, name, upper, HingeNewton::default(), evsc_sim::runner::wall_clock),
             )
         };
-        self.controller = match self.mode {
-            1 => Some(nmpc(Mode::Fixed, "fixed")),
-            2 => Some(nmpc(Mode::Adaptive, "adaptive")),
-            3 => Some(on(&p, measured, Esc::new(&p))),
-            _ if measured => Some(on(&p, measured, Off)),
-            _ => None,
-        };
+        self.controller = Some(match self.mode {
+            1 => nmpc(Mode::Fixed, "fixed"),
+            2 => nmpc(Mode::Adaptive, "adaptive"),
+            3 => on(&p, measured, Esc::new(&p)),
+            _ => on(&p, measured, OffReference::new(&p)),
+        });
         if let Some(c) = &mut self.controller {
             c.reset();
         }
