@@ -38,7 +38,7 @@ pub struct Plausibility {
     /// itself) from both the rear wheels' speed difference and Ay/Vx while those two agree
     /// within it, for 0.15 s, above 5 m/s.
     pub yaw_cross_tolerance: f64,
-    /// A signal implausible for longer than this is a latched fault: passive, status 4 [s].
+    /// A signal implausible for longer than this is a latched fault: the safe mode, status 4 [s].
     pub fault_time: f64,
     /// A latched fault ends once every signal has been plausible this long [s].
     pub recovery_time: f64,
