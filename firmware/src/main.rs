@@ -1,8 +1,10 @@
 //! evsc's controller A on a Cortex-M7, run under QEMU (`mps2-an500`).
 //!
 //! Replays a recorded sequence of measurements (controller A in the dlc-decel lane change,
-//! embedded at build time, see `build.rs`) through `Nmpc` in `Mode::Adaptive` with the
-//! Newton–Riccati upper layer and the dense interior-point lower layer, `Params::default()`, and a
+//! embedded at build time, see `build.rs`) through controller A as the host's default builds it:
+//! `Nmpc` in `Mode::Adaptive` with the Newton–Riccati upper layer and the structured lower layer
+//! (`HingeNewton`; the dense interior-point solver is the selectable alternative, `Lower`), behind
+//! the plausibility checks, `Params::default()`, and a
 //! clock that always reads 0 s (so the upper layer's time cap never cuts a solve short: the host
 //! replay in crates/evsc-embedded does the same). It prints over semihosting, one line each:
 //!
@@ -37,11 +39,12 @@ use core::sync::atomic::{AtomicU32, Ordering::Relaxed};
 use cortex_m_rt::{entry, exception, ExceptionFrame};
 use cortex_m_semihosting::{debug, hio};
 use evsc_core::control::{Controller, Measurement};
-use evsc_core::lower::ipm::DenseIpm;
-use evsc_core::lower::{DenseQp, QpError, QpSolver};
+use evsc_core::lower::hinge::HingeNewton;
+use evsc_core::lower::{DenseQp, QpError, QpSolver, WheelQp, MAX_VARS};
 use evsc_core::nmpc::{Mode, Nmpc};
 use evsc_core::params::Params;
 use evsc_core::params::{Tire, Vehicle};
+use evsc_core::plausibility::Plausible;
 use evsc_core::upper::newton::NewtonSolver;
 use evsc_core::upper::{pmp, Ocp, UpperSolver};
 use nalgebra::Vector4;
@@ -58,11 +61,19 @@ static EVSC_RECORDING: [u8; RECORDING_LEN] = *include_bytes!(concat!(env!("OUT_D
 /// f64 fields of one measurement in the recording.
 const FIELDS: usize = Measurement::FIELDS;
 
-/// Controller A as the host builds it (crates/evsc-campaign's `adaptive`).
-type ControllerA = Nmpc<NewtonSolver, DenseIpm>;
+/// The lower layer's solver: the host's default.
+type Lower = HingeNewton;
+
+/// The lower layer's solver as built.
+fn lower() -> Lower {
+    HingeNewton::default()
+}
+
+/// Controller A as the host builds it (crates/evsc-campaign's `adaptive`, on true states).
+type ControllerA = Plausible<Nmpc<NewtonSolver, Lower>>;
 
 /// Controller A with its solvers timed, for the profiling pass.
-type ProfiledA = Nmpc<Timed<NewtonSolver>, Timed<DenseIpm>>;
+type ProfiledA = Plausible<Nmpc<Timed<NewtonSolver>, Timed<Lower>>>;
 
 /// The controllers live in `.bss`, where a firmware would keep them, not on the stack: one at a
 /// time, in the same place.
@@ -113,13 +124,10 @@ fn tick_clock() -> f64 {
 #[inline(never)]
 fn new_controller() -> &'static mut ControllerA {
     let p = Params::default();
-    let c = Nmpc::new(
+    let c = Plausible::new(
         &p,
-        Mode::Adaptive,
-        "adaptive",
-        NewtonSolver::from_params(&p),
-        DenseIpm::default(),
-        zero_clock,
+        Nmpc::new(&p, Mode::Adaptive, "adaptive", NewtonSolver::from_params(&p), lower(), zero_clock),
+        false,
     );
     // SAFETY: single-threaded, no interrupts, called once, before `new_profiled`.
     unsafe { (*CONTROLLER.a).write(c) }
@@ -129,8 +137,8 @@ fn new_controller() -> &'static mut ControllerA {
 #[inline(never)]
 fn new_profiled() -> &'static mut ProfiledA {
     let p = Params::default();
-    let (u, q) = (Timed(NewtonSolver::from_params(&p)), Timed(DenseIpm::default()));
-    let c = Nmpc::new(&p, Mode::Adaptive, "adaptive", u, q, tick_clock);
+    let (u, q) = (Timed(NewtonSolver::from_params(&p)), Timed(lower()));
+    let c = Plausible::new(&p, Nmpc::new(&p, Mode::Adaptive, "adaptive", u, q, tick_clock), false);
     // SAFETY: as above; the first controller is no longer used.
     unsafe { (*CONTROLLER.profiled).write(c) }
 }
@@ -169,6 +177,22 @@ impl<Q: QpSolver> QpSolver for Timed<Q> {
         let r = self.0.solve(qp, x, z);
         QP_TICKS.fetch_add(ticks().wrapping_sub(t0), Relaxed);
         QP_ITERATIONS.fetch_add(*r.as_ref().unwrap_or(&0), Relaxed);
+        r
+    }
+
+    /// The four wheels in the solver's own way (the structured one skips the dense QPs).
+    fn solve_wheel_qps(
+        &mut self,
+        wheels: &[WheelQp; 4],
+        bufs: &mut [DenseQp; 4],
+        x: &mut [[f64; MAX_VARS]; 4],
+    ) -> [Result<u32, QpError>; 4] {
+        let t0 = ticks();
+        let r = self.0.solve_wheel_qps(wheels, bufs, x);
+        QP_TICKS.fetch_add(ticks().wrapping_sub(t0), Relaxed);
+        for w in &r {
+            QP_ITERATIONS.fetch_add(*w.as_ref().unwrap_or(&0), Relaxed);
+        }
         r
     }
 }
@@ -321,7 +345,7 @@ fn pass_a(host: &mut hio::HostStream, rec: &[u8]) -> (u64, u64, usize, usize) {
             out.diag.status.code()
         );
     }
-    (checksum, c.fallbacks, built, stack_high_water().0)
+    (checksum, c.inner.fallbacks, built, stack_high_water().0)
 }
 
 /// Pass 2: the same steps with the counting clock and the timed solvers; returns the torques'

@@ -152,16 +152,17 @@ pub fn harness_patches(v: Variant) -> Vec<Patch> {
     }
     if v.ipm_tol != default_tol() {
         p.push((
-            "use evsc_core::lower::ipm::DenseIpm;".into(),
+            "use evsc_core::lower::hinge::HingeNewton;".into(),
             "use evsc_core::lower::ipm::{DenseIpm, IpmSettings};".into(),
             1,
-            "",
+            "the dense interior-point alternative of the lower layer",
         ));
+        p.push(("type Lower = HingeNewton;".into(), "type Lower = DenseIpm;".into(), 1, ""));
         p.push((
-            "DenseIpm::default()".into(),
+            "HingeNewton::default()".into(),
             format!("DenseIpm::new(IpmSettings {{ tol: {:e}, ..IpmSettings::default() }})", v.ipm_tol),
-            2,
-            "the IPM's tolerance, in both passes",
+            1,
+            "at the IPM's tolerance, in both passes",
         ));
     }
     p.push((
@@ -308,7 +309,7 @@ pub struct Row {
     /// Median and 95th percentile over the steps of the step's largest deviation [N·m].
     pub median_deviation: f64,
     pub p95_deviation: f64,
-    /// `size_of::<Nmpc<NewtonSolver, DenseIpm>>()` on the target [bytes].
+    /// `size_of::<ControllerA>()` on the target [bytes].
     pub nmpc_size: u64,
     /// The profiling pass gave the first pass's torques.
     pub profile_equal: bool,
@@ -412,15 +413,15 @@ pub fn report(w: &mut String, m: &crate::Measured) {
     let _ = writeln!(
         w,
         "The f64 build misses the median step-time target, so the same code path was built with \
-         `f32` as its scalar for comparison, and with the dense IPM's tolerance (`IpmSettings::tol`, \
-         default {:e}) raised. evsc-core itself is not changed: the `--write` command copies its \
+         `f32` as its scalar for comparison, and with the lower layer's dense interior-point \
+         alternative at a raised tolerance (`IpmSettings::tol`, default {:e}). evsc-core itself is not changed: the `--write` command copies its \
          source to a temporary folder, rewrites the copy (below) and builds the firmware against it \
          (a copy of `firmware/` beside it, its manifest and lock file as they are), with \
          {}, on the same recording: each of its f64 inputs is rounded to f32 on the target. The \
-         f64 rows at a raised tolerance build the real evsc-core with the tolerance set by the \
-         firmware harness (`DenseIpm::new(IpmSettings {{ tol, .. }})`) instead of \
-         `DenseIpm::default()`. Every torque is compared with the f64 host's at the default \
-         tolerance, the reference the f64 firmware equals bit for bit.\n",
+         rows at a raised tolerance build the firmware harness with `type Lower = DenseIpm` and \
+         `DenseIpm::new(IpmSettings {{ tol, .. }})` instead of the structured default \
+         (`HingeNewton`). Every torque is compared with the f64 host's default (`HingeNewton`), the \
+         reference the f64 firmware equals bit for bit.\n",
         default_tol(),
         COMPARISON_CAPACITY.name()
     );
@@ -579,7 +580,7 @@ pub fn report(w: &mut String, m: &crate::Measured) {
     let mut seen = std::collections::BTreeSet::new();
     for v in variants().into_iter().chain([Variant { scalar: Scalar::F32, ipm_tol: RAISED_TOLERANCES[0] }]) {
         for (from, to, k, why) in harness_patches(v) {
-            let to = if from.starts_with("DenseIpm::default") {
+            let to = if from.starts_with("HingeNewton::default") {
                 to.replace(&format!("{:e}", v.ipm_tol), "<tol>")
             } else {
                 to
@@ -629,9 +630,9 @@ mod tests {
         assert_eq!(
             harness_source(&main_rs, Variant { scalar: Scalar::F64, ipm_tol: default_tol() })
                 .unwrap()
-                .matches("DenseIpm::default()")
+                .matches("HingeNewton::default()")
                 .count(),
-            2
+            1
         );
     }
 }

@@ -67,7 +67,7 @@ pub struct FirmwareRun {
     /// Timer ticks of [`CALIBRATION_ITERATIONS`] iterations of a two-instruction loop.
     pub calibration_ticks: u64,
     pub fallbacks: u64,
-    /// `size_of::<Nmpc<NewtonSolver, DenseIpm>>()` on the target [bytes].
+    /// `size_of::<ControllerA>()` on the target [bytes].
     pub nmpc_size: u64,
     pub recording_len: u64,
     pub checksum: u64,

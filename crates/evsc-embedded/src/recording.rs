@@ -3,9 +3,10 @@
 
 use anyhow::{anyhow, bail, Result};
 use evsc_core::control::{Controller, Measurement, Output};
-use evsc_core::lower::ipm::DenseIpm;
+use evsc_core::lower::hinge::HingeNewton;
 use evsc_core::nmpc::{Mode, Nmpc};
 use evsc_core::params::Params;
+use evsc_core::plausibility::Plausible;
 use evsc_core::upper::newton::NewtonSolver;
 use evsc_sim::params::SimParams;
 use evsc_sim::scenario::Scenario;
@@ -24,14 +25,23 @@ pub fn zero_clock() -> f64 {
     0.0
 }
 
-/// Controller A as the firmware builds it: `Nmpc` in `Mode::Adaptive` with the Newton–Riccati
-/// upper layer and the dense interior-point lower layer at `Params::default()`.
-pub type ControllerA = Nmpc<NewtonSolver, DenseIpm>;
+/// Controller A as the host's default builds it and the firmware runs it: `Nmpc` in
+/// `Mode::Adaptive` with the Newton–Riccati upper layer and the structured lower layer
+/// (`HingeNewton`) at `Params::default()`, behind the plausibility checks (on true states).
+pub type ControllerA = Plausible<Nmpc<NewtonSolver, HingeNewton>>;
 
 /// A fresh controller A with the zero clock.
 pub fn controller_a() -> ControllerA {
     let p = Params::default();
-    Nmpc::new(&p, Mode::Adaptive, "adaptive", NewtonSolver::from_params(&p), DenseIpm::default(), zero_clock)
+    let nmpc = Nmpc::new(
+        &p,
+        Mode::Adaptive,
+        "adaptive",
+        NewtonSolver::from_params(&p),
+        HingeNewton::default(),
+        zero_clock,
+    );
+    Plausible::new(&p, nmpc, false)
 }
 
 /// A controller that keeps every measurement it is given.

@@ -234,7 +234,7 @@ fn analyse(
             "upper layer: set-up (tire slopes, driver slips, OCP)",
             part(&|p| p.upper.saturating_sub(p.upper_solve)),
         ),
-        ("lower layer: the four QP solves (DenseIpm)", part(&|p| p.qp_solve)),
+        ("lower layer: the four wheels' problems (HingeNewton)", part(&|p| p.qp_solve)),
         ("lower layer: QPs built, slip loops, fade", part(&|p| p.lower.saturating_sub(p.qp_solve))),
         (
             "the rest: yaw reference, stability index ξ, requirements, wheel slips",
@@ -509,7 +509,7 @@ pub fn report(m: &Measured) -> String {
     );
     let _ = writeln!(
         w,
-        "* **Controller state**: `size_of::<Nmpc<NewtonSolver, DenseIpm>>()` = {} bytes on the \
+        "* **Controller state**: `size_of::<Plausible<Nmpc<NewtonSolver, HingeNewton>>>()` = {} bytes on the \
          Cortex-M7 with the default capacities ({} on the host). It is sized by evsc-core's fixed \
          capacities, not by the horizons in use: the upper solver's workspace holds `MAX_HORIZON` \
          stages and each of the four wheels' `DenseQp` holds `MAX_VARS` × `MAX_CONS` = \
