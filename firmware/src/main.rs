@@ -184,11 +184,10 @@ impl<Q: QpSolver> QpSolver for Timed<Q> {
     fn solve_wheel_qps(
         &mut self,
         wheels: &[WheelQp; 4],
-        bufs: &mut [DenseQp; 4],
         x: &mut [[f64; MAX_VARS]; 4],
     ) -> [Result<u32, QpError>; 4] {
         let t0 = ticks();
-        let r = self.0.solve_wheel_qps(wheels, bufs, x);
+        let r = self.0.solve_wheel_qps(wheels, x);
         QP_TICKS.fetch_add(ticks().wrapping_sub(t0), Relaxed);
         for w in &r {
             QP_ITERATIONS.fetch_add(*w.as_ref().unwrap_or(&0), Relaxed);

@@ -19,7 +19,7 @@
 use crate::adaptive::requirements;
 use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
 use crate::estimation::spin_balance_force;
-use crate::lower::{condense, DenseQp, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS};
+use crate::lower::{condense, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS};
 use crate::math::ramp;
 use crate::online::{Handling, OnlineCar};
 use crate::params::Params;
@@ -87,7 +87,6 @@ pub struct Nmpc<U: UpperSolver, Q: QpSolver> {
     qp: Q,
     reference: YawReference,
     u_prev: [f64; 4],
-    bufs: [DenseQp; 4],
     xs: [[f64; MAX_VARS]; 4],
     clock: fn() -> f64,
     /// Additional torques of the previous step [N·m].
@@ -144,7 +143,6 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
             qp,
             reference: YawReference::new(p.upper.ts),
             u_prev: [0.0; 4],
-            bufs: [DenseQp::default(), DenseQp::default(), DenseQp::default(), DenseQp::default()],
             xs: [[0.0; MAX_VARS]; 4],
             clock,
             last_torque: [0.0; 4],
@@ -564,7 +562,7 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
             )
         });
         let max = self.p.vehicle.torque_add_max;
-        let results = self.qp.solve_wheel_qps(&wheels, &mut self.bufs, &mut self.xs);
+        let results = self.qp.solve_wheel_qps(&wheels, &mut self.xs);
         let mut torque = [0.0; 4];
         for (i, r) in results.iter().enumerate() {
             if r.is_ok() {

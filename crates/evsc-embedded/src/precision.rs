@@ -412,7 +412,7 @@ pub fn report(w: &mut String, m: &crate::Measured) {
     let _ = writeln!(w, "## f32 comparison\n");
     let _ = writeln!(
         w,
-        "The f64 build misses the median step-time target, so the same code path was built with \
+        "The same code path was also built with \
          `f32` as its scalar for comparison, and with the lower layer's dense interior-point \
          alternative at a raised tolerance (`IpmSettings::tol`, default {:e}). evsc-core itself is not changed: the `--write` command copies its \
          source to a temporary folder, rewrites the copy (below) and builds the firmware against it \

@@ -77,14 +77,14 @@ fn bench(c: &mut Criterion) {
     c.bench_function("lower_qps_hinge", |b| {
         b.iter(|| {
             xs = [[0.0; MAX_VARS]; 4];
-            black_box(hinge.solve_wheel_qps(black_box(&wheels), &mut qps, &mut xs))
+            black_box(hinge.solve_wheel_qps(black_box(&wheels), &mut xs))
         })
     });
     c.bench_function("lower_condense_and_qps_hinge", |b| {
         b.iter(|| {
             xs = [[0.0; MAX_VARS]; 4];
             let w = WheelProblem::examples().map(|w| condense(&s, black_box(&w)));
-            black_box(hinge.solve_wheel_qps(&w, &mut qps, &mut xs))
+            black_box(hinge.solve_wheel_qps(&w, &mut xs))
         })
     });
     for (wp, qp) in WheelProblem::examples().iter().zip(qps.iter_mut()) {

@@ -7,13 +7,15 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
-use evsc_core::lower::{DenseQp, QpError, QpSolver, MAX_CONS, MAX_VARS};
+use evsc_core::lower::{to_dense, DenseQp, QpError, QpSolver, WheelQp, MAX_CONS, MAX_VARS};
 
 /// Clarabel with settings built once, and the four-wheel solver kept between calls: its sparsity
 /// pattern is fixed, so a new step only overwrites the numbers and refactors numerically.
 pub struct Clarabel {
     settings: DefaultSettings<f64>,
     block: Option<Block>,
+    /// The four wheels' dense QPs, solved as one problem.
+    bufs: Box<[DenseQp; 4]>,
 }
 
 /// The block-diagonal problem of the four wheels: its pattern, value buffers and solver.
@@ -45,7 +47,7 @@ impl Default for Clarabel {
             .input_sparse_dropzeros(false)
             .build()
             .unwrap_or_default();
-        Clarabel { settings, block: None }
+        Clarabel { settings, block: None, bufs: Box::default() }
     }
 }
 
@@ -166,6 +168,21 @@ impl Block {
 }
 
 impl QpSolver for Clarabel {
+    /// The four wheels' structured problems as their dense QPs, solved as one.
+    fn solve_wheel_qps(
+        &mut self,
+        wheels: &[WheelQp; 4],
+        x: &mut [[f64; MAX_VARS]; 4],
+    ) -> [Result<u32, QpError>; 4] {
+        let mut bufs = core::mem::take(&mut self.bufs);
+        for (w, b) in wheels.iter().zip(bufs.iter_mut()) {
+            to_dense(w, b);
+        }
+        let out = self.solve_wheels(&bufs, x);
+        self.bufs = bufs;
+        out
+    }
+
     /// The four wheels as one block-diagonal problem: one factorization instead of four.
     fn solve_wheels(
         &mut self,
@@ -433,6 +450,7 @@ mod tests {
                 .build()
                 .unwrap(),
             block: None,
+            bufs: Box::default(),
         };
         let (mut sharp, mut default) = (tight(1e-12), Clarabel::default());
         let hinge = HingeNewton::default();
@@ -444,9 +462,8 @@ mod tests {
             let mut v = [0.0; MAX_LOWER_HORIZON];
             assert!(hinge.minimize(&wq, &mut v).is_some(), "{w:?}");
             // The QP's primal of the structured solution: torques, then the slacks.
-            let mut bufs: [DenseQp; 4] = Default::default();
             let mut xs = [[0.0; MAX_VARS]; 4];
-            let r = HingeNewton::default().solve_wheel_qps(&[wq; 4], &mut bufs, &mut xs);
+            let r = HingeNewton::default().solve_wheel_qps(&[wq; 4], &mut xs);
             assert!(r.iter().all(|r| r.is_ok()));
             assert!((0..wq.n).all(|k| (xs[0][k] - v[k]).abs() <= 1e-12), "{w:?}: the same solve");
             let (mut xc, mut zc) = ([0.0; MAX_VARS], [0.0; MAX_CONS]);

@@ -254,10 +254,8 @@ impl QpSolver for HingeNewton {
     fn solve_wheel_qps(
         &mut self,
         wheels: &[WheelQp; 4],
-        bufs: &mut [DenseQp; 4],
         x: &mut [[f64; MAX_VARS]; 4],
     ) -> [Result<u32, QpError>; 4] {
-        let _ = bufs;
         let mut out = [Ok(0); 4];
         for (i, w) in wheels.iter().enumerate() {
             // Warm start: the previous step's plan, one period on.
@@ -387,9 +385,8 @@ mod tests {
         let ws = wheels();
         let four: [WheelQp; 4] = core::array::from_fn(|i| ws[8 + i]);
         let mut solver = HingeNewton::default();
-        let mut bufs: [DenseQp; 4] = core::array::from_fn(|_| DenseQp::default());
         let mut x = [[0.0; MAX_VARS]; 4];
-        let r = solver.solve_wheel_qps(&four, &mut bufs, &mut x);
+        let r = solver.solve_wheel_qps(&four, &mut x);
         assert!(r.iter().all(|r| r.is_ok()) && solver.fallbacks == 0);
         for (i, w) in four.iter().enumerate() {
             let dense = ipm_solution(w);
@@ -400,7 +397,7 @@ mod tests {
         // An iteration cap of zero: every wheel goes to the dense solver, with the same answer.
         let mut capped = HingeNewton::new(HingeSettings { max_iter: 0, ..HingeSettings::default() });
         let mut y = [[0.0; MAX_VARS]; 4];
-        let r = capped.solve_wheel_qps(&four, &mut bufs, &mut y);
+        let r = capped.solve_wheel_qps(&four, &mut y);
         assert!(r.iter().all(|r| r.is_ok()) && capped.fallbacks == 4);
         for i in 0..4 {
             assert!((0..four[i].n).all(|k| (x[i][k] - y[i][k]).abs() < 1e-7));

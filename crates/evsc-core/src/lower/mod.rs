@@ -85,18 +85,23 @@ pub trait QpSolver {
 
     /// Solves the four wheels' problems given in their structure ([`condense`]); `x[w]` holds
     /// wheel w's previous primal on entry (a warm start) and its new one on return. By default
-    /// each becomes its dense QP in `bufs` ([`to_dense`]) for [`QpSolver::solve_wheels`]; a
-    /// backend that uses the structure ([`hinge::HingeNewton`]) skips that.
+    /// each becomes its dense QP ([`to_dense`]), one at a time in one buffer on the stack, for
+    /// [`QpSolver::solve`]: the controller keeps no dense QPs of its own. A backend that uses the
+    /// structure ([`hinge::HingeNewton`]) skips them; one that solves the four as one problem
+    /// (Clarabel) keeps its own four.
     fn solve_wheel_qps(
         &mut self,
         wheels: &[WheelQp; 4],
-        bufs: &mut [DenseQp; 4],
         x: &mut [[f64; MAX_VARS]; 4],
     ) -> [Result<u32, QpError>; 4] {
-        for (w, b) in wheels.iter().zip(bufs.iter_mut()) {
-            to_dense(w, b);
+        let mut qp = DenseQp::default();
+        let mut z = [0.0; MAX_CONS];
+        let mut out = [Ok(0); 4];
+        for w in 0..4 {
+            to_dense(&wheels[w], &mut qp);
+            out[w] = self.solve(&qp, &mut x[w], &mut z);
         }
-        self.solve_wheels(bufs, x)
+        out
     }
 }
 
