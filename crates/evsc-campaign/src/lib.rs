@@ -12,6 +12,7 @@ pub mod cars;
 pub mod controllers;
 mod figures;
 pub mod harm;
+pub mod robustness;
 pub mod spec;
 
 use anyhow::{Context, Result};

@@ -33,6 +33,8 @@ enum Command {
     Sweep(cmd::sweep::Args),
     /// A list of run specifications (JSON lines) in parallel: one result line per run.
     Batch(cmd::batch::Args),
+    /// Monte Carlo over plant-only dispersions (mass, inertia, CG, tires, road μ, sensor offsets): each controller's failure probability per test with its Wilson 95 % interval, and against road friction
+    Robustness(cmd::robustness::Args),
     /// The stability space of the paper's Fig. 2: slices, 3-D view, CSV and JSON.
     StabilitySpace(cmd::stability_space::Args),
     /// The standard ESC test battery for several controllers: scorecard, its picture, HTML report.
@@ -70,6 +72,7 @@ fn main() -> ExitCode {
         Command::Scenarios(a) => cmd::scenarios::run(a),
         Command::Sweep(a) => cmd::sweep::run(a),
         Command::Batch(a) => cmd::batch::run(a),
+        Command::Robustness(a) => cmd::robustness::run(a),
         Command::StabilitySpace(a) => cmd::stability_space::run(a),
         Command::Campaign(a) => cmd::campaign::run(a),
         Command::ExportFmu(a) => cmd::export_fmu::run(a),

@@ -828,3 +828,59 @@ fn campaign_over_cars_gives_a_car_axis() {
     assert!(!o.status.success() && stderr(&o).contains("--params"), "{}", stderr(&o));
     assert!(!out.exists());
 }
+
+#[test]
+fn robustness_runs_a_dispersion_file_and_refuses_a_bad_one_before_any_run() {
+    let d = tmp_dir("robustness");
+    let out = d.join("out");
+    let o = evsc(&["robustness", "--show"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let shown = stdout(&o);
+    assert_eq!(
+        evsc_campaign::robustness::Dispersions::parse(&shown, "shown", 3).unwrap(),
+        evsc_campaign::robustness::Dispersions::default()
+    );
+    // A bad key or range: one line naming the file and the key, nothing written.
+    let bad = d.join("bad.toml");
+    std::fs::write(&bad, "runs = 2\n[plant]\nmass = 2.0\n").unwrap();
+    let o = evsc(&["robustness", "--dispersions", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("bad.toml") && e.contains("plant.mass"), "{e}");
+    assert!(!out.exists(), "nothing written before the runs");
+    std::fs::write(&bad, "runs = 2\n[[test]]\nscenario = \"step-steer\"\nmu = [0.5, 0.9]\nconez = 1\n")
+        .unwrap();
+    let o = evsc(&["robustness", "--dispersions", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("conez"), "{}", stderr(&o));
+    // A small campaign: the figures in robustness.json, the records, the picture.
+    let good = d.join("d.toml");
+    std::fs::write(&good, "runs = 3\n[[test]]\nscenario = \"step-steer\"\nmu = [0.5, 0.9]\n").unwrap();
+    let o = evsc(&[
+        "robustness",
+        "--dispersions",
+        good.to_str().unwrap(),
+        "--controllers",
+        "off,esc",
+        "--threads",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = out.join("robustness-001");
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("robustness.json")).unwrap()).unwrap();
+    let cells = doc["report"]["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 2);
+    for c in cells {
+        assert_eq!(c["failure"]["runs"], 3, "{c}");
+        let (lo, p, hi) = (
+            c["failure"]["lo"].as_f64().unwrap(),
+            c["failure"]["p"].as_f64().unwrap(),
+            c["failure"]["hi"].as_f64().unwrap(),
+        );
+        assert!(lo <= p && p <= hi, "{c}");
+    }
+    assert_eq!(std::fs::read_to_string(dir.join("results.jsonl")).unwrap().lines().count(), 6);
+    assert!(dir.join("robustness.png").exists() && dir.join("robustness.svg").exists());
+}

@@ -243,3 +243,40 @@ def test_duplicate_ids_and_a_foreign_output_are_refused_before_any_run(tmp_path)
     (tmp_path / "d.parquet").mkdir()
     with pytest.raises(evsc.EvscError, match="not a regular file"):
         dist.run(specs, out=tmp_path / "d.parquet")
+
+
+def test_a_robustness_campaign_gives_the_same_figures_on_ray_as_on_the_cli(tmp_path, evsc_bin):
+    """`evsc robustness --write-specs` writes the campaign's runs; Ray runs them to the same
+    summaries as this process and as `evsc batch`."""
+    import ray
+
+    from conftest import cli
+
+    disp = tmp_path / "d.toml"
+    disp.write_text('runs = 2\n[[test]]\nscenario = "iso3888-2"\nspeed = 50.0\nmu = [0.5, 1.0]\ncones = 0\n')
+    specs_file = tmp_path / "robust.jsonl"
+    code, _, err = cli(evsc_bin, "robustness", "--dispersions", disp, "--controllers", "esc,fixed",
+                       "--write-specs", specs_file)
+    assert code == 0, err
+    specs = [json.loads(line) for line in specs_file.read_text().splitlines()]
+    assert len(specs) == 4 and all(k.startswith("plant.") for s in specs for k in s["overrides"])
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        on_ray = dist.run(specs, backend="ray", batch_size=1)
+    finally:
+        ray.shutdown()
+    local = dist.run(specs, threads=2)
+    key = ["id", "completed", "spun", "cone_hits", "p_gamma", "p_vy", "max_abs_beta_deg"]
+    a = on_ray[key].sort_values("id").reset_index(drop=True)
+    b = local[key].sort_values("id").reset_index(drop=True)
+    assert a.equals(b)
+    code, _, err = cli(evsc_bin, "batch", specs_file, "--threads", "2", "--out", tmp_path)
+    assert code == 0, err
+    batch = {}
+    for f in tmp_path.glob("batch-*/results.jsonl"):
+        for line in f.read_text().splitlines():
+            r = json.loads(line)
+            batch[r["id"]] = r["summary"]
+    for _, row in a.iterrows():
+        s = batch[row["id"]]
+        assert (s["spun"], s["cone_hits"], s["indices"]["p_gamma"]) == (row["spun"], row["cone_hits"], row["p_gamma"])

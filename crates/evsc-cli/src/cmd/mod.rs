@@ -8,6 +8,7 @@ pub mod compare;
 pub mod export_fmu;
 pub mod harm;
 pub mod params;
+pub mod robustness;
 pub mod scenarios;
 pub mod simulate;
 pub mod stability_space;

@@ -1,0 +1,540 @@
+//! The robustness campaign: Monte Carlo over plant-only dispersions (docs/robustness.md).
+//!
+//! Each run draws a plant — mass, yaw inertia, CG height and position, the tires' peak friction
+//! and slip stiffness — a road friction and, on the car's sensors, the sensors' offsets within
+//! their specification; the controllers keep their nominal calibration (the plant changes, the
+//! model does not). Every controller meets the same draws (common random numbers, so that two
+//! controllers are compared on the same cars). Per test and controller: the failure probability
+//! with its Wilson 95 % interval, and the same binned by road friction. The runs are
+//! [`RunSpec`]s, so `evsc batch` and the Python package's `evsc.dist` run them too, with the same
+//! results for the same seed.
+
+use crate::batch::{Record, RunSpec};
+use evsc_core::params::{Field, ParamError, MU_RANGE};
+use evsc_sim::indices::Summary;
+use evsc_sim::params::SimParams;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Most runs a campaign may plan (each keeps a summary of a few kB).
+pub const MAX_RUNS: usize = 1_000_000;
+/// z of the two-sided 95 % interval.
+const Z95: f64 = 1.959_963_984_540_054;
+
+/// The dispersions of a campaign file (`evsc robustness --dispersions FILE`); every key has a
+/// default ([`Dispersions::default`]): `evsc robustness --show` prints them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Dispersions {
+    /// Runs per test and controller.
+    pub runs: usize,
+    /// Seed of the draws.
+    pub seed: u64,
+    pub plant: Spread,
+    /// With the car's sensors on: offsets drawn uniformly within ± their specified values
+    /// (`[sensors]`), and a noise seed per run.
+    pub sensor_offsets: bool,
+    /// Road friction bins of the per-μ figures.
+    pub mu_bins: usize,
+    #[serde(rename = "test")]
+    pub tests: Vec<RobustTest>,
+}
+
+/// Half-widths of the uniform draws, relative to the nominal value (CG position: share of the
+/// wheelbase the CG moves by).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Spread {
+    pub mass: f64,
+    pub yaw_inertia: f64,
+    pub cg_height: f64,
+    pub cg_position: f64,
+    pub tire_peak: f64,
+    pub tire_stiffness: f64,
+}
+
+impl Default for Spread {
+    fn default() -> Self {
+        Spread {
+            mass: 0.15,
+            yaw_inertia: 0.20,
+            cg_height: 0.15,
+            cg_position: 0.05,
+            tire_peak: 0.15,
+            tire_stiffness: 0.15,
+        }
+    }
+}
+
+/// One test: a built-in scenario or a scenario file, an entry speed (the scenario's when left
+/// out) and the range the road friction is drawn from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobustTest {
+    /// Its name in the results; the scenario's when left out.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub id: Option<String>,
+    pub scenario: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed: Option<f64>,
+    /// [lowest, highest] road friction, drawn uniformly per run.
+    pub mu: [f64; 2],
+    /// Most cones a run may hit (left out: cones are not judged, as in the paper's lane change,
+    /// whose path-following driver touches some at any friction).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cones: Option<usize>,
+    /// Keys of the scenario replaced (dotted, as in its file: `speed.ax = -1.2`).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub set: BTreeMap<String, toml::Value>,
+}
+
+impl RobustTest {
+    pub fn name(&self) -> String {
+        self.id.clone().unwrap_or_else(|| match self.speed {
+            Some(v) => format!("{}-{v}kmh", self.scenario),
+            None => self.scenario.clone(),
+        })
+    }
+}
+
+impl Default for Dispersions {
+    /// 385 runs a cell: the Wilson interval at p = 0.5 is then at most ±5 %. The limit tests: the
+    /// sine with dwell at 6.5 A over road friction 0.3–1.0, the obstacle avoidance at 50 km/h
+    /// over 0.5–1.0 (no cone), the paper's lane change over 0.3–0.9 (spin and finish only), and
+    /// braking in a turn on μ 0.3–0.35.
+    fn default() -> Self {
+        let test = |scenario: &str, speed: Option<f64>, mu: [f64; 2], cones: Option<usize>| RobustTest {
+            id: None,
+            scenario: scenario.into(),
+            speed,
+            mu,
+            cones,
+            set: BTreeMap::new(),
+        };
+        // ISO 7975 on a low-μ road as the battery runs it: a 100 m circle at 1.7 m/s², braking
+        // at 1.2 m/s².
+        let mut braking = test("braking-in-turn", Some(46.93), [0.3, 0.35], None);
+        braking.id = Some("braking-in-turn-low-mu".into());
+        braking.set.insert("speed.ax".into(), toml::Value::Float(-1.2));
+        Dispersions {
+            runs: 385,
+            seed: 1,
+            plant: Spread::default(),
+            sensor_offsets: true,
+            mu_bins: 7,
+            tests: vec![
+                test("sine-dwell", None, [0.3, 1.0], None),
+                test("iso3888-2", Some(50.0), [0.5, 1.0], Some(0)),
+                test("dlc-decel", None, [0.3, 0.9], None),
+                braking,
+            ],
+        }
+    }
+}
+
+impl evsc_config::Validate for Dispersions {
+    fn validate(&self) -> Result<(), ParamError> {
+        let s = &self.plant;
+        let runs = self.runs as f64;
+        Field::new("runs", runs, 1.0, MAX_RUNS as f64, "").check()?;
+        Field::new("mu_bins", self.mu_bins as f64, 1.0, 50.0, "").check()?;
+        for (k, v, hi) in [
+            ("plant.mass", s.mass, 0.5),
+            ("plant.yaw_inertia", s.yaw_inertia, 0.5),
+            ("plant.cg_height", s.cg_height, 0.5),
+            ("plant.cg_position", s.cg_position, 0.2),
+            ("plant.tire_peak", s.tire_peak, 0.5),
+            ("plant.tire_stiffness", s.tire_stiffness, 0.5),
+        ] {
+            Field::new(k, v, 0.0, hi, "-").check()?;
+        }
+        for (i, t) in self.tests.iter().enumerate() {
+            let (lo, hi) = MU_RANGE;
+            Field::new(leak(format!("test[{i}].mu[0]")), t.mu[0], lo, hi, "-").check()?;
+            Field::new(leak(format!("test[{i}].mu[1]")), t.mu[1], t.mu[0], hi, "-").check()?;
+            if let Some(v) = t.speed {
+                Field::new(leak(format!("test[{i}].speed")), v, 1.0, 250.0, "km/h").check()?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A key named at run time, for [`Field`]'s `&'static str` (a handful per refused file).
+fn leak(s: String) -> &'static str {
+    Box::leak(s.into_boxed_str())
+}
+
+/// Why a dispersion file is refused.
+#[derive(Debug, thiserror::Error)]
+pub enum DispersionError {
+    #[error(transparent)]
+    Config(#[from] evsc_config::ConfigError),
+    #[error("{0}: no [[test]]: nothing to run")]
+    NoTest(String),
+    #[error("{origin}: test[{index}].scenario = {name:?} is neither a built-in scenario nor a file")]
+    Scenario { origin: String, index: usize, name: String },
+    #[error("{origin}: {runs} runs a cell × {cells} cells = {total} runs is more than the {MAX_RUNS} a campaign may plan")]
+    TooMany { origin: String, runs: usize, cells: usize, total: usize },
+}
+
+impl Dispersions {
+    /// Parses and checks a dispersion file's text (`origin` names it in messages); `controllers`
+    /// is how many controllers will run each draw.
+    pub fn parse(text: &str, origin: &str, controllers: usize) -> Result<Dispersions, DispersionError> {
+        let d: Dispersions = evsc_config::from_toml_str(text, origin)?;
+        d.check(origin, controllers)?;
+        Ok(d)
+    }
+
+    /// The checks across keys, before any run starts.
+    pub fn check(&self, origin: &str, controllers: usize) -> Result<(), DispersionError> {
+        if self.tests.is_empty() {
+            return Err(DispersionError::NoTest(origin.into()));
+        }
+        for (index, t) in self.tests.iter().enumerate() {
+            let known = evsc_sim::scenario::Scenario::builtin(&t.scenario).is_some()
+                || std::path::Path::new(&t.scenario).is_file();
+            if !known {
+                return Err(DispersionError::Scenario {
+                    origin: origin.into(),
+                    index,
+                    name: t.scenario.clone(),
+                });
+            }
+        }
+        let cells = self.tests.len() * controllers.max(1);
+        let total = self.runs.saturating_mul(cells);
+        if total > MAX_RUNS {
+            return Err(DispersionError::TooMany { origin: origin.into(), runs: self.runs, cells, total });
+        }
+        Ok(())
+    }
+
+    /// The built-in dispersions as a file, with comments (a starting point for one's own).
+    pub fn show() -> String {
+        let mut s = String::from(
+            "# evsc robustness: plant-only dispersions (docs/robustness.md). Half-widths of uniform\n\
+             # draws, relative to the nominal value (cg_position: share of the wheelbase).\n",
+        );
+        s.push_str(&evsc_config::to_toml(&Dispersions::default()));
+        s
+    }
+}
+
+/// SplitMix64 of `x`: a draw that depends on (seed, test, run) only, the same on every machine
+/// and for every controller.
+fn mix(mut x: u64) -> u64 {
+    x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    x ^ (x >> 31)
+}
+
+/// Uniform draws in [−1, 1) for one run.
+struct Draws(u64);
+
+impl Draws {
+    fn next(&mut self) -> f64 {
+        self.0 = mix(self.0);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+}
+
+/// One draw of the plant, the road and the sensors: the parameter keys it sets (dotted, over the
+/// nominal set), the road friction and the sensors' seed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Draw {
+    pub overrides: BTreeMap<String, serde_json::Value>,
+    pub mu: f64,
+    pub seed: u64,
+}
+
+/// Run `run` of test `test`'s draw over the nominal `params`.
+pub fn draw(d: &Dispersions, params: &SimParams, test: usize, run: usize) -> Draw {
+    let mut r = Draws(mix(d.seed ^ mix((test as u64) << 32 | run as u64)));
+    let car = params.car();
+    let (v, s) = (&car.vehicle, &d.plant);
+    let mut o = BTreeMap::new();
+    let mut set = |k: &str, x: f64| {
+        o.insert(k.to_string(), serde_json::json!(x));
+    };
+    set("plant.vehicle.mass", v.mass * (1.0 + s.mass * r.next()));
+    set("plant.vehicle.yaw_inertia", v.yaw_inertia * (1.0 + s.yaw_inertia * r.next()));
+    set("plant.vehicle.cg_height", v.cg_height * (1.0 + s.cg_height * r.next()));
+    let l = v.lf + v.lr;
+    let lf = v.lf + s.cg_position * l * r.next();
+    set("plant.vehicle.lf", lf);
+    set("plant.vehicle.lr", l - lf);
+    let (peak, stiffness) = (1.0 + s.tire_peak * r.next(), 1.0 + s.tire_stiffness * r.next());
+    for (axle, t) in [("front", &car.tire_front), ("rear", &car.tire_rear)] {
+        set(&format!("plant.tire_{axle}.scale_mu_x"), t.scale_mu_x * peak);
+        set(&format!("plant.tire_{axle}.scale_mu_y"), t.scale_mu_y * peak);
+        set(&format!("plant.tire_{axle}.scale_stiffness_x"), t.scale_stiffness_x * stiffness);
+        set(&format!("plant.tire_{axle}.scale_stiffness_y"), t.scale_stiffness_y * stiffness);
+    }
+    let t = &d.tests[test];
+    let mu = t.mu[0] + (t.mu[1] - t.mu[0]) * 0.5 * (r.next() + 1.0);
+    let seed = mix(r.0) >> 1;
+    if params.sensors.enabled && d.sensor_offsets {
+        let n = &params.sensors;
+        set("sensors.gyro_bias", n.gyro_bias * r.next());
+        set("sensors.accel_bias_x", n.accel_bias_x * r.next());
+        set("sensors.accel_bias_y", n.accel_bias_y * r.next());
+        set("sensors.steering_offset", n.steering_offset * r.next());
+    }
+    Draw { overrides: o, mu, seed }
+}
+
+/// The scenario each test runs, a name or a file: the built-in sine with dwell, given in multiples
+/// of A, gets the nominal car's A (FMVSS 126: A is the vehicle's, measured on the dry road; the
+/// dispersed plants are driven with the same handwheel amplitude), written into `dir`.
+pub fn prepare_scenarios(
+    d: &Dispersions,
+    params: &SimParams,
+    dir: &std::path::Path,
+) -> anyhow::Result<Vec<String>> {
+    let mut a_deg = None;
+    let mut out = Vec::new();
+    for t in &d.tests {
+        let sine = t.scenario == "sine-dwell";
+        if !sine && t.set.is_empty() {
+            out.push(t.scenario.clone());
+            continue;
+        }
+        let mut edits: Vec<(&str, Option<toml::Value>)> =
+            t.set.iter().map(|(k, v)| (k.as_str(), Some(v.clone()))).collect();
+        if sine && !t.set.contains_key("steering.a_deg") {
+            let a = match a_deg {
+                Some(a) => a,
+                None => *a_deg.insert(crate::fmvss_a(params)?),
+            };
+            edits.push(("steering.a_deg", Some(a.into())));
+        }
+        let s = match evsc_sim::scenario::Scenario::builtin(&t.scenario) {
+            Some(_) => crate::battery::builtin_with(&t.scenario, &edits)?,
+            None => anyhow::bail!("test {}: `set` and the nominal A need a built-in scenario", t.name()),
+        };
+        std::fs::create_dir_all(dir)?;
+        let path = dir.join(format!("{}.toml", crate::slug(&t.name())));
+        evsc_report::atomic::write(&path, s.to_toml().as_bytes())?;
+        out.push(path.display().to_string());
+    }
+    Ok(out)
+}
+
+/// Every run of the campaign, test by test, draw by draw, controller by controller; `params` is
+/// the nominal set and `params_name` how the runs name it (a built-in set or a file; `None`: the
+/// defaults); `scenarios` what each test runs ([`prepare_scenarios`]).
+pub fn specs(
+    d: &Dispersions,
+    params: &SimParams,
+    params_name: Option<&str>,
+    scenarios: &[String],
+    controllers: &[String],
+) -> Vec<RunSpec> {
+    let mut out = Vec::with_capacity(d.tests.len() * d.runs * controllers.len());
+    for (ti, t) in d.tests.iter().enumerate() {
+        for run in 0..d.runs {
+            let dr = draw(d, params, ti, run);
+            for c in controllers {
+                out.push(RunSpec {
+                    id: Some(format!("{}/{run}/{c}", t.name())),
+                    scenario: scenarios.get(ti).cloned().unwrap_or_else(|| t.scenario.clone()),
+                    controller: c.clone(),
+                    mu: Some(dr.mu),
+                    speed: t.speed,
+                    params: params_name.map(str::to_string),
+                    overrides: dr.overrides.clone(),
+                    seed: Some(dr.seed),
+                });
+            }
+        }
+    }
+    out
+}
+
+/// Whether a run failed its test: it spun, did not finish, hit more than the test's cones, or (a
+/// sine with dwell) missed FMVSS 126's yaw-rate ratios — and on a dry road (μ ≥ 0.8) its lateral
+/// displacement.
+pub fn failed(s: &Summary, cones: Option<usize>) -> bool {
+    let sine = s.maneuver.get("kind").and_then(|k| k.as_str()) == Some("sine-dwell");
+    let flag = |k: &str| s.maneuver.get(k).and_then(|v| v.as_bool()).unwrap_or(false);
+    let fmvss =
+        sine && !(flag("pass_yaw_1s") && flag("pass_yaw_1_75s") && (s.mu < 0.8 || flag("pass_lateral")));
+    let coned = cones.is_some_and(|max| s.cone_hits > max);
+    s.spun || !s.completed || coned || fmvss
+}
+
+/// A failure probability from `k` failures in `n` runs, with its Wilson 95 % interval.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Probability {
+    pub runs: usize,
+    pub failures: usize,
+    pub p: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+impl Probability {
+    pub fn wilson(failures: usize, runs: usize) -> Probability {
+        if runs == 0 {
+            return Probability { runs, failures, p: f64::NAN, lo: 0.0, hi: 1.0 };
+        }
+        let n = runs as f64;
+        let p = failures as f64 / n;
+        let z2 = Z95 * Z95;
+        let d = 1.0 + z2 / n;
+        let centre = (p + z2 / (2.0 * n)) / d;
+        let half = Z95 * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / d;
+        // The ends are exact when no run (or every run) failed.
+        let lo = if failures == 0 { 0.0 } else { (centre - half).max(0.0) };
+        let hi = if failures == runs { 1.0 } else { (centre + half).min(1.0) };
+        Probability { runs, failures, p, lo, hi }
+    }
+
+    /// The two intervals do not overlap and this one is lower.
+    pub fn clearly_below(&self, other: &Probability) -> bool {
+        self.hi < other.lo
+    }
+}
+
+/// One test and controller's figures.
+#[derive(Clone, Debug, Serialize)]
+pub struct Cell {
+    pub test: String,
+    pub controller: String,
+    pub failure: Probability,
+    /// Runs that could not be set up or ran into a fault (not counted in `failure`).
+    pub errors: usize,
+    /// Per road-friction bin: its range and the failure probability in it.
+    pub by_mu: Vec<([f64; 2], Probability)>,
+}
+
+/// The campaign's figures, cell by cell in test then controller order.
+#[derive(Clone, Debug, Serialize)]
+pub struct Report {
+    pub dispersions: Dispersions,
+    pub controllers: Vec<String>,
+    pub cells: Vec<Cell>,
+}
+
+/// The figures of the records of [`specs`] (in any order; matched by their ids).
+pub fn report(d: &Dispersions, controllers: &[String], records: &[Record]) -> Report {
+    let by_id: BTreeMap<&str, &Record> = records.iter().map(|r| (r.id.as_str(), r)).collect();
+    let mut cells = Vec::new();
+    for t in &d.tests {
+        let bins = d.mu_bins.max(1);
+        let width = (t.mu[1] - t.mu[0]) / bins as f64;
+        for c in controllers {
+            let (mut k, mut n, mut errors) = (0, 0, 0);
+            let mut bin = vec![(0usize, 0usize); bins];
+            for run in 0..d.runs {
+                let Some(r) = by_id.get(format!("{}/{run}/{c}", t.name()).as_str()) else { continue };
+                // A run that could not be set up or ran into a fault (`error`) is not a failure.
+                let usable = r.summary.as_ref().filter(|_| r.error.is_none());
+                match usable.map(|s| failed(s, t.cones)) {
+                    Some(f) => {
+                        n += 1;
+                        k += f as usize;
+                        let mu = r.spec.mu.unwrap_or(t.mu[0]);
+                        let b =
+                            if width > 0.0 { (((mu - t.mu[0]) / width) as usize).min(bins - 1) } else { 0 };
+                        bin[b].0 += f as usize;
+                        bin[b].1 += 1;
+                    }
+                    None => errors += 1,
+                }
+            }
+            let by_mu = bin
+                .iter()
+                .enumerate()
+                .map(|(i, &(f, m))| {
+                    let lo = t.mu[0] + i as f64 * width;
+                    ([lo, lo + width], Probability::wilson(f, m))
+                })
+                .collect();
+            cells.push(Cell {
+                test: t.name(),
+                controller: c.clone(),
+                failure: Probability::wilson(k, n),
+                errors,
+                by_mu,
+            });
+        }
+    }
+    Report { dispersions: d.clone(), controllers: controllers.to_vec(), cells }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_wilson_interval_has_its_known_values() {
+        // Known values (Wilson 1927; e.g. Newcombe 1998, table I): 81 of 263 → 0.2553–0.3662.
+        let w = Probability::wilson(81, 263);
+        assert!((w.lo - 0.2553).abs() < 1e-4 && (w.hi - 0.3662).abs() < 1e-4, "{w:?}");
+        // 0 of 10: [0, 0.2775]; 10 of 10: [0.7225, 1].
+        let z = Probability::wilson(0, 10);
+        assert!(z.lo == 0.0 && (z.hi - 0.2775).abs() < 1e-4, "{z:?}");
+        let a = Probability::wilson(10, 10);
+        assert!((a.lo - 0.7225).abs() < 1e-4 && a.hi == 1.0, "{a:?}");
+        // The default run count keeps the interval within ±5 % at p = 0.5.
+        let n = Dispersions::default().runs;
+        let h = Probability::wilson(n / 2, n);
+        assert!(h.hi - h.lo <= 0.10 + 1e-12, "{h:?}");
+        // ... and not with fewer.
+        let m = n - 10;
+        assert!(Probability::wilson(m / 2, m).hi - Probability::wilson(m / 2, m).lo > 0.10);
+    }
+
+    #[test]
+    fn draws_are_the_seeds_and_stay_within_their_spread() {
+        let d = Dispersions::default();
+        let p = SimParams::default();
+        let car = p.car();
+        for run in 0..200 {
+            let a = draw(&d, &p, 0, run);
+            assert_eq!(a, draw(&d, &p, 0, run), "the same draw every time");
+            let m = a.overrides["plant.vehicle.mass"].as_f64().unwrap();
+            assert!((m / car.vehicle.mass - 1.0).abs() <= d.plant.mass);
+            let (lf, lr) = (
+                a.overrides["plant.vehicle.lf"].as_f64().unwrap(),
+                a.overrides["plant.vehicle.lr"].as_f64().unwrap(),
+            );
+            assert!((lf + lr - car.vehicle.lf - car.vehicle.lr).abs() < 1e-9, "the wheelbase stays");
+            assert!((d.tests[0].mu[0]..=d.tests[0].mu[1]).contains(&a.mu));
+            assert!(!a.overrides.keys().any(|k| !k.starts_with("plant.") && !k.starts_with("sensors.")));
+        }
+        assert_ne!(draw(&d, &p, 0, 0), draw(&d, &p, 0, 1));
+        assert_ne!(draw(&d, &p, 0, 0), draw(&d, &p, 1, 0));
+        // Every controller meets the same draw.
+        let c = ["adaptive".to_string(), "esc".to_string()];
+        let s = specs(&Dispersions { runs: 3, ..d.clone() }, &p, None, &[], &c);
+        assert_eq!(s.len(), d.tests.len() * 3 * 2);
+        assert_eq!((&s[0].overrides, s[0].mu), (&s[1].overrides, s[1].mu));
+    }
+
+    #[test]
+    fn a_bad_dispersion_file_is_refused_naming_the_key() {
+        let e = Dispersions::parse("runs = 10\n[plant]\nmass = 0.9\n", "d.toml", 3).unwrap_err().to_string();
+        assert!(e.contains("d.toml") && e.contains("plant.mass") && e.contains("0.9"), "{e}");
+        let e = Dispersions::parse("runs = 0\n", "d.toml", 3).unwrap_err().to_string();
+        assert!(e.contains("runs"), "{e}");
+        let e = Dispersions::parse("rusn = 3\n", "d.toml", 3).unwrap_err().to_string();
+        assert!(e.contains("rusn"), "{e}");
+        let e = Dispersions::parse("runs = 900000\n", "d.toml", 4).unwrap_err().to_string();
+        assert!(e.contains("more than"), "{e}");
+        let e = Dispersions::parse("[[test]]\nscenario = \"nope\"\nmu = [0.3, 0.9]\n", "d.toml", 1)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("test[0].scenario") && e.contains("nope"), "{e}");
+        let e = Dispersions::parse("[[test]]\nscenario = \"dlc-decel\"\nmu = [0.9, 0.3]\n", "d.toml", 1)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("test[0].mu[1]"), "{e}");
+        // The shown defaults read back as themselves.
+        assert_eq!(Dispersions::parse(&Dispersions::show(), "shown", 3).unwrap(), Dispersions::default());
+    }
+}
