@@ -210,6 +210,8 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
     fn reset(&mut self) {
         self.reference.reset();
         self.upper.reset();
+        // The lower layer's warm start too: a reset controller steps as a fresh one.
+        self.xs = [[0.0; MAX_VARS]; 4];
         self.u_prev = [0.0; 4];
         self.last_torque = [0.0; 4];
         self.last_omega = None;
@@ -230,6 +232,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         self.learn = true;
         self.reference(m, &handling);
         self.upper.reset();
+        self.xs = [[0.0; MAX_VARS]; 4];
         self.u_prev = [0.0; 4];
         self.last_omega = None;
         self.last_torque = if held & crate::control::SLIP_LOOP_SIGNALS == 0 {
@@ -790,6 +793,37 @@ mod tests {
         }
         assert_eq!(last.0, last.1, "the reference went on through the safe mode");
         assert_eq!(b.last_torque.iter().filter(|x| x.is_nan()).count(), 0);
+    }
+
+    #[test]
+    fn a_reset_controller_steps_as_a_fresh_one() {
+        let p = Params::default();
+        let ms: std::vec::Vec<Measurement> = (0..30)
+            .map(|k| Measurement { t: k as f64 * p.upper.ts, delta_f: 0.003 * k as f64, ..rolling(&p) })
+            .collect();
+        let mut used = Nmpc::new(
+            &p,
+            Mode::Adaptive,
+            "a",
+            crate::upper::newton::NewtonSolver::from_params(&p),
+            HingeNewton::default(),
+            zero,
+        );
+        for m in &ms {
+            used.step(m);
+        }
+        used.reset();
+        let mut fresh = Nmpc::new(
+            &p,
+            Mode::Adaptive,
+            "a",
+            crate::upper::newton::NewtonSolver::from_params(&p),
+            HingeNewton::default(),
+            zero,
+        );
+        for m in &ms {
+            assert_eq!(used.step(m).torque_add, fresh.step(m).torque_add, "t = {}", m.t);
+        }
     }
 
     #[test]
