@@ -883,4 +883,6 @@ fn robustness_runs_a_dispersion_file_and_refuses_a_bad_one_before_any_run() {
     }
     assert_eq!(std::fs::read_to_string(dir.join("results.jsonl")).unwrap().lines().count(), 6);
     assert!(dir.join("robustness.png").exists() && dir.join("robustness.svg").exists());
+    let html = std::fs::read_to_string(dir.join("robustness.html")).unwrap();
+    assert!(html.contains("<td>step-steer</td>") && html.contains("<svg"), "the table and the picture");
 }

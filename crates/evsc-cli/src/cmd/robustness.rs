@@ -151,6 +151,14 @@ pub fn run(a: Args) -> Result<()> {
         serde_json::to_string_pretty(&doc)?.as_bytes(),
     )?;
     figure(&report).save(&part.join("robustness")).context("cannot draw the failure probabilities")?;
+    let svg = evsc_report::html::Figure::from_file(
+        "Failure probability against road friction, a panel per test (dashed: Wilson 95 %)",
+        &part.join("robustness.svg"),
+    )?;
+    evsc_report::atomic::write(
+        &part.join("robustness.html"),
+        page(&report, specs.len(), elapsed, svg).as_bytes(),
+    )?;
     let dir = run_dir.finish()?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&doc)?);
@@ -159,6 +167,71 @@ pub fn run(a: Args) -> Result<()> {
     print_table(&report, specs.len(), elapsed);
     println!("Wrote {}", dir.display());
     Ok(())
+}
+
+/// The report page: what ran, the table with the intervals, which controllers are apart, the picture.
+fn page(r: &Report, runs: usize, elapsed: f64, fig: evsc_report::html::Figure) -> String {
+    let d = &r.dispersions;
+    let s = &d.plant;
+    let intro = format!(
+        "{runs} runs in {elapsed:.0} s, {} a test and controller, seed {}: plant-only dispersions (uniform: mass \
+         ±{:.0} %, yaw inertia ±{:.0} %, CG height ±{:.0} %, CG position ±{:.0} % of the wheelbase, tire peak \
+         friction ±{:.0} %, tire stiffness ±{:.0} %; road μ per run; sensor offsets within their specification \
+         when the sensors are on), the controllers on their nominal calibration, every controller on the same \
+         draws (docs/robustness.md).\n\nA failure: the car spun, did not finish, hit more cones than the test \
+         allows, or missed FMVSS 126's criteria. The interval is Wilson's, 95 %.\n\n{}",
+        d.runs,
+        d.seed,
+        100.0 * s.mass,
+        100.0 * s.yaw_inertia,
+        100.0 * s.cg_height,
+        100.0 * s.cg_position,
+        100.0 * s.tire_peak,
+        100.0 * s.tire_stiffness,
+        apart(r).join("\n\n"),
+    );
+    let rows: Vec<Vec<String>> = r
+        .cells
+        .iter()
+        .map(|c| {
+            let f = &c.failure;
+            vec![
+                c.test.clone(),
+                c.controller.clone(),
+                f.runs.to_string(),
+                f.failures.to_string(),
+                format!("{:.3}", f.p),
+                format!("{:.3}–{:.3}", f.lo, f.hi),
+                c.errors.to_string(),
+            ]
+        })
+        .collect();
+    evsc_report::html::page::render(
+        "evsc robustness campaign",
+        &intro,
+        &["test", "controller", "runs", "failed", "p", "95 %", "errors"],
+        &rows,
+        &[fig],
+    )
+}
+
+/// Every pair of controllers whose intervals are apart, test by test.
+fn apart(r: &Report) -> Vec<String> {
+    let mut out = Vec::new();
+    for t in r.dispersions.tests.iter().map(|t| t.name()) {
+        let cells: Vec<_> = r.cells.iter().filter(|c| c.test == t).collect();
+        for a in &cells {
+            for b in &cells {
+                if a.failure.clearly_below(&b.failure) {
+                    out.push(format!(
+                        "{t}: {} fails less often than {} (intervals apart)",
+                        a.controller, b.controller
+                    ));
+                }
+            }
+        }
+    }
+    out
 }
 
 fn print_table(r: &Report, runs: usize, elapsed: f64) {

@@ -4,6 +4,7 @@
 
 mod criteria;
 mod header;
+pub mod page;
 mod plan;
 mod scorecard_table;
 mod style;
