@@ -231,3 +231,29 @@ fn an_interrupted_campaign_ends_complete_with_its_partial_scorecard() {
         assert!(dir.join(f).metadata().map(|m| m.len() > 0).unwrap_or(false), "{f}");
     }
 }
+
+#[test]
+fn an_interrupted_robustness_campaign_writes_what_finished_marked_partial() {
+    let d = TmpDir::new("evsc-outputs", "robust-interrupt");
+    let out = d.join("out");
+    let o = out.to_str().unwrap();
+    // The built-in campaign (thousands of runs) on one thread: the signal comes while it runs.
+    let (code, err) = interrupt(&["robustness", "--threads", "1", "--out", o], Duration::from_millis(3000));
+    assert_eq!(code, Some(130), "{err}");
+    assert!(err.contains("partial"), "{err}");
+    let entries: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(entries, ["robustness-001"], "one complete folder, no unfinished one");
+    let doc: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("robustness-001").join("robustness.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(doc["partial"], true);
+    let (runs, planned) = (doc["runs"].as_u64().unwrap(), doc["planned"].as_u64().unwrap());
+    assert!(runs > 0 && runs < planned, "{runs} of {planned}");
+    let lines =
+        std::fs::read_to_string(out.join("robustness-001").join("results.jsonl")).unwrap().lines().count();
+    assert_eq!(lines as u64, runs, "every finished run kept, no cancelled one");
+}

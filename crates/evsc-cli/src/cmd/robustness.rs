@@ -114,7 +114,7 @@ pub fn run(a: Args) -> Result<()> {
         if CANCEL.swap(true, Ordering::SeqCst) {
             std::process::exit(130);
         }
-        eprintln!("\ninterrupted: stopping the runs under way");
+        eprintln!("\ninterrupted: stopping the runs under way, then writing the finished ones");
     });
     let (threads, capped) = evsc_campaign::batch::thread_count(a.threads);
     if let Some(w) = capped {
@@ -125,7 +125,9 @@ pub fn run(a: Args) -> Result<()> {
     let records = run_all(&specs, threads, &|n| bar.set_position(n as u64), &CANCEL);
     let elapsed = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
-    anyhow::ensure!(!CANCEL.load(Ordering::SeqCst), "interrupted: nothing written");
+    // Interrupted: what finished is written, marked partial (the cancelled runs left out).
+    let partial = CANCEL.load(Ordering::SeqCst);
+    let records: Vec<_> = records.into_iter().filter(|r| r.error.as_deref() != Some("cancelled")).collect();
     let report = robustness::report(&d, &a.controllers, &records);
     let Some(run_dir) = run_dir else { unreachable!("a campaign without --write-specs has its folder") };
     let part = run_dir.path().to_path_buf();
@@ -145,7 +147,9 @@ pub fn run(a: Args) -> Result<()> {
         lines.write_all(b"\n")?;
     }
     evsc_report::atomic::write(&part.join("results.jsonl"), &lines)?;
-    let doc = serde_json::json!({ "elapsed_s": elapsed, "runs": specs.len(), "report": &report });
+    let doc = serde_json::json!({
+        "elapsed_s": elapsed, "runs": records.len(), "planned": specs.len(), "partial": partial, "report": &report,
+    });
     evsc_report::atomic::write(
         &part.join("robustness.json"),
         serde_json::to_string_pretty(&doc)?.as_bytes(),
@@ -157,14 +161,23 @@ pub fn run(a: Args) -> Result<()> {
     )?;
     evsc_report::atomic::write(
         &part.join("robustness.html"),
-        page(&report, specs.len(), elapsed, svg).as_bytes(),
+        page(&report, records.len(), elapsed, svg).as_bytes(),
     )?;
     let dir = run_dir.finish()?;
+    if partial {
+        eprintln!(
+            "interrupted: {} holds the {} of {} runs that finished (partial)",
+            dir.display(),
+            records.len(),
+            specs.len()
+        );
+        std::process::exit(130);
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&doc)?);
         return Ok(());
     }
-    print_table(&report, specs.len(), elapsed);
+    print_table(&report, records.len(), elapsed);
     println!("Wrote {}", dir.display());
     Ok(())
 }
