@@ -25,7 +25,7 @@ pub enum UnknownController {
 /// `fixed` (the paper's controller B) or `adaptive` (controller A), the two-layer NMPC with the
 /// Newton–Riccati PMP upper layer and the structured lower layer ([`HingeNewton`]);
 /// `fixed-clarabel` / `adaptive-clarabel` solve the lower layer's dense QPs with Clarabel instead,
-/// `fixed-ipm` / `adaptive-ipm` with the dense interior-point solver (what the firmware runs);
+/// `fixed-ipm` / `adaptive-ipm` with the dense interior-point solver (the firmware's alternative);
 /// in a build with the `ipopt` feature `adaptive-ipopt` is A with IPOPT as the upper layer.
 ///
 /// With `estimation.enabled` every controller but `off` runs behind the estimator

@@ -174,6 +174,8 @@ pub enum DispersionError {
     NoTest(String),
     #[error("{origin}: test[{index}].scenario = {name:?} is neither a built-in scenario nor a file")]
     Scenario { origin: String, index: usize, name: String },
+    #[error("{origin}: test[{index}] is named {name:?} like an earlier one: give it an `id`")]
+    Duplicate { origin: String, index: usize, name: String },
     #[error("{origin}: {runs} runs a cell × {cells} cells = {total} runs is more than the {MAX_RUNS} a campaign may plan")]
     TooMany { origin: String, runs: usize, cells: usize, total: usize },
 }
@@ -192,7 +194,11 @@ impl Dispersions {
         if self.tests.is_empty() {
             return Err(DispersionError::NoTest(origin.into()));
         }
+        let mut names = std::collections::BTreeSet::new();
         for (index, t) in self.tests.iter().enumerate() {
+            if !names.insert(t.name()) {
+                return Err(DispersionError::Duplicate { origin: origin.into(), index, name: t.name() });
+            }
             let known = evsc_sim::scenario::Scenario::builtin(&t.scenario).is_some()
                 || std::path::Path::new(&t.scenario).is_file();
             if !known {
@@ -235,9 +241,13 @@ fn mix(mut x: u64) -> u64 {
 struct Draws(u64);
 
 impl Draws {
-    fn next(&mut self) -> f64 {
+    fn bits(&mut self) -> u64 {
         self.0 = mix(self.0);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        self.0
+    }
+
+    fn next(&mut self) -> f64 {
+        (self.bits() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
     }
 }
 
@@ -275,7 +285,7 @@ pub fn draw(d: &Dispersions, params: &SimParams, test: usize, run: usize) -> Dra
     }
     let t = &d.tests[test];
     let mu = t.mu[0] + (t.mu[1] - t.mu[0]) * 0.5 * (r.next() + 1.0);
-    let seed = mix(r.0) >> 1;
+    let seed = r.bits() >> 1;
     if params.sensors.enabled && d.sensor_offsets {
         let n = &params.sensors;
         set("sensors.gyro_bias", n.gyro_bias * r.next());
@@ -405,7 +415,8 @@ pub struct Cell {
     pub test: String,
     pub controller: String,
     pub failure: Probability,
-    /// Runs that could not be set up or ran into a fault (not counted in `failure`).
+    /// Runs that could not be set up or are missing from the records (not counted in `failure`;
+    /// a run that ended in a fault is a failure).
     pub errors: usize,
     /// Per road-friction bin: its range and the failure probability in it.
     pub by_mu: Vec<([f64; 2], Probability)>,
@@ -430,10 +441,18 @@ pub fn report(d: &Dispersions, controllers: &[String], records: &[Record]) -> Re
             let (mut k, mut n, mut errors) = (0, 0, 0);
             let mut bin = vec![(0usize, 0usize); bins];
             for run in 0..d.runs {
-                let Some(r) = by_id.get(format!("{}/{run}/{c}", t.name()).as_str()) else { continue };
-                // A run that could not be set up or ran into a fault (`error`) is not a failure.
-                let usable = r.summary.as_ref().filter(|_| r.error.is_none());
-                match usable.map(|s| failed(s, t.cones)) {
+                let Some(r) = by_id.get(format!("{}/{run}/{c}", t.name()).as_str()) else {
+                    errors += 1;
+                    continue;
+                };
+                // A run that could not be set up is an error, not a failure; one that ran and ended
+                // in a fault (the simulation became non-finite, a panic) failed.
+                let usable = match (&r.summary, &r.error) {
+                    (Some(s), Some(_)) if s.duration_s > 0.0 => Some(true),
+                    (Some(s), None) => Some(failed(s, t.cones)),
+                    _ => None,
+                };
+                match usable {
                     Some(f) => {
                         n += 1;
                         k += f as usize;
@@ -509,11 +528,31 @@ mod tests {
         }
         assert_ne!(draw(&d, &p, 0, 0), draw(&d, &p, 0, 1));
         assert_ne!(draw(&d, &p, 0, 0), draw(&d, &p, 1, 0));
+        // With the sensors on, their offsets are drawn within ± their specification, after the
+        // plant's draws (the same plant with or without sensors), and the noise seed with them.
+        let mut q = p;
+        q.sensors.enabled = true;
+        let b = draw(&d, &q, 0, 5);
+        let a = draw(&d, &p, 0, 5);
+        for (k, spec) in [
+            ("sensors.gyro_bias", q.sensors.gyro_bias),
+            ("sensors.steering_offset", q.sensors.steering_offset),
+        ] {
+            assert!(b.overrides[k].as_f64().unwrap().abs() <= spec, "{k}");
+            assert!(!a.overrides.contains_key(k));
+        }
+        assert_eq!(a.overrides["plant.vehicle.mass"], b.overrides["plant.vehicle.mass"]);
+        assert_ne!(b.seed, (b.overrides["sensors.gyro_bias"].as_f64().unwrap().to_bits()) >> 1);
         // Every controller meets the same draw.
         let c = ["adaptive".to_string(), "esc".to_string()];
         let s = specs(&Dispersions { runs: 3, ..d.clone() }, &p, None, &[], &c);
         assert_eq!(s.len(), d.tests.len() * 3 * 2);
-        assert_eq!((&s[0].overrides, s[0].mu), (&s[1].overrides, s[1].mu));
+        assert_eq!((&s[0].overrides, s[0].mu, s[0].seed), (&s[1].overrides, s[1].mu, s[1].seed));
+        // The draw reaches the plant, not the controllers' model.
+        let run = s[0].params().unwrap();
+        let m = s[0].overrides["plant.vehicle.mass"].as_f64().unwrap();
+        assert_eq!(run.car().vehicle.mass, m);
+        assert_eq!(run.core(), p.core());
     }
 
     #[test]
@@ -534,6 +573,9 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("test[0].mu[1]"), "{e}");
+        let twice = "[[test]]\nscenario = \"dlc-decel\"\nmu = [0.3, 0.9]\n[[test]]\nscenario = \"dlc-decel\"\nmu = [0.5, 0.9]\n";
+        let e = Dispersions::parse(twice, "d.toml", 1).unwrap_err().to_string();
+        assert!(e.contains("test[1]") && e.contains("id"), "{e}");
         // The shown defaults read back as themselves.
         assert_eq!(Dispersions::parse(&Dispersions::show(), "shown", 3).unwrap(), Dispersions::default());
     }

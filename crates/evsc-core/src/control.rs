@@ -181,13 +181,6 @@ pub mod field {
     pub const MU: usize = 12;
 }
 
-/// The signals the anti-lock and anti-spin loops need: the wheel speeds and the speed.
-pub const SLIP_LOOP_SIGNALS: u16 = Measurement::bit(field::VX)
-    | Measurement::bit(field::OMEGA)
-    | Measurement::bit(field::OMEGA + 1)
-    | Measurement::bit(field::OMEGA + 2)
-    | Measurement::bit(field::OMEGA + 3);
-
 /// Additional torques and diagnostics of one control step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Output {
@@ -222,7 +215,7 @@ pub trait Controller {
     /// signals substituted: keep what depends only on what the car does (an estimator's
     /// estimates, a reference filter) current, forget what depends on the controller's own
     /// torques, and return what the controller can still do safely — the anti-lock and anti-spin
-    /// loops on the driver's torque while the wheel speeds are plausible, as a production ESC
+    /// loops on the driver's torque (a doubtful wheel holding its correction), as a production ESC
     /// keeps ABS when its gyro fails. Zero torque by default.
     fn idle(&mut self, m: &Measurement, held: u16) -> [f64; 4] {
         let _ = (m, held);

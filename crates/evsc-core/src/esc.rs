@@ -17,10 +17,10 @@
 //! yaw moment −y Fx, so braking a left wheel turns the car left (Mz > 0) and braking a right wheel
 //! turns it right. No heap, no state beyond a few filters and integrators.
 
-use crate::control::{Controller, Diagnostics, Measurement, Output, Status, SLIP_LOOP_SIGNALS};
+use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
 use crate::params::{Esc as EscParams, Params, Tire, Vehicle};
 use crate::reference::{Bicycle, YawReference, REFERENCE_VX_MIN};
-use crate::slip_control::{slip_fade, slip_ratios, slip_threshold, SlipControl, SlipLoop};
+use crate::slip_control::{held_wheels, slip_fade, slip_ratios, slip_threshold, SlipControl, SlipLoop};
 
 /// Which axle carries the yaw moment.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -131,6 +131,8 @@ pub struct Esc {
     /// False until the filters have their first value (no derivative kick after a reset).
     primed: bool,
     slip: SlipControl,
+    /// The signals substituted this period ([`Controller::step_held`]).
+    held: u16,
 }
 
 impl Esc {
@@ -143,6 +145,7 @@ impl Esc {
             beta_filtered: 0.0,
             primed: false,
             slip: SlipControl::default(),
+            held: 0,
         }
     }
 
@@ -169,7 +172,8 @@ impl Controller for Esc {
     }
 
     /// The safe mode: the reference follows the steering, the yaw loop starts afresh, the slip
-    /// loops go on alone (on the driver's torque) while the wheel speeds are plausible.
+    /// loops go on alone on the driver's torque (a held wheel speed's loop holding its last
+    /// correction).
     fn idle(&mut self, m: &Measurement, held: u16) -> [f64; 4] {
         self.integral = 0.0;
         self.primed = false;
@@ -180,16 +184,25 @@ impl Controller for Esc {
         }
         let bike = reference_model(v, &self.p.tire, e, m.vx);
         self.reference.step(&bike, m.vx, m.mu, m.delta_f);
-        if m.vx < e.vx_min || held & SLIP_LOOP_SIGNALS != 0 {
+        if m.vx < e.vx_min {
             self.slip.reset();
             return [0.0; 4];
         }
         let thresholds = [e.slip_target_front, e.slip_target_rear].map(|k| slip_threshold(e, k, m.vx));
         let slip = slip_ratios(v, m);
-        self.slip.apply(v, e, m, &slip, thresholds, [0.0; 4], slip_fade(e, m.vx), self.p.upper.ts)
+        let (fade, ts) = (slip_fade(e, m.vx), self.p.upper.ts);
+        self.slip.apply_held(v, e, m, &slip, thresholds, [0.0; 4], fade, ts, held_wheels(held))
     }
 
     fn restart(&mut self) {}
+
+    /// A step on substituted signals: a held wheel speed's slip loop holds its last correction.
+    fn step_held(&mut self, m: &Measurement, held: u16) -> Output {
+        self.held = held;
+        let out = self.step(m);
+        self.held = 0;
+        out
+    }
 
     fn step(&mut self, m: &Measurement) -> Output {
         let p = self.p;
@@ -277,7 +290,8 @@ impl Controller for Esc {
         // 5. Slip control on every wheel, on top of (and overriding) the yaw torque; 6. limits.
         let slip = slip_ratios(v, m);
         let fade = slip_fade(e, m.vx);
-        let torque = self.slip.apply(v, e, m, &slip, thresholds, yaw_torque, fade, ts);
+        let held = held_wheels(self.held);
+        let torque = self.slip.apply_held(v, e, m, &slip, thresholds, yaw_torque, fade, ts, held);
         Output { torque_add: torque, diag }
     }
 }

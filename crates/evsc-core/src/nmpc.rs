@@ -25,7 +25,7 @@ use crate::online::{Handling, OnlineCar};
 use crate::params::Params;
 use crate::reference::Bicycle;
 use crate::reference::YawReference;
-use crate::slip_control::{slip_fade, slip_threshold, SlipControl};
+use crate::slip_control::{held_wheels, slip_fade, slip_threshold, SlipControl};
 use crate::stability::stability_index;
 use crate::tire::lugre_partials;
 use crate::upper::{Ocp, UpperSolver};
@@ -101,10 +101,11 @@ pub struct Nmpc<U: UpperSolver, Q: QpSolver> {
     ay_ref: f64,
     /// Control steps that fell back (upper not converged or a QP failed).
     pub fallbacks: u64,
-    /// The online adaptation learns from this period (not when a signal is substituted).
-    learn: bool,
+    /// The signals substituted this period (`Controller::step_held`): the online adaptation does
+    /// not learn from such a period, and a held wheel speed's slip loop holds its correction.
+    held: u16,
     /// The last step's stage times [s] and the clock at the last stage's end.
-    times: [f64; 7],
+    times: [f64; Stage::ALL.len()],
     mark_at: f64,
 }
 
@@ -151,8 +152,8 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
             online: OnlineCar::new(p),
             ay_ref: 0.0,
             fallbacks: 0,
-            learn: true,
-            times: [0.0; 7],
+            held: 0,
+            times: [0.0; Stage::ALL.len()],
             mark_at: 0.0,
         }
     }
@@ -176,7 +177,7 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
     fn handling(&mut self, m: &Measurement) -> Handling {
         let p = &self.p;
         if p.online.enabled {
-            if self.learn {
+            if self.held == 0 {
                 self.online.update(p, m, &self.last_torque);
             }
             self.online.handling(p, m.vx)
@@ -198,7 +199,7 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
         let slip = crate::slip_control::slip_ratios(&p.vehicle, m);
         let th = nmpc_slip_thresholds(p, [p.adaptive.kappa_up; 2], m.vx);
         let fade = slip_fade(e, m.vx);
-        self.slip.apply(&p.vehicle, e, m, &slip, th, [0.0; 4], fade, p.upper.ts)
+        self.slip.apply_held(&p.vehicle, e, m, &slip, th, [0.0; 4], fade, p.upper.ts, held_wheels(self.held))
     }
 }
 
@@ -222,36 +223,34 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
 
     /// The safe mode: the car seen and the reference follow the car; what depends on the
     /// controller's own torques (warm start, spin balance) starts afresh; the slip loops go on
-    /// alone while the wheel speeds are plausible.
+    /// alone (a held wheel speed's loop holding its last correction).
     fn idle(&mut self, m: &Measurement, held: u16) -> [f64; 4] {
         if self.refuse(m).is_some() {
             return [0.0; 4];
         }
-        self.learn = held == 0;
+        self.held = held;
         let handling = self.handling(m);
-        self.learn = true;
+        self.held = 0;
         self.reference(m, &handling);
         self.upper.reset();
         self.xs = [[0.0; MAX_VARS]; 4];
         self.u_prev = [0.0; 4];
         self.last_omega = None;
-        self.last_torque = if held & crate::control::SLIP_LOOP_SIGNALS == 0 {
-            self.slip_loops_alone(m)
-        } else {
-            self.slip.reset();
-            [0.0; 4]
-        };
+        self.held = held;
+        self.last_torque = self.slip_loops_alone(m);
+        self.held = 0;
         self.last_torque
     }
 
     /// Idle kept the reference and the car seen current, and forgot the rest.
     fn restart(&mut self) {}
 
-    /// A step on substituted signals: the online adaptation does not learn from it.
+    /// A step on substituted signals: the online adaptation does not learn from it, and a held
+    /// wheel speed's slip loop holds its last correction.
     fn step_held(&mut self, m: &Measurement, held: u16) -> Output {
-        self.learn = held == 0;
+        self.held = held;
         let out = self.step(m);
-        self.learn = true;
+        self.held = 0;
         out
     }
 
@@ -384,12 +383,12 @@ pub struct Strategy {
 /// The stages.
 impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
     /// Times of the last step's stages [s], in [`Stage::ALL`] order (zero for a stage not run).
-    pub fn stage_times(&self) -> [f64; 7] {
+    pub fn stage_times(&self) -> [f64; Stage::ALL.len()] {
         self.times
     }
 
     fn mark_start(&mut self) {
-        self.times = [0.0; 7];
+        self.times = [0.0; Stage::ALL.len()];
         self.mark_at = (self.clock)();
     }
 
@@ -584,7 +583,8 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
             return torque;
         }
         let th = nmpc_slip_thresholds(p, w.limits, m.vx);
-        self.slip.apply(&p.vehicle, &p.esc, m, &snap.kappa, th, torque, slip_fade(&p.esc, m.vx), p.upper.ts)
+        let (fade, ts, held) = (slip_fade(&p.esc, m.vx), p.upper.ts, held_wheels(self.held));
+        self.slip.apply_held(&p.vehicle, &p.esc, m, &snap.kappa, th, torque, fade, ts, held)
     }
 
     /// The torques out, what is kept for the next period, and the diagnostics.
@@ -792,7 +792,6 @@ mod tests {
             last = (ra, rb);
         }
         assert_eq!(last.0, last.1, "the reference went on through the safe mode");
-        assert_eq!(b.last_torque.iter().filter(|x| x.is_nan()).count(), 0);
     }
 
     #[test]

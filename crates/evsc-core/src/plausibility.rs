@@ -82,6 +82,28 @@ const STEER_STEADY: f64 = 0.03;
 /// The disagreement must last this long before the steering angle is rejected [s].
 const STEER_TIME: f64 = 0.3;
 
+/// One cross-check's clock `since` (NaN: not running) on this period's verdict (`Some(true)`:
+/// the signal disagrees, `Some(false)`: it agrees, `None`: the check cannot tell): whether the
+/// signal is accepted, and whether it is pending (accepted, but disagreeing for less than `time`).
+/// A disagreement starts the clock and an agreement stops it; where the check cannot tell, a
+/// pending disagreement is dropped (a transient) but a signal already rejected stays rejected
+/// until the check sees it agree again.
+fn judge(since: &mut f64, verdict: Option<bool>, t: f64, ts: f64, time: f64) -> (bool, bool) {
+    let rejected = |s: f64| s.is_finite() && t - s + ts >= time;
+    match verdict {
+        Some(true) if since.is_nan() => *since = t,
+        Some(false) => *since = f64::NAN,
+        None if !rejected(*since) => *since = f64::NAN,
+        _ => {}
+    }
+    if since.is_nan() {
+        (true, false)
+    } else {
+        let accepted = !rejected(*since);
+        (accepted, accepted)
+    }
+}
+
 /// A controller behind the plausibility checks.
 pub struct Plausible<C: Controller> {
     pub inner: C,
@@ -192,25 +214,27 @@ impl<C: Controller> Plausible<C> {
     }
 
     /// The yaw rate against the rear wheels' speed difference and Ay/Vx: implausible when both,
-    /// agreeing with each other, disagree with it (the wheels only while they roll).
-    fn yaw_disagrees(&self, f: &[f64; Measurement::FIELDS]) -> bool {
+    /// agreeing with each other, disagree with it (the wheels only while they roll); `None` where
+    /// the references cannot tell.
+    fn yaw_disagrees(&self, f: &[f64; Measurement::FIELDS]) -> Option<bool> {
         let (vx, gamma) = (f[VX], f[YAW]);
         if !(vx.is_finite() && vx > CROSS_SPEED && libm::fabs(f[AY]) <= CROSS_AY_MAX) {
-            return false;
+            return None;
         }
         let (rl, rr) = (f[OMEGA + 2] * self.wheel_radius, f[OMEGA + 3] * self.wheel_radius);
         let rolling = |v: f64| libm::fabs(v - vx) <= CROSS_ROLLING * vx;
         if !(rolling(rl) && rolling(rr)) {
-            return false;
+            return None;
         }
         let wheels = (rr - rl) / self.track;
         let lateral = f[AY] / vx;
         let tol = self.cfg.yaw_cross_tolerance + CROSS_SHARE * libm::fabs(gamma);
         // The two references must agree with each other: in a limit manoeuvre the sideslip rate
         // and the controller's braking part them from γ and from each other.
-        libm::fabs(wheels - lateral) <= tol
-            && libm::fabs(gamma - wheels) > tol
-            && libm::fabs(gamma - lateral) > tol
+        if libm::fabs(wheels - lateral) > tol {
+            return None;
+        }
+        Some(libm::fabs(gamma - wheels) > tol && libm::fabs(gamma - lateral) > tol)
     }
 
     /// The safe mode's output: status sensor fault, the slip loops' torques alone.
@@ -220,8 +244,8 @@ impl<C: Controller> Plausible<C> {
 
     /// The road-wheel angle against the one the yaw response asks for, δ = Lγ/Vx + Kus·Ay, in
     /// quasi-steady driving well inside the linear range (the speed from the wheels, so with
-    /// measured inputs too): a stuck, flipped or offset steering sensor.
-    fn steer_disagrees(&self, f: &[f64; Measurement::FIELDS]) -> bool {
+    /// measured inputs too): a stuck, flipped or offset steering sensor; `None` outside that range.
+    fn steer_disagrees(&self, f: &[f64; Measurement::FIELDS]) -> Option<bool> {
         let w: [f64; 4] = core::array::from_fn(|i| f[OMEGA + i] * self.wheel_radius);
         let vx = 0.25 * w.iter().sum::<f64>();
         let rolling = w.iter().all(|&v| libm::fabs(v - vx) <= CROSS_ROLLING * vx);
@@ -231,23 +255,26 @@ impl<C: Controller> Plausible<C> {
             && libm::fabs(ay) <= STEER_AY_MAX
             && libm::fabs(f[AX]) <= STEER_AX_MAX)
         {
-            return false;
+            return None;
         }
         if !self.measured && libm::fabs(ay) > 0.5 * f[MU] * crate::G {
-            return false;
+            return None;
         }
         if libm::fabs(gamma - ay / vx) > STEER_STEADY {
-            return false;
+            return None;
         }
         let expected = self.wheelbase * gamma / vx + self.understeer * ay;
         let delta = f[DELTA];
         if libm::fabs(delta - expected) <= STEER_TOLERANCE + STEER_SHARE * libm::fabs(expected) {
-            return false;
+            return Some(false);
         }
         // More steering than the yaw asks for is also a car plowing at its limit: with measured
         // inputs μ is not known here, so that side is judged only where no road's limit is.
         let too_much = delta * expected >= 0.0 && libm::fabs(delta) > libm::fabs(expected);
-        !(too_much && self.measured && libm::fabs(ay) > STEER_AY_ANY_ROAD)
+        if too_much && self.measured && libm::fabs(ay) > STEER_AY_ANY_ROAD {
+            return None;
+        }
+        Some(true)
     }
 
     fn passive(&self, status: Status, rejected: u16, longest: f64) -> Output {
@@ -296,30 +323,18 @@ impl<C: Controller> Controller for Plausible<C> {
                     g[i] = self.held[i];
                 }
             }
-            if self.yaw_disagrees(&g) {
-                if self.cross_since.is_nan() {
-                    self.cross_since = t;
-                }
-                ok[YAW] = t - self.cross_since + self.ts < CROSS_TIME;
-                // Suspect: passed on, but not held (the held value stays the last consistent one).
-                suspect = ok[YAW];
-            } else {
-                self.cross_since = f64::NAN;
-            }
+            let verdict = self.yaw_disagrees(&g);
+            let (accepted, pending) = judge(&mut self.cross_since, verdict, t, self.ts, CROSS_TIME);
+            ok[YAW] = accepted;
+            // Suspect: passed on, but not held (the held value stays the last consistent one).
+            suspect = pending;
         }
         // The steering against the yaw response, on signals that passed their own checks.
         let consistent = [YAW, AX, AY, DELTA, OMEGA, OMEGA + 1, OMEGA + 2, OMEGA + 3].iter().all(|&i| ok[i]);
-        let mut steer_suspect = false;
-        if consistent && !suspect && (self.measured || ok[MU]) && self.steer_disagrees(&f) {
-            if self.steer_since.is_nan() {
-                self.steer_since = t;
-            }
-            ok[DELTA] = t - self.steer_since + self.ts < STEER_TIME;
-            // Passed on while it may still be a transient, but not held.
-            steer_suspect = ok[DELTA];
-        } else if ok[DELTA] {
-            self.steer_since = f64::NAN;
-        }
+        let judged =
+            if consistent && !suspect && (self.measured || ok[MU]) { self.steer_disagrees(&f) } else { None };
+        let (accepted, steer_suspect) = judge(&mut self.steer_since, judged, t, self.ts, STEER_TIME);
+        ok[DELTA] &= accepted;
         let mut missing = false;
         for i in 0..Measurement::FIELDS {
             if i == T || !self.checked(i) {
@@ -354,22 +369,22 @@ impl<C: Controller> Controller for Plausible<C> {
         }
         let seen = Measurement::from_fields(&f);
         if self.latched {
-            // The safe mode: yaw control off; the controller keeps what follows the car current
-            // and its slip loops on while the wheel speeds are plausible.
-            let torque = if missing { [0.0; 4] } else { self.inner.idle(&seen, rejected) };
-            let (lo, hi) = additional_torque_range(seen.torque_driver, self.torque_add_max);
-            let torque = torque.map(|x| if x.is_finite() { x.clamp(lo, hi) } else { 0.0 });
             if rejected != 0 {
                 self.plausible_since = f64::NAN;
-                return self.degraded(torque, rejected, longest);
-            }
-            if self.plausible_since.is_nan() {
+            } else if self.plausible_since.is_nan() {
                 self.plausible_since = t;
             }
-            if t - self.plausible_since + self.ts < self.cfg.recovery_time {
-                return self.degraded(torque, 0, 0.0);
+            let back = rejected == 0 && t - self.plausible_since + self.ts >= self.cfg.recovery_time;
+            if !back {
+                // The safe mode: yaw control off; the controller keeps what follows the car
+                // current and its slip loops on.
+                let torque = if missing { [0.0; 4] } else { self.inner.idle(&seen, rejected) };
+                let (lo, hi) = additional_torque_range(seen.torque_driver, self.torque_add_max);
+                let torque = torque.map(|x| if x.is_finite() { x.clamp(lo, hi) } else { 0.0 });
+                return self.degraded(torque, rejected, longest);
             }
-            // Recovered: the controller goes on from plausible values.
+            // Recovered: the controller goes on from plausible values (this period is its step,
+            // not an idle one as well).
             self.latched = false;
             self.plausible_since = f64::NAN;
             self.inner.restart();
@@ -535,10 +550,22 @@ mod tests {
         }
         assert_eq!(c.inner.resets, resets + 1);
         assert_eq!(c.inner.steps, steps + 1);
+        // One period, one call into the controller: the recovering period is a step, not an
+        // idle period as well (an estimator would integrate it twice).
+        let mut c = Plausible::new(&p, Probe::default(), false);
+        for k in 0..85 {
+            let mut m = cruise(k as f64 * dt);
+            if (5..45).contains(&k) {
+                m.ay = 1e300;
+            }
+            c.step(&m);
+        }
+        assert_eq!(c.inner.idles + c.inner.steps, 85);
+        assert!(c.inner.idles > 30 && c.inner.steps > 30, "{} idle, {} steps", c.inner.idles, c.inner.steps);
     }
 
     #[test]
-    fn the_safe_mode_keeps_the_anti_lock_loops_unless_a_wheel_speed_is_at_fault() {
+    fn the_safe_mode_keeps_the_anti_lock_loops_and_holds_a_doubtful_wheels() {
         let p = Params::default();
         let r = p.vehicle.wheel_radius;
         // Braking hard straight ahead, the front-left wheel locking.
@@ -551,9 +578,9 @@ mod tests {
             m.omega = [0.6 * 20.0 / r, 20.0 / r, 20.0 / r, 20.0 / r];
             m
         };
-        for (signal, keeps) in [(YAW, true), (OMEGA, false)] {
+        for signal in [YAW, OMEGA] {
             let mut c = Plausible::new(&p, crate::esc::Esc::new(&p), false);
-            let mut last = Output::default();
+            let mut out = std::vec::Vec::new();
             for k in 0..60 {
                 let mut m = braking(k);
                 if k >= 10 {
@@ -561,13 +588,18 @@ mod tests {
                     f[signal] = 1e300;
                     m = Measurement::from_fields(&f);
                 }
-                last = c.step(&m);
+                out.push(c.step(&m));
             }
+            let last = out.last().unwrap();
             assert_eq!(last.diag.status, Status::SensorFault, "{}", SIGNALS[signal]);
-            if keeps {
-                assert!(last.torque_add[0] > 100.0, "the locking wheel released: {:?}", last.torque_add);
-            } else {
-                assert_eq!(last.torque_add, [0.0; 4], "no loop on a wheel speed at fault");
+            // The locking wheel released, by its loop (gyro at fault) or by its last correction
+            // held (its own speed at fault: an ABS's pressure hold).
+            assert!(last.torque_add[0] > 100.0, "{}: {:?}", SIGNALS[signal], last.torque_add);
+            if signal == OMEGA {
+                assert!(
+                    out[10..].iter().all(|o| o.torque_add[0] == out[9].torque_add[0]),
+                    "held from the fault on"
+                );
             }
         }
     }

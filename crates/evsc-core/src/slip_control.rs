@@ -15,6 +15,13 @@ pub fn slip_ratios(v: &Vehicle, m: &Measurement) -> [f64; 4] {
     core::array::from_fn(|i| slip_ratio(v.wheel_radius * m.omega[i], m.vx + c[i] * m.yaw_rate))
 }
 
+/// The wheels whose slip the plausibility checks' `held` mask leaves unknown: a held wheel speed,
+/// or every wheel with a held Vx (the slips are against it).
+pub fn held_wheels(held: u16) -> [bool; 4] {
+    use crate::control::field::{OMEGA, VX};
+    core::array::from_fn(|i| held & (1 << (OMEGA + i) | 1 << VX) != 0)
+}
+
 /// Slip threshold [-] at speed `vx` for a wheel whose nominal threshold is `target`: at least
 /// `slip_speed / Vx`, so that at low speed a small absolute slip speed does not trigger it.
 pub fn slip_threshold(e: &EscParams, target: f64, vx: f64) -> f64 {
@@ -98,11 +105,14 @@ pub fn slip_fade(e: &EscParams, vx: f64) -> f64 {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SlipControl {
     loops: [SlipLoop; 4],
+    /// Each wheel's last correction [N·m], held while its wheel speed is.
+    last: [f64; 4],
 }
 
 impl SlipControl {
     pub fn reset(&mut self) {
         self.loops = [SlipLoop::default(); 4];
+        self.last = [0.0; 4];
     }
 
     /// The loop states (for tests and logs).
@@ -125,6 +135,25 @@ impl SlipControl {
         fade: f64,
         ts: f64,
     ) -> [f64; 4] {
+        self.apply_held(v, e, m, slip, thresholds, base, fade, ts, [false; 4])
+    }
+
+    /// [`SlipControl::apply`] with the wheels whose speed is `held` (substituted by the
+    /// plausibility checks, not measured): their loops are not stepped and keep their last
+    /// correction, as an ABS holds its pressure on a doubtful reading.
+    #[allow(clippy::too_many_arguments)]
+    pub fn apply_held(
+        &mut self,
+        v: &Vehicle,
+        e: &EscParams,
+        m: &Measurement,
+        slip: &[f64; 4],
+        thresholds: [f64; 2],
+        base: [f64; 4],
+        fade: f64,
+        ts: f64,
+        held: [bool; 4],
+    ) -> [f64; 4] {
         let scale = v.wheel_inertia * m.vx / v.wheel_radius;
         let (lo, hi) = additional_torque_range(m.torque_driver, v.torque_add_max);
         let mut dir = [1.0; 4];
@@ -144,7 +173,7 @@ impl SlipControl {
                 scale,
                 ts,
             };
-            correction[i] = self.loops[i].step(e, &input);
+            correction[i] = if held[i] { self.last[i].min(cap[i]) } else { self.loops[i].step(e, &input) };
         }
         // Select-low on the braked rear axle (as in ABS): both rear wheels are released as much as
         // the one on the lower friction needs, so the rear keeps its side force and a μ-split adds
@@ -154,6 +183,7 @@ impl SlipControl {
             correction[2] = c.min(cap[2]);
             correction[3] = c.min(cap[3]);
         }
+        self.last = correction;
         core::array::from_fn(|i| (base[i] - dir[i] * fade * correction[i]).clamp(lo, hi))
     }
 }

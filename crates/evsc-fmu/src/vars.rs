@@ -152,7 +152,7 @@ pub const CONTROLLER: &[Var] = &[
         Integer,
         Output,
         "",
-        "0 ok, 1 solver fallback, 2 invalid input, 3 inactive at low speed, 4 sensor fault (yaw control off; the anti-lock and anti-spin loops alone while the wheel speeds are plausible)",
+        "0 ok, 1 solver fallback, 2 invalid input, 3 inactive at low speed, 4 sensor fault (yaw control off; the anti-lock and anti-spin loops alone), 5 a signal substituted",
     ),
     v(
         "Ts",

@@ -14,8 +14,8 @@ use evsc_core::lower::{to_dense, DenseQp, QpError, QpSolver, WheelQp, MAX_CONS, 
 pub struct Clarabel {
     settings: DefaultSettings<f64>,
     block: Option<Block>,
-    /// The four wheels' dense QPs, solved as one problem.
-    bufs: Box<[DenseQp; 4]>,
+    /// The four wheels' dense QPs, solved as one problem (taken while they are solved).
+    bufs: Option<Box<[DenseQp; 4]>>,
 }
 
 /// The block-diagonal problem of the four wheels: its pattern, value buffers and solver.
@@ -47,7 +47,7 @@ impl Default for Clarabel {
             .input_sparse_dropzeros(false)
             .build()
             .unwrap_or_default();
-        Clarabel { settings, block: None, bufs: Box::default() }
+        Clarabel { settings, block: None, bufs: Some(Box::default()) }
     }
 }
 
@@ -174,12 +174,12 @@ impl QpSolver for Clarabel {
         wheels: &[WheelQp; 4],
         x: &mut [[f64; MAX_VARS]; 4],
     ) -> [Result<u32, QpError>; 4] {
-        let mut bufs = core::mem::take(&mut self.bufs);
+        let mut bufs = self.bufs.take().unwrap_or_default();
         for (w, b) in wheels.iter().zip(bufs.iter_mut()) {
             to_dense(w, b);
         }
         let out = self.solve_wheels(&bufs, x);
-        self.bufs = bufs;
+        self.bufs = Some(bufs);
         out
     }
 
@@ -450,7 +450,7 @@ mod tests {
                 .build()
                 .unwrap(),
             block: None,
-            bufs: Box::default(),
+            bufs: Some(Box::default()),
         };
         let (mut sharp, mut default) = (tight(1e-12), Clarabel::default());
         let hinge = HingeNewton::default();

@@ -161,7 +161,14 @@ pub fn run(a: Args) -> Result<()> {
     )?;
     evsc_report::atomic::write(
         &part.join("robustness.html"),
-        page(&report, records.len(), elapsed, svg).as_bytes(),
+        page(
+            &report,
+            records.len(),
+            elapsed,
+            params.sensors.enabled || a.params.sensors == Some(Switch::On),
+            svg,
+        )
+        .as_bytes(),
     )?;
     let dir = run_dir.finish()?;
     if partial {
@@ -183,16 +190,23 @@ pub fn run(a: Args) -> Result<()> {
 }
 
 /// The report page: what ran, the table with the intervals, which controllers are apart, the picture.
-fn page(r: &Report, runs: usize, elapsed: f64, fig: evsc_report::html::Figure) -> String {
+fn page(r: &Report, runs: usize, elapsed: f64, sensors_on: bool, fig: evsc_report::html::Figure) -> String {
     let d = &r.dispersions;
     let s = &d.plant;
+    let sensors = if !sensors_on {
+        "the controllers on true states"
+    } else if d.sensor_offsets {
+        "the car's sensors, their offsets drawn within their specification"
+    } else {
+        "the car's sensors at their nominal offsets"
+    };
     let intro = format!(
         "{runs} runs in {elapsed:.0} s, {} a test and controller, seed {}: plant-only dispersions (uniform: mass \
          ±{:.0} %, yaw inertia ±{:.0} %, CG height ±{:.0} %, CG position ±{:.0} % of the wheelbase, tire peak \
-         friction ±{:.0} %, tire stiffness ±{:.0} %; road μ per run; sensor offsets within their specification \
-         when the sensors are on), the controllers on their nominal calibration, every controller on the same \
-         draws (docs/robustness.md).\n\nA failure: the car spun, did not finish, hit more cones than the test \
-         allows, or missed FMVSS 126's criteria. The interval is Wilson's, 95 %.\n\n{}",
+         friction ±{:.0} %, tire stiffness ±{:.0} %; road μ per run), {sensors}, the controllers on their \
+         nominal calibration, every controller on the same draws (docs/robustness.md).\n\nA failure: the car \
+         spun, did not finish, hit more cones than the test allows, missed FMVSS 126's criteria, or the run \
+         ended in a fault. The interval is Wilson's, 95 %.\n\n{}",
         d.runs,
         d.seed,
         100.0 * s.mass,

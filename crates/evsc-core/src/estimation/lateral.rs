@@ -57,9 +57,12 @@ pub struct LateralData {
     /// The estimator's tire under each wheel's load.
     pub tires: [WheelTire; 4],
     pub mu: f64,
-    /// The measurement update is made (false: the lateral acceleration, the yaw rate or the
-    /// steering was substituted by the plausibility checks; the prediction alone).
+    /// The signals are measured (false: the lateral acceleration, the yaw rate or the steering
+    /// was substituted by the plausibility checks: no measurement update, the variance grown).
     pub update: bool,
+    /// With `update` false: the held signals still integrated (a short hold, up to
+    /// `estimation.fault_time`), else Vy held.
+    pub integrate: bool,
 }
 
 impl Lateral {
@@ -71,15 +74,21 @@ impl Lateral {
             return;
         }
         // Prediction: F = [[1, −ts], [0, 1]].
-        self.vy += ts * (d.ay - self.bias - d.vx * d.yaw_rate);
         let p = self.p;
         let p00 = p[0][0] - ts * (p[1][0] + p[0][1]) + ts * ts * p[1][1] + e.vy_process * e.vy_process * ts;
         let p01 = p[0][1] - ts * p[1][1];
         let p11 = p[1][1] + e.ay_bias_process * e.ay_bias_process * ts;
         if !d.update {
+            // The signals are held, not measured: no measurement update. A short hold integrates
+            // them as a prediction would; a long one holds Vy (integrating a held ay − Vx γ for
+            // long drifts by metres per second). Only the uncertainty grows.
+            if d.integrate {
+                self.vy += ts * (d.ay - self.bias - d.vx * d.yaw_rate);
+            }
             self.p = [[p00, p01], [p01, p11]];
             return;
         }
+        self.vy += ts * (d.ay - self.bias - d.vx * d.yaw_rate);
         // Measurement: the model's lateral acceleration plus the offset.
         let ay = |vy: f64| lateral_acceleration(v, &d.tires, d, vy);
         let ay_model = ay(self.vy);

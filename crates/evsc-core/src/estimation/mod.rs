@@ -212,6 +212,8 @@ pub struct Observer {
     lateral: Lateral,
     friction: Friction,
     non_finite_time: f64,
+    /// How long the motion signals have been held [s].
+    held_motion_time: f64,
     gyro_time: f64,
     dropout_time: [f64; 4],
     /// Reading and the others' mean when a wheel's reading last changed.
@@ -239,6 +241,7 @@ impl Observer {
             lateral: Lateral::default(),
             friction: Friction::new(&p.estimation),
             non_finite_time: 0.0,
+            held_motion_time: 0.0,
             gyro_time: 0.0,
             dropout_time: [0.0; 4],
             stuck_since: [(0.0, 0.0); 4],
@@ -350,17 +353,21 @@ impl Estimator for Observer {
         if motion && held & (HELD_WHEELS[2] | HELD_WHEELS[3]) == 0 {
             self.check_gyro(s, ay, &fx, &fz, self.p.upper.ts);
         }
-        let kappa = self.slips(s.delta_f, gamma);
+        let kappa = self.slips(s.delta_f, gamma, held);
         let tires = tire::WheelTire::four(&self.p.estimation, &fz);
         let mu = self.friction.mu[self.lowest()];
         let (vx, delta) = (self.speed.vx, s.delta_f);
-        let data = LateralData { vx, yaw_rate: gamma, ay, delta, kappa, fz, tires, mu, update: motion };
+        self.held_motion_time = if motion { 0.0 } else { self.held_motion_time + self.p.upper.ts };
+        let integrate = self.held_motion_time <= self.p.estimation.fault_time;
+        let data =
+            LateralData { vx, yaw_rate: gamma, ay, delta, kappa, fz, tires, mu, update: motion, integrate };
         self.lateral.step(&self.p.estimation, &self.p.vehicle, self.p.upper.ts, &data);
         let force = self.axle_forces(ay, s.delta_f, &fx, &fz);
         let before = self.friction;
         self.friction_step(gamma, s.delta_f, &kappa, &fz, &tires, &force);
         for i in (0..4).filter(|&i| !motion || held & HELD_WHEELS[i] != 0) {
             self.friction.mu[i] = before.mu[i];
+            self.friction.var[i] = before.var[i];
         }
         self.last = *s;
         self.estimate(gamma, ax, ay, fx)
@@ -457,13 +464,13 @@ impl Observer {
         self.speed.step(e, v, self.p.upper.ts, ax, self.lateral.vy, gamma, delta, &wheels);
     }
 
-    /// Slip ratios at the estimated speed (zero on a faulty wheel).
-    fn slips(&self, delta: f64, gamma: f64) -> [f64; 4] {
+    /// Slip ratios at the estimated speed (zero on a faulty wheel or a held reading: unknown).
+    fn slips(&self, delta: f64, gamma: f64, held: u16) -> [f64; 4] {
         let v = &self.p.vehicle;
         let coeffs = wheel_speed_coeffs(v, delta);
         core::array::from_fn(|i| {
             let k = slip_ratio(v.wheel_radius * self.omega[i], self.speed.vx + coeffs[i] * gamma);
-            if self.faults.wheel[i] {
+            if self.faults.wheel[i] || held & HELD_WHEELS[i] != 0 {
                 0.0
             } else {
                 k.clamp(-1.0, 1.0)
@@ -724,7 +731,7 @@ mod tests {
             0.0,
         ];
         obs.faults.wheel[3] = true;
-        let k = obs.slips(0.0, 0.0);
+        let k = obs.slips(0.0, 0.0, 0);
         assert!((k[0] - 0.1).abs() < 1e-12 && k[1].abs() < 1e-12 && (k[2] + 0.1).abs() < 1e-12, "{k:?}");
         assert_eq!(k[3], 0.0, "a faulty wheel says nothing");
     }

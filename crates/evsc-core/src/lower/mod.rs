@@ -69,7 +69,9 @@ pub trait QpSolver {
     fn solve(&mut self, qp: &DenseQp, x: &mut [f64], z: &mut [f64]) -> Result<u32, QpError>;
 
     /// Solves the four wheels' independent QPs; `x[w]` receives wheel w's primal. A backend may
-    /// solve them as one block-diagonal problem; by default they are solved one by one.
+    /// solve them as one block-diagonal problem; by default they are solved one by one. The
+    /// controller calls [`QpSolver::solve_wheel_qps`]: a backend that overrides this must override
+    /// that too (as Clarabel does) for the controller to use it.
     fn solve_wheels(
         &mut self,
         qps: &[DenseQp; 4],
