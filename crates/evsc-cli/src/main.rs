@@ -39,8 +39,11 @@ enum Command {
     StabilitySpace(cmd::stability_space::Args),
     /// The standard ESC test battery for several controllers: scorecard, its picture, HTML report.
     Campaign(cmd::campaign::Args),
-    /// Write the FMI 2.0 co-simulation FMU of the controller (or of the plant, with --plant).
+    /// Write the FMI 2.0 co-simulation FMU of the controller (or of the plant, with --plant), with the
+    /// binaries of x86-64 Linux, x86-64 Windows and 64-bit ARM Linux.
     ExportFmu(cmd::export_fmu::Args),
+    /// What an FMU is and the platforms it carries a binary for.
+    FmuInfo(cmd::fmu_info::Args),
     /// Fit the controllers and the estimator to a car from manoeuvre logs (or drive a car through
     /// the manoeuvres the fit needs, with --drive).
     Calibrate(cmd::calibrate::Args),
@@ -76,6 +79,7 @@ fn main() -> ExitCode {
         Command::StabilitySpace(a) => cmd::stability_space::run(a),
         Command::Campaign(a) => cmd::campaign::run(a),
         Command::ExportFmu(a) => cmd::export_fmu::run(a),
+        Command::FmuInfo(a) => cmd::fmu_info::run(a),
         Command::Calibrate(a) => cmd::calibrate::run(a),
         Command::DoNoHarm(a) => cmd::harm::run(a),
         Command::Bench(c) => cmd::bench::run(c),

@@ -7,61 +7,16 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+#[path = "fmu/platforms.rs"]
+mod platforms;
+use platforms::all_platform_fmus;
+
 fn tmp_dir(name: &str) -> TmpDir {
     TmpDir::new("evsc-fmu", name)
 }
 
 fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
-}
-
-fn export(dir: &Path, plant: bool) -> PathBuf {
-    let f = dir.join(if plant { "plant.fmu" } else { "controller.fmu" });
-    let mut args = vec!["export-fmu", "--out", f.to_str().unwrap()];
-    if plant {
-        args.push("--plant");
-    }
-    let o = evsc(&args);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    assert!(text(&o.stdout).contains("FMI 2.0 co-simulation"));
-    f
-}
-
-#[test]
-fn export_fmu_writes_an_archive_of_description_binary_and_documentation() {
-    let d = tmp_dir("archive");
-    for (plant, kind) in [(false, evsc_fmu::Kind::Controller), (true, evsc_fmu::Kind::Plant)] {
-        let f = export(&d, plant);
-        let mut zip = zip::ZipArchive::new(std::fs::File::open(&f).unwrap()).unwrap();
-        let mut names: Vec<String> = zip.file_names().map(|n| n.unwrap().into_owned()).collect();
-        names.sort();
-        let id = kind.model_identifier();
-        assert_eq!(
-            names,
-            [
-                "binaries/linux64/".to_string() + id + ".so",
-                "documentation/index.html".into(),
-                "modelDescription.xml".into()
-            ]
-        );
-        let mut xml = String::new();
-        zip.by_name("modelDescription.xml").unwrap().read_to_string(&mut xml).unwrap();
-        assert_eq!(xml, evsc_fmu::xml::model_description(kind));
-        assert!(xml.contains(&format!("modelIdentifier=\"{id}\"")) && xml.contains(kind.guid()));
-        let mut so = Vec::new();
-        zip.by_name(&format!("binaries/linux64/{id}.so")).unwrap().read_to_end(&mut so).unwrap();
-        assert_eq!(&so[..4], b"\x7fELF");
-        // The binary exports every FMI 2.0 co-simulation function by name.
-        for f in [
-            "fmi2Instantiate",
-            "fmi2DoStep",
-            "fmi2GetRealOutputDerivatives",
-            "fmi2GetStringStatus",
-            "fmi2DeSerializeFMUstate",
-        ] {
-            assert!(so.windows(f.len() + 1).any(|w| &w[..f.len()] == f.as_bytes() && w[f.len()] == 0), "{f}");
-        }
-    }
 }
 
 #[test]
@@ -85,7 +40,8 @@ fn fmpy_check(d: &Path, scenario: &str, native: &[&str], script: &[&str]) -> ser
         has_fmpy,
         "this test needs Python 3 with FMPy: python3 -m pip install fmpy (.ci/run installs it)"
     );
-    let (c, p) = (export(d, false), export(d, true));
+    // The three-platform FMUs: FMPy here loads binaries/linux64.
+    let (c, p) = all_platform_fmus();
     // The upper layer's wall-clock cap lifted, so that both runs take the same iterations.
     let cfg = d.join("cfg.toml");
     std::fs::write(&cfg, "[upper]\nmax_time = 1.0\n").unwrap();
@@ -100,7 +56,7 @@ fn fmpy_check(d: &Path, scenario: &str, native: &[&str], script: &[&str]) -> ser
     let o = Command::new("python3")
         .arg(&path)
         .args(script)
-        .args([&c, &p, &run, &cfg, &d.to_path_buf()])
+        .args([c, p, &run, &cfg, &d.to_path_buf()])
         .output()
         .expect("python3 runs");
     println!("{}", text(&o.stdout));
@@ -211,7 +167,16 @@ fn export_fmu_refuses_a_library_that_is_not_an_fmu_shared_object_and_writes_noth
         assert!(o.stdout.is_empty(), "{}", text(&o.stdout));
     }
     // The real library, named by --lib, is packed.
-    let o = evsc(&["export-fmu", "--lib", built_library().to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let lib = built_library();
+    let o = evsc(&[
+        "export-fmu",
+        "--platforms",
+        "linux64",
+        "--lib",
+        lib.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert!(out.is_file());
 }

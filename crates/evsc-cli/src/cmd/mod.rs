@@ -6,6 +6,7 @@ pub mod calibrate;
 pub mod campaign;
 pub mod compare;
 pub mod export_fmu;
+pub mod fmu_info;
 pub mod harm;
 pub mod params;
 pub mod robustness;
