@@ -13,69 +13,9 @@
 //! no spin the undisturbed run does not have, and at most one extra cone.
 
 use evsc_core::control::{additional_torque_range, Controller, Measurement, Output};
+use evsc_sim::bursts::{record, Burst as Kind, Rng, KINDS};
 use evsc_sim::params::SimParams;
 use evsc_sim::scenario::Scenario;
-
-/// Rides along as the uncontrolled car and keeps the measurements.
-struct Tap(Vec<Measurement>);
-
-impl Controller for Tap {
-    fn name(&self) -> &'static str {
-        "off"
-    }
-    fn reset(&mut self) {
-        self.0.clear();
-    }
-    fn step(&mut self, m: &Measurement) -> Output {
-        self.0.push(*m);
-        Output::default()
-    }
-}
-
-fn record(scenario: &str, p: &SimParams) -> Vec<Measurement> {
-    let s = Scenario::builtin(scenario).unwrap();
-    let mut tap = Tap(Vec::new());
-    let _ = evsc_sim::runner::run(&s, p, &mut tap, &mut |_| {});
-    tap.0
-}
-
-/// xorshift64*: the same bursts on every machine.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn below(&mut self, n: usize) -> usize {
-        ((self.next() * n as f64) as usize).min(n - 1)
-    }
-}
-
-#[derive(Clone, Copy, Debug)]
-enum Kind {
-    Value(f64),
-    Spike,
-    Stuck,
-    Flip,
-    FrozenTime,
-}
-
-const KINDS: [Kind; 11] = [
-    Kind::Value(1e300),
-    Kind::Value(-1e300),
-    Kind::Value(1e6),
-    Kind::Value(-1e6),
-    Kind::Value(f64::NAN),
-    Kind::Value(f64::INFINITY),
-    Kind::Value(f64::NEG_INFINITY),
-    Kind::Spike,
-    Kind::Stuck,
-    Kind::Flip,
-    Kind::FrozenTime,
-];
 
 /// The signals a controller reads in each mode (Vx, Vy and μ are the estimator's when measured).
 fn signals(measured: bool) -> Vec<usize> {
@@ -116,16 +56,9 @@ fn bursts_of_bad_samples_leave_every_controller_as_it_was_half_a_second_later() 
                     let end = (start + len).min(ms.len());
                     let mut bad = ms.clone();
                     let stuck = ms[start].to_fields()[signal];
-                    for (k, m) in bad.iter_mut().enumerate().take(end).skip(start) {
+                    for m in bad.iter_mut().take(end).skip(start) {
                         let mut f = m.to_fields();
-                        f[signal] = match kind {
-                            Kind::Value(v) => v,
-                            Kind::Spike => f[signal] * 1000.0,
-                            Kind::Stuck => stuck,
-                            Kind::Flip => -f[signal],
-                            Kind::FrozenTime => ms[start].t,
-                        };
-                        let _ = k;
+                        f[signal] = kind.sample(f[signal], stuck);
                         *m = Measurement::from_fields(&f);
                     }
                     let out = replay(c.as_mut(), &bad);
@@ -214,7 +147,6 @@ struct Disturbed {
     end: usize,
     k: usize,
     stuck: f64,
-    last_t: f64,
 }
 
 impl Controller for Disturbed {
@@ -231,15 +163,7 @@ impl Controller for Disturbed {
             self.stuck = f[self.signal];
         }
         if (self.start..self.end).contains(&self.k) {
-            f[self.signal] = match self.kind {
-                Kind::Value(v) => v,
-                Kind::Spike => f[self.signal] * 1000.0,
-                Kind::Stuck => self.stuck,
-                Kind::Flip => -f[self.signal],
-                Kind::FrozenTime => self.last_t,
-            };
-        } else {
-            self.last_t = m.t;
+            f[self.signal] = self.kind.sample(f[self.signal], self.stuck);
         }
         self.k += 1;
         self.inner.step(&Measurement::from_fields(&f))
@@ -270,16 +194,8 @@ fn bursts_in_closed_loop_neither_spin_the_car_nor_cost_more_than_a_cone() {
                     let len = 1 + rng.below(50);
                     let start = 50 + rng.below(steps.saturating_sub(150).max(1));
                     let inner = evsc_campaign::controllers::make(name, &p).unwrap();
-                    let mut d = Disturbed {
-                        inner,
-                        kind,
-                        signal,
-                        start,
-                        end: start + len,
-                        k: 0,
-                        stuck: f64::NAN,
-                        last_t: 0.0,
-                    };
+                    let mut d =
+                        Disturbed { inner, kind, signal, start, end: start + len, k: 0, stuck: f64::NAN };
                     let run =
                         evsc_sim::indices::summarize(&evsc_sim::runner::run(&s, &p, &mut d, &mut |_| {}));
                     trials += 1;

@@ -19,37 +19,18 @@ use crate::{
 use core::ffi::c_void;
 use core::mem::{align_of, size_of};
 use evsc_core::control::Controller;
-use evsc_core::lower::hinge::HingeNewton;
-use evsc_core::nmpc::{Mode, Nmpc};
 use evsc_core::params::Params;
-use evsc_core::plausibility::Plausible;
-use evsc_core::upper::newton::NewtonSolver;
 
-/// Controller A as the firmware runs it.
-pub type ControllerA = Plausible<Nmpc<NewtonSolver, HingeNewton>>;
+pub use evsc_core::ecu::ControllerA;
 
 /// Controller A in caller memory (opaque to C).
 pub struct EvscEcuController {
     inner: ControllerA,
 }
 
-/// The clock of the ECU's controller: always 0 s (no time cap on the upper layer's solve).
-fn zero_clock() -> f64 {
-    0.0
-}
-
 /// A fresh controller A at the defaults, as `firmware/src/main.rs` builds it.
 pub fn controller_a() -> ControllerA {
-    let p = Params::default();
-    let nmpc = Nmpc::new(
-        &p,
-        Mode::Adaptive,
-        "adaptive",
-        NewtonSolver::from_params(&p),
-        HingeNewton::default(),
-        zero_clock,
-    );
-    Plausible::new(&p, nmpc, false)
+    evsc_core::ecu::controller_a(&Params::default(), evsc_core::ecu::zero_clock)
 }
 
 /// Bytes of memory [`evsc_ecu_init`] needs.

@@ -14,6 +14,7 @@ extern crate std;
 
 pub mod adaptive;
 pub mod control;
+pub mod ecu;
 pub mod esc;
 pub mod estimation;
 pub mod lower;

@@ -800,26 +800,12 @@ mod tests {
         let ms: std::vec::Vec<Measurement> = (0..30)
             .map(|k| Measurement { t: k as f64 * p.upper.ts, delta_f: 0.003 * k as f64, ..rolling(&p) })
             .collect();
-        let mut used = Nmpc::new(
-            &p,
-            Mode::Adaptive,
-            "a",
-            crate::upper::newton::NewtonSolver::from_params(&p),
-            HingeNewton::default(),
-            zero,
-        );
+        let mut used = crate::ecu::controller_a(&p, zero).inner;
         for m in &ms {
             used.step(m);
         }
         used.reset();
-        let mut fresh = Nmpc::new(
-            &p,
-            Mode::Adaptive,
-            "a",
-            crate::upper::newton::NewtonSolver::from_params(&p),
-            HingeNewton::default(),
-            zero,
-        );
+        let mut fresh = crate::ecu::controller_a(&p, zero).inner;
         for m in &ms {
             assert_eq!(used.step(m).torque_add, fresh.step(m).torque_add, "t = {}", m.t);
         }

@@ -3,11 +3,7 @@
 
 use anyhow::{anyhow, bail, Result};
 use evsc_core::control::{Controller, Measurement, Output};
-use evsc_core::lower::hinge::HingeNewton;
-use evsc_core::nmpc::{Mode, Nmpc};
 use evsc_core::params::Params;
-use evsc_core::plausibility::Plausible;
-use evsc_core::upper::newton::NewtonSolver;
 use evsc_sim::params::SimParams;
 use evsc_sim::scenario::Scenario;
 
@@ -19,29 +15,11 @@ pub const WINDOW: (f64, f64) = (4.0, 8.0);
 /// (`firmware/src/main.rs` reads them back with [`Measurement::from_fields`]).
 pub const FIELDS: usize = Measurement::FIELDS;
 
-/// The clock of every controller here: always 0 s, so the upper layer's time cap never cuts a
-/// solve short and host and firmware do the same work.
-pub fn zero_clock() -> f64 {
-    0.0
-}
+pub use evsc_core::ecu::{zero_clock, ControllerA};
 
-/// Controller A as the host's default builds it and the firmware runs it: `Nmpc` in
-/// `Mode::Adaptive` with the Newton–Riccati upper layer and the structured lower layer
-/// (`HingeNewton`) at `Params::default()`, behind the plausibility checks (on true states).
-pub type ControllerA = Plausible<Nmpc<NewtonSolver, HingeNewton>>;
-
-/// A fresh controller A with the zero clock.
+/// A fresh controller A with the zero clock, as the firmware builds it.
 pub fn controller_a() -> ControllerA {
-    let p = Params::default();
-    let nmpc = Nmpc::new(
-        &p,
-        Mode::Adaptive,
-        "adaptive",
-        NewtonSolver::from_params(&p),
-        HingeNewton::default(),
-        zero_clock,
-    );
-    Plausible::new(&p, nmpc, false)
+    evsc_core::ecu::controller_a(&Params::default(), zero_clock)
 }
 
 /// A controller that keeps every measurement it is given.

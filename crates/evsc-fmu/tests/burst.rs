@@ -16,12 +16,12 @@
 // The test logger relies on the x86-64 calling convention (as in tests/ffi.rs).
 #![cfg(target_arch = "x86_64")]
 
-use evsc_core::control::{additional_torque_range, Controller, Measurement, Output};
+use evsc_core::control::{additional_torque_range, Measurement};
 use evsc_fmu::ffi::*;
 use evsc_fmu::vars::{self, CONTROLLER};
 use evsc_fmu::Kind;
+use evsc_sim::bursts::{record, Burst, Rng, KINDS as ALL_KINDS};
 use evsc_sim::params::SimParams;
-use evsc_sim::scenario::Scenario;
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::sync::Mutex;
 
@@ -68,65 +68,10 @@ impl Drop for TempFile {
     }
 }
 
-/// Rides along as the uncontrolled car and keeps the measurements.
-struct Tap(Vec<Measurement>);
-
-impl Controller for Tap {
-    fn name(&self) -> &'static str {
-        "off"
-    }
-    fn reset(&mut self) {
-        self.0.clear();
-    }
-    fn step(&mut self, m: &Measurement) -> Output {
-        self.0.push(*m);
-        Output::default()
-    }
-}
-
-fn record(scenario: &str, p: &SimParams) -> Vec<Measurement> {
-    let s = Scenario::builtin(scenario).unwrap();
-    let mut tap = Tap(Vec::new());
-    let _ = evsc_sim::runner::run(&s, p, &mut tap, &mut |_| {});
-    tap.0
-}
-
-/// xorshift64*: the same bursts on every machine.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn below(&mut self, n: usize) -> usize {
-        ((self.next() * n as f64) as usize).min(n - 1)
-    }
-}
-
-#[derive(Clone, Copy, Debug)]
-enum Burst {
-    Value(f64),
-    Spike,
-    Stuck,
-    Flip,
-}
-
 /// The library's kinds but the frozen timestamp: the FMU has no time input.
-const KINDS: [Burst; 10] = [
-    Burst::Value(1e300),
-    Burst::Value(-1e300),
-    Burst::Value(1e6),
-    Burst::Value(-1e6),
-    Burst::Value(f64::NAN),
-    Burst::Value(f64::INFINITY),
-    Burst::Value(f64::NEG_INFINITY),
-    Burst::Spike,
-    Burst::Stuck,
-    Burst::Flip,
-];
+fn kinds() -> &'static [Burst] {
+    &ALL_KINDS[..ALL_KINDS.len() - 1]
+}
 
 /// Bursts per controller, input set and scenario.
 const BURSTS: usize = 2;
@@ -286,12 +231,7 @@ fn burst(ms: &[Measurement], kind: Burst, signal: usize, start: usize, end: usiz
     let stuck = ms[start].to_fields()[signal];
     for m in bad.iter_mut().take(end).skip(start) {
         let mut f = m.to_fields();
-        f[signal] = match kind {
-            Burst::Value(v) => v,
-            Burst::Spike => f[signal] * 1000.0,
-            Burst::Stuck => stuck,
-            Burst::Flip => -f[signal],
-        };
+        f[signal] = kind.sample(f[signal], stuck);
         *m = Measurement::from_fields(&f);
     }
     bad
@@ -347,7 +287,7 @@ fn one_steering_sample_leaves_the_reference_of_off_as_it_was(
         let (clean, bad) = replay(0, *measured, config, lim, ms, &format!("off ({inputs}), undisturbed"));
         failed.extend(bad);
         let at = 300;
-        for kind in KINDS {
+        for &kind in kinds() {
             let what = format!("off ({inputs}) on {}: {kind:?} on delta_f for 1 sample", recordings[0].0);
             let (out, bad) = replay(0, *measured, config, lim, &burst(ms, kind, 6, at, at + 1), &what);
             failed.extend(bad);
@@ -393,7 +333,7 @@ fn bursts_of_bad_samples_leave_the_controller_fmu_as_it_was_half_a_second_later(
                 let (clean, bad) = replay(mode, measured, &config_path, &lim, ms, &what);
                 broken.extend(bad);
                 for _ in 0..BURSTS {
-                    let kind = KINDS[rng.below(KINDS.len())];
+                    let kind = kinds()[rng.below(kinds().len())];
                     let sigs = signals(measured);
                     let signal = sigs[rng.below(sigs.len())];
                     let len = 1 + rng.below(50);

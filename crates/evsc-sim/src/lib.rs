@@ -20,6 +20,7 @@
 //! * [`metrics`] — the standard maneuvers' figures as pure functions over sampled signals;
 //! * [`record`] — upper-layer OCP instances from a run, for the solver benchmark.
 
+pub mod bursts;
 pub mod car;
 pub mod course;
 pub mod driver;
