@@ -31,6 +31,9 @@ const CO_SIMULATION: c_int = 1;
 pub type Logger =
     unsafe extern "C" fn(*mut c_void, *const c_char, Fmi2Status, *const c_char, *const c_char, ...);
 
+/// `fmi3LogMessageCallback` (FMI 3.0: no instance name, no format).
+pub type Logger3 = unsafe extern "C" fn(*mut c_void, Fmi2Status, *const c_char, *const c_char);
+
 /// `fmi2CallbackFunctions`.
 #[repr(C)]
 pub struct CallbackFunctions {
@@ -42,7 +45,7 @@ pub struct CallbackFunctions {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Phase {
+pub(crate) enum Phase {
     Instantiated,
     Initialization,
     Stepping,
@@ -51,26 +54,34 @@ enum Phase {
     Broken,
 }
 
-struct Instance {
-    kind: Kind,
-    name: CString,
-    logger: Option<Logger>,
-    env: *mut c_void,
-    logging_on: bool,
-    phase: Phase,
-    model: Box<dyn Model>,
-    start_time: f64,
-    time: f64,
-    last_step: Fmi2Status,
+pub(crate) struct Instance {
+    pub(crate) kind: Kind,
+    pub(crate) name: CString,
+    pub(crate) logger: Option<Logger>,
+    /// The FMI 3.0 logger, for an instance made by fmi3InstantiateCoSimulation.
+    pub(crate) logger3: Option<Logger3>,
+    pub(crate) env: *mut c_void,
+    pub(crate) logging_on: bool,
+    pub(crate) phase: Phase,
+    pub(crate) model: Box<dyn Model>,
+    pub(crate) start_time: f64,
+    pub(crate) time: f64,
+    pub(crate) last_step: Fmi2Status,
     /// Storage behind the pointers fmi2GetString hands out (valid until the next call).
-    strings: Vec<CString>,
+    pub(crate) strings: Vec<CString>,
 }
 
-fn cstring(s: &str) -> CString {
+pub(crate) fn cstring(s: &str) -> CString {
     CString::new(s.replace('\0', " ")).unwrap_or_default()
 }
 
-unsafe fn log_to(logger: Option<Logger>, env: *mut c_void, name: &CStr, status: Fmi2Status, msg: &str) {
+pub(crate) unsafe fn log_to(
+    logger: Option<Logger>,
+    env: *mut c_void,
+    name: &CStr,
+    status: Fmi2Status,
+    msg: &str,
+) {
     if let Some(f) = logger {
         let category = match status {
             OK => c"logAll",
@@ -83,22 +94,41 @@ unsafe fn log_to(logger: Option<Logger>, env: *mut c_void, name: &CStr, status: 
     }
 }
 
+/// The FMI 3.0 logger: category and message, no format.
+pub(crate) unsafe fn log3_to(logger: Option<Logger3>, env: *mut c_void, status: Fmi2Status, msg: &str) {
+    if let Some(f) = logger {
+        let category = match status {
+            OK => c"logAll",
+            WARNING => c"logStatusWarning",
+            _ => c"logStatusError",
+        };
+        let m = cstring(msg);
+        unsafe { f(env, status, category.as_ptr(), m.as_ptr()) };
+    }
+}
+
 impl Instance {
-    fn log(&self, status: Fmi2Status, msg: &str) {
+    pub(crate) fn log(&self, status: Fmi2Status, msg: &str) {
         if status != OK || self.logging_on {
             // SAFETY: the logger and environment are the importer's, given at instantiation.
-            unsafe { log_to(self.logger, self.env, &self.name, status, msg) };
+            unsafe {
+                if self.logger3.is_some() {
+                    log3_to(self.logger3, self.env, status, msg)
+                } else {
+                    log_to(self.logger, self.env, &self.name, status, msg)
+                }
+            };
         }
     }
 
-    fn var(&self, vr: u32, ty: Type) -> Result<&'static vars::Var, String> {
+    pub(crate) fn var(&self, vr: u32, ty: Type) -> Result<&'static vars::Var, String> {
         vars::find(vars::table(self.kind), vr, ty).ok_or_else(|| {
             format!("no {ty:?} variable with value reference {vr} in {}", self.kind.model_identifier())
         })
     }
 
     /// Whether a variable may be set now.
-    fn check_set(&self, vr: u32, ty: Type) -> Result<(), String> {
+    pub(crate) fn check_set(&self, vr: u32, ty: Type) -> Result<(), String> {
         let v = self.var(vr, ty)?;
         match (v.causality, self.phase) {
             (Causality::Output, _) => Err(format!("{} is an output and cannot be set", v.name)),
@@ -111,7 +141,7 @@ impl Instance {
         }
     }
 
-    fn expect(&self, phases: &[Phase], what: &str) -> Result<(), String> {
+    pub(crate) fn expect(&self, phases: &[Phase], what: &str) -> Result<(), String> {
         if phases.contains(&self.phase) {
             Ok(())
         } else {
@@ -135,7 +165,7 @@ fn registry() -> MutexGuard<'static, Registry> {
 }
 
 /// Registers a new instance and returns its handle.
-fn register(inst: Box<Instance>) -> *mut c_void {
+pub(crate) fn register(inst: Box<Instance>) -> *mut c_void {
     let mut r = registry();
     let handle = r.next;
     r.next += 1;
@@ -159,7 +189,7 @@ fn panic_text(e: &(dyn std::any::Any + Send)) -> String {
 /// an error of this instance only (fmi2Error, not fmi2Fatal, which would end every instance in the
 /// process): it is logged and leaves the instance broken, where only getters, fmi2Reset and
 /// fmi2FreeInstance are allowed.
-unsafe fn with(
+pub(crate) unsafe fn with(
     c: *mut c_void,
     what: &str,
     f: impl FnOnce(&mut Instance) -> Result<Fmi2Status, String>,
@@ -171,7 +201,9 @@ unsafe fn with(
     // SAFETY: a live instance made by fmi2Instantiate; FMI 2.0 forbids concurrent calls on one
     // instance, and fmi2FreeInstance removes it from the registry before dropping it.
     let inst = unsafe { &mut *p };
-    let allowed_when_broken = what == "fmi2Reset" || what.starts_with("fmi2Get");
+    let allowed_when_broken = matches!(what, "fmi2Reset" | "fmi3Reset")
+        || what.starts_with("fmi2Get")
+        || what.starts_with("fmi3Get");
     if inst.phase == Phase::Broken && !allowed_when_broken {
         inst.log(
             ERROR,
@@ -193,7 +225,7 @@ unsafe fn with(
     }
 }
 
-unsafe fn slice<'a, T>(p: *const T, n: usize) -> Result<&'a [T], String> {
+pub(crate) unsafe fn slice<'a, T>(p: *const T, n: usize) -> Result<&'a [T], String> {
     if n == 0 {
         return Ok(&[]);
     }
@@ -204,7 +236,7 @@ unsafe fn slice<'a, T>(p: *const T, n: usize) -> Result<&'a [T], String> {
     Ok(unsafe { std::slice::from_raw_parts(p, n) })
 }
 
-unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Result<&'a mut [T], String> {
+pub(crate) unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Result<&'a mut [T], String> {
     if n == 0 {
         return Ok(&mut []);
     }
@@ -274,6 +306,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
             kind,
             name,
             logger,
+            logger3: None,
             env,
             logging_on: logging_on != 0,
             phase: Phase::Instantiated,
@@ -289,6 +322,11 @@ pub unsafe extern "C" fn fmi2Instantiate(
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2FreeInstance(c: *mut c_void) {
+    unsafe { free_instance(c) }
+}
+
+/// Frees the instance behind a live handle; anything else is ignored.
+pub(crate) unsafe fn free_instance(c: *mut c_void) {
     // A null, stale or foreign component is ignored: the instance is freed once, by its handle.
     let Some(p) = registry().live.remove(&(c as usize)) else {
         return;

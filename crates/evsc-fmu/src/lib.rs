@@ -1,10 +1,11 @@
 //! # evsc-fmu
 //!
-//! evsc as FMI 2.0 co-simulation FMUs, so that the controller runs inside other simulators
+//! evsc as FMI 2.0 (and FMI 3.0) co-simulation FMUs, so that the controller runs inside other simulators
 //! (Simulink, OpenModelica, Dymola, dSPACE, FMPy) against their vehicles, and our plant against
 //! other controllers.
 //!
-//! One shared library serves both FMUs: `fmi2Instantiate` picks the model by its GUID.
+//! One shared library serves both FMUs: `fmi2Instantiate` picks the model by its GUID,
+//! `fmi3InstantiateCoSimulation` by the same string as its instantiation token.
 //!
 //! * [`vars`] — the variables of each model: names, value references, units, causality (the one
 //!   table the model description and the FFI both read);
@@ -12,11 +13,14 @@
 //! * [`plant`] — the plant FMU: the simulated vehicle;
 //! * [`xml`] — `modelDescription.xml` for each;
 //! * [`doc`] — `documentation/index.html` for each;
-//! * [`ffi`] — the `fmi2…` C functions: state machine, logging, no panic across the boundary.
+//! * [`ffi`] — the `fmi2…` C functions: state machine, logging, no panic across the boundary;
+//! * [`ffi3`] — the `fmi3…` C functions (FMI 3.0 co-simulation), a thin layer over the same
+//!   instances and models.
 
 pub mod controller;
 pub mod doc;
 pub mod ffi;
+pub mod ffi3;
 pub mod plant;
 pub mod vars;
 pub mod xml;

@@ -61,6 +61,11 @@ pub const C_EST: u32 = 111;
 /// The understeer gradient the reference uses (online-adapted or declared), `understeer` (114).
 pub const C_UNDERSTEER_OUT: u32 = 114;
 pub const C_STATUS: u32 = 200;
+/// The FMI 3.0 independent variable `time` (both FMUs; FMI 3.0 requires one, FMI 2.0 has none):
+/// fmi3GetFloat64 reads the FMU's time.
+pub const TIME_VR: u32 = 999;
+/// The control period `Ts`.
+pub const C_TS: u32 = 300;
 pub const C_MODE: u32 = 400;
 pub const C_HORIZON_UPPER: u32 = 401;
 pub const C_HORIZON_LOWER: u32 = 402;
@@ -220,6 +225,8 @@ pub const CONTROLLER: &[Var] = &[
 pub const P_TORQUE_ADD: u32 = 0;
 pub const P_TORQUE_DRIVER: u32 = 4;
 pub const P_HANDWHEEL: u32 = 5;
+/// The plant's integration step `step`.
+pub const P_STEP: u32 = 312;
 pub const P_CONFIG: u32 = 500;
 
 pub const PLANT: &[Var] = &[

@@ -150,3 +150,112 @@ pub(crate) fn description(kind: Kind, guid: &str) -> String {
     let _ = writeln!(w, "</fmiModelDescription>");
     x
 }
+
+/// The FMI 3.0 model description of `kind`: the same variables as [`model_description`] in FMI 3.0
+/// types (Real → Float64, Integer → Int32, String → String), the same `instantiationToken` as the
+/// FMI 2.0 GUID (the interface is the same), and the controller's sample period `Ts` (its start
+/// value) as `fixedInternalStepSize`; the plant declares its RK4 `step`.
+pub fn model_description3(kind: Kind) -> String {
+    let vars = table(kind);
+    let model = new_model(kind);
+    let fmi2 = description(kind, kind.guid());
+    // The model's description and stop time are the FMI 2.0 one's.
+    let attr = |name: &str| -> String {
+        let key = format!(" {name}=\"");
+        let i = fmi2.find(&key).map(|i| i + key.len()).unwrap_or(0);
+        fmi2[i..].split('"').next().unwrap_or("").to_string()
+    };
+    let fixed_step = match kind {
+        Kind::Controller => model.get_real(crate::vars::C_TS).unwrap_or(0.01),
+        Kind::Plant => model.get_real(crate::vars::P_STEP).unwrap_or(0.001),
+    };
+    let mut x = String::new();
+    let w = &mut x;
+    let _ = writeln!(w, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+    let _ = writeln!(
+        w,
+        r#"<fmiModelDescription fmiVersion="3.0" modelName="{}" instantiationToken="{}" description="{}" author="evsc" version="{}" generationTool="evsc {}" variableNamingConvention="flat">"#,
+        kind.model_identifier(),
+        kind.guid(),
+        attr("description"),
+        env!("CARGO_PKG_VERSION"),
+        env!("CARGO_PKG_VERSION"),
+    );
+    let _ = writeln!(
+        w,
+        r#"  <CoSimulation modelIdentifier="{}" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="false" canSerializeFMUState="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="true" fixedInternalStepSize="{}" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false"/>"#,
+        kind.model_identifier(),
+        real(fixed_step),
+    );
+    // Units and log categories as in FMI 2.0.
+    let start = fmi2.find("  <UnitDefinitions>").unwrap_or(0);
+    let end = fmi2.find("  <DefaultExperiment").unwrap_or(start);
+    w.push_str(&fmi2[start..end]);
+    let _ = writeln!(
+        w,
+        r#"  <DefaultExperiment startTime="0.0" stopTime="{}" stepSize="0.01"/>"#,
+        attr("stopTime")
+    );
+    let _ = writeln!(w, "  <ModelVariables>");
+    let _ = writeln!(
+        w,
+        r#"    <Float64 name="time" valueReference="{}" description="simulation time" causality="independent" variability="continuous" unit="s"/>"#,
+        crate::vars::TIME_VR
+    );
+    for v in vars {
+        let (causality, variability, initial) = match (v.causality, v.ty) {
+            (Causality::Input, Type::Real) => ("input", "continuous", ""),
+            (Causality::Input, _) => ("input", "discrete", ""),
+            (Causality::Output, _) => ("output", "discrete", ""),
+            (Causality::Parameter, _) => ("parameter", "fixed", r#" initial="exact""#),
+        };
+        let ty = match v.ty {
+            Type::Real => "Float64",
+            Type::Integer => "Int32",
+            Type::String => "String",
+        };
+        let mut attrs = String::new();
+        if v.ty == Type::Real && !v.unit.is_empty() {
+            let _ = write!(attrs, r#" unit="{}""#, v.unit);
+        }
+        if let Some((lo, hi)) = crate::vars::range(kind, v.name) {
+            let _ = match v.ty {
+                Type::Integer => write!(attrs, r#" min="{}" max="{}""#, lo as i64, hi as i64),
+                _ => write!(attrs, r#" min="{}" max="{}""#, real(lo), real(hi)),
+            };
+        }
+        let head = format!(
+            r#"    <{ty} name="{}" valueReference="{}" description="{}" causality="{causality}" variability="{variability}"{initial}"#,
+            v.name,
+            v.vr,
+            escape(v.description)
+        );
+        let _ = match (v.causality, v.ty) {
+            (Causality::Output, _) => writeln!(w, "{head}{attrs}/>"),
+            (_, Type::Real) => {
+                writeln!(w, r#"{head} start="{}"{attrs}/>"#, real(model.get_real(v.vr).unwrap_or(0.0)))
+            }
+            (_, Type::Integer) => {
+                writeln!(w, r#"{head} start="{}"{attrs}/>"#, model.get_integer(v.vr).unwrap_or(0))
+            }
+            (_, Type::String) => writeln!(
+                w,
+                r#"{head}{attrs}><Start value="{}"/></{ty}>"#,
+                escape(&model.get_string(v.vr).unwrap_or_default())
+            ),
+        };
+    }
+    let _ = writeln!(w, "  </ModelVariables>");
+    let _ = writeln!(w, "  <ModelStructure>");
+    let outputs = vars.iter().filter(|v| v.causality == Causality::Output);
+    // No direct feedthrough, as in FMI 2.0.
+    for v in outputs.clone() {
+        let _ = writeln!(w, r#"    <Output valueReference="{}" dependencies=""/>"#, v.vr);
+    }
+    for v in outputs {
+        let _ = writeln!(w, r#"    <InitialUnknown valueReference="{}"/>"#, v.vr);
+    }
+    let _ = writeln!(w, "  </ModelStructure>");
+    let _ = writeln!(w, "</fmiModelDescription>");
+    x
+}

@@ -1,4 +1,4 @@
-//! `evsc export-fmu`: packs the FMI 2.0 co-simulation FMU of the controller (or, with `--plant`,
+//! `evsc export-fmu`: packs the FMI 2.0 (or, with `--fmi 3`, FMI 3.0) co-simulation FMU of the controller (or, with `--plant`,
 //! of the plant) with the `evsc-fmu` shared library of each platform it carries: the one built
 //! beside this executable for the platform evsc runs on, cross-built with cargo for the others
 //! (`platform`), each checked before it is packed (`binary`).
@@ -17,6 +17,10 @@ pub struct Args {
     /// Export the plant (the simulated vehicle) instead of the controller.
     #[arg(long)]
     plant: bool,
+    /// The FMI version: 2 (FMI 2.0, binaries/linux64, win64, aarch64-linux) or 3 (FMI 3.0,
+    /// binaries/x86_64-linux, x86_64-windows, aarch64-linux). The same library serves both.
+    #[arg(long, value_name = "VERSION", default_value_t = 2, value_parser = clap::value_parser!(u8).range(2..=3))]
+    fmi: u8,
     /// The .fmu file to write [default: out/evsc_controller.fmu or out/evsc_plant.fmu].
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
@@ -62,9 +66,12 @@ const MAX_LIBRARY_BYTES: u64 = 512 << 20;
 /// The FMI functions an importer looks up first: without them the FMU cannot even be instantiated.
 pub const REQUIRED_SYMBOLS: [&str; 2] = ["fmi2Instantiate", "fmi2DoStep"];
 
+/// The same for FMI 3.0 (`--fmi 3`): a library older than the FMI 3.0 layer lacks them.
+pub const REQUIRED_SYMBOLS3: [&str; 2] = ["fmi3InstantiateCoSimulation", "fmi3DoStep"];
+
 /// Reads the library and checks that it is an FMU shared library exporting the FMI functions
 /// that needs nothing a machine of its platform lacks: its platform and bytes.
-fn read_library(lib: &Path) -> Result<(Platform, Vec<u8>)> {
+fn read_library(lib: &Path, fmi: u8) -> Result<(Platform, Vec<u8>)> {
     let meta = std::fs::metadata(lib).with_context(|| format!("cannot read {}", lib.display()))?;
     anyhow::ensure!(meta.is_file(), "{}: not a regular file", lib.display());
     anyhow::ensure!(
@@ -74,7 +81,8 @@ fn read_library(lib: &Path) -> Result<(Platform, Vec<u8>)> {
         MAX_LIBRARY_BYTES >> 20
     );
     let bytes = std::fs::read(lib).with_context(|| format!("cannot read {}", lib.display()))?;
-    let found = binary::check(&bytes, &REQUIRED_SYMBOLS).map_err(|why| {
+    let required: &[&str] = if fmi == 3 { &REQUIRED_SYMBOLS3 } else { &REQUIRED_SYMBOLS };
+    let found = binary::check(&bytes, required).map_err(|why| {
         anyhow::anyhow!(
             "{} is not an FMU library: {why}; build it with `cargo build --release -p evsc-fmu`",
             lib.display()
@@ -104,7 +112,7 @@ pub fn run(a: Args) -> Result<()> {
     let mut libs: Vec<(Platform, Source, Vec<u8>)> = Vec::new();
     for lib in &a.lib {
         anyhow::ensure!(lib.exists(), "--lib {}: no such file", lib.display());
-        let (p, bytes) = read_library(lib)?;
+        let (p, bytes) = read_library(lib, a.fmi)?;
         anyhow::ensure!(
             platforms.contains(&p),
             "--lib {} is the {} library, but --platforms {} leaves {} out",
@@ -124,7 +132,7 @@ pub fn run(a: Args) -> Result<()> {
     let native = Platform::native();
     if let Some(n) = native.filter(|n| platforms.contains(n) && !libs.iter().any(|(q, ..)| q == n)) {
         let lib = find_native_library(n.cargo_file())?;
-        let (p, bytes) = read_library(&lib)?;
+        let (p, bytes) = read_library(&lib, a.fmi)?;
         anyhow::ensure!(p == n, "{} is the {} library, not the {} one", lib.display(), p.name(), n.name());
         libs.push((p, Source::File(lib), bytes));
     }
@@ -134,7 +142,7 @@ pub fn run(a: Args) -> Result<()> {
         let tools = platform::check_tools(&to_build)?;
         for p in to_build {
             let lib = platform::cross_build(&tools, p)?;
-            let (q, bytes) = read_library(&lib)?;
+            let (q, bytes) = read_library(&lib, a.fmi)?;
             anyhow::ensure!(q == p, "the {} build gave {}, a {} library", p.name(), lib.display(), q.name());
             libs.push((p, Source::Built(lib), bytes));
         }
@@ -144,11 +152,15 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(d) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
     }
-    let xml = evsc_fmu::xml::model_description(kind);
+    let xml = if a.fmi == 3 {
+        evsc_fmu::xml::model_description3(kind)
+    } else {
+        evsc_fmu::xml::model_description(kind)
+    };
     let doc = evsc_fmu::doc::documentation_html(kind);
     let mut entries: Vec<(String, &[u8])> = vec![("modelDescription.xml".into(), xml.as_bytes())];
     for (p, _, bytes) in &libs {
-        entries.push((format!("binaries/{}/{id}.{}", p.folder(), p.extension()), bytes));
+        entries.push((format!("binaries/{}/{id}.{}", p.folder_for(a.fmi), p.extension()), bytes));
     }
     entries.push(("documentation/index.html".into(), doc.as_bytes()));
     // Written beside the target and renamed, so that a failed export leaves no broken archive.
@@ -175,9 +187,13 @@ pub fn run(a: Args) -> Result<()> {
     let n = |c| evsc_fmu::vars::table(kind).iter().filter(|v| v.causality == c).count();
     use evsc_fmu::vars::Causality::{Input, Output, Parameter};
     println!("Wrote {} ({:.1} MB)", out.display(), size as f64 / 1e6);
-    println!("  FMI 2.0 co-simulation, modelIdentifier {id}, GUID {}", kind.guid());
+    if a.fmi == 3 {
+        println!("  FMI 3.0 co-simulation, modelIdentifier {id}, instantiationToken {}", kind.guid());
+    } else {
+        println!("  FMI 2.0 co-simulation, modelIdentifier {id}, GUID {}", kind.guid());
+    }
     println!("  {} inputs, {} outputs, {} parameters", n(Input), n(Output), n(Parameter));
-    let folders: Vec<&str> = libs.iter().map(|(p, ..)| p.folder()).collect();
+    let folders: Vec<&str> = libs.iter().map(|(p, ..)| p.folder_for(a.fmi)).collect();
     println!("  platforms: {}", folders.join(", "));
     let cwd = std::env::current_dir().unwrap_or_default();
     for (p, source, _) in &libs {
@@ -186,7 +202,7 @@ pub fn run(a: Args) -> Result<()> {
             Source::File(f) => format!("from {}", shown(f)),
             Source::Built(f) => format!("built for {}: {}", p.target(), shown(f)),
         };
-        println!("  binaries/{}/{id}.{} {how}", p.folder(), p.extension());
+        println!("  binaries/{}/{id}.{} {how}", p.folder_for(a.fmi), p.extension());
     }
     Ok(())
 }

@@ -40,9 +40,27 @@ impl Platform {
         }
     }
 
-    /// The platform of a `binaries/` folder name.
+    /// Its folder under `binaries/` in an FMI 3.0 FMU: the platform tuple `<arch>-<sys>`.
+    pub fn folder3(self) -> &'static str {
+        match self {
+            Platform::Linux64 => "x86_64-linux",
+            Platform::Win64 => "x86_64-windows",
+            Platform::Aarch64Linux => "aarch64-linux",
+        }
+    }
+
+    /// The folder for FMI version `fmi` (2 or 3).
+    pub fn folder_for(self, fmi: u8) -> &'static str {
+        if fmi == 3 {
+            self.folder3()
+        } else {
+            self.folder()
+        }
+    }
+
+    /// The platform of a `binaries/` folder name (FMI 2.0 or 3.0).
     pub fn from_folder(folder: &str) -> Option<Platform> {
-        Platform::ALL.into_iter().find(|p| p.folder() == folder)
+        Platform::ALL.into_iter().find(|p| p.folder() == folder || p.folder3() == folder)
     }
 
     /// The shared library's extension.
