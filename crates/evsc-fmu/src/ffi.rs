@@ -75,6 +75,25 @@ pub(crate) fn cstring(s: &str) -> CString {
     CString::new(s.replace('\0', " ")).unwrap_or_default()
 }
 
+/// An importer's string, null read as empty.
+pub(crate) unsafe fn text(p: *const c_char) -> String {
+    if p.is_null() {
+        String::new()
+    } else {
+        // SAFETY: a NUL-terminated string from the importer.
+        unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+    }
+}
+
+/// The log category of a status, the same in FMI 2.0 and 3.0.
+fn category(status: Fmi2Status) -> &'static CStr {
+    match status {
+        OK => c"logAll",
+        WARNING => c"logStatusWarning",
+        _ => c"logStatusError",
+    }
+}
+
 pub(crate) unsafe fn log_to(
     logger: Option<Logger>,
     env: *mut c_void,
@@ -83,27 +102,17 @@ pub(crate) unsafe fn log_to(
     msg: &str,
 ) {
     if let Some(f) = logger {
-        let category = match status {
-            OK => c"logAll",
-            WARNING => c"logStatusWarning",
-            _ => c"logStatusError",
-        };
         let m = cstring(msg);
         // The message goes through "%s" so that a '%' in it is not read as a format.
-        unsafe { f(env, name.as_ptr(), status, category.as_ptr(), c"%s".as_ptr(), m.as_ptr()) };
+        unsafe { f(env, name.as_ptr(), status, category(status).as_ptr(), c"%s".as_ptr(), m.as_ptr()) };
     }
 }
 
 /// The FMI 3.0 logger: category and message, no format.
 pub(crate) unsafe fn log3_to(logger: Option<Logger3>, env: *mut c_void, status: Fmi2Status, msg: &str) {
     if let Some(f) = logger {
-        let category = match status {
-            OK => c"logAll",
-            WARNING => c"logStatusWarning",
-            _ => c"logStatusError",
-        };
         let m = cstring(msg);
-        unsafe { f(env, status, category.as_ptr(), m.as_ptr()) };
+        unsafe { f(env, status, category(status).as_ptr(), m.as_ptr()) };
     }
 }
 
@@ -164,8 +173,44 @@ fn registry() -> MutexGuard<'static, Registry> {
     REGISTRY.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// The model a GUID (FMI 3.0: instantiationToken, named by `label`) designates.
+pub(crate) fn kind_of(label: &str, guid: &str) -> Result<Kind, String> {
+    Kind::from_guid(guid).ok_or_else(|| {
+        format!(
+            "{label} {guid} is neither the controller's {} nor the plant's {}: the modelDescription.xml does not belong to this binary",
+            Kind::Controller.guid(),
+            Kind::Plant.guid()
+        )
+    })
+}
+
+/// A new instance of `kind`, registered: its handle. Exactly one of the loggers is set.
+pub(crate) fn instantiate(
+    kind: Kind,
+    name: CString,
+    logger: Option<Logger>,
+    logger3: Option<Logger3>,
+    env: *mut c_void,
+    logging_on: bool,
+) -> *mut c_void {
+    register(Box::new(Instance {
+        kind,
+        name,
+        logger,
+        logger3,
+        env,
+        logging_on,
+        phase: Phase::Instantiated,
+        model: new_model(kind),
+        start_time: 0.0,
+        time: 0.0,
+        last_step: OK,
+        strings: Vec::new(),
+    }))
+}
+
 /// Registers a new instance and returns its handle.
-pub(crate) fn register(inst: Box<Instance>) -> *mut c_void {
+fn register(inst: Box<Instance>) -> *mut c_void {
     let mut r = registry();
     let handle = r.next;
     r.next += 1;
@@ -284,17 +329,9 @@ pub unsafe extern "C" fn fmi2Instantiate(
             unsafe { log_to(logger, env, &name, ERROR, &format!("fmi2Instantiate: {msg}")) };
             std::ptr::null_mut()
         };
-        let guid = if guid.is_null() {
-            String::new()
-        } else {
-            unsafe { CStr::from_ptr(guid) }.to_string_lossy().into_owned()
-        };
-        let Some(kind) = Kind::from_guid(&guid) else {
-            return refuse(format!(
-                "GUID {guid} is neither the controller's {} nor the plant's {}: the modelDescription.xml does not belong to this binary",
-                Kind::Controller.guid(),
-                Kind::Plant.guid()
-            ));
+        let kind = match kind_of("GUID", &unsafe { text(guid) }) {
+            Ok(kind) => kind,
+            Err(msg) => return refuse(msg),
         };
         if fmu_type != CO_SIMULATION {
             return refuse(format!(
@@ -302,20 +339,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
                 kind.model_identifier()
             ));
         }
-        register(Box::new(Instance {
-            kind,
-            name,
-            logger,
-            logger3: None,
-            env,
-            logging_on: logging_on != 0,
-            phase: Phase::Instantiated,
-            model: new_model(kind),
-            start_time: 0.0,
-            time: 0.0,
-            last_step: OK,
-            strings: Vec::new(),
-        }))
+        instantiate(kind, name, logger, None, env, logging_on != 0)
     }));
     made.unwrap_or(std::ptr::null_mut())
 }
@@ -349,12 +373,7 @@ pub unsafe extern "C" fn fmi2SetDebugLogging(
             // only when asked for, by no category list or by one that names logAll.
             let mut all = n == 0;
             for &p in slice(categories, n)? {
-                let name = if p.is_null() {
-                    String::new()
-                } else {
-                    CStr::from_ptr(p).to_string_lossy().into_owned()
-                };
-                match name.as_str() {
+                match text(p).as_str() {
                     "logAll" => all = true,
                     "logStatusWarning" | "logStatusError" => {}
                     other => return Err(format!("unknown log category `{other}`; the FMU has logStatusWarning, logStatusError, logAll")),
@@ -378,12 +397,210 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
     unsafe {
         with(c, "fmi2SetupExperiment", |i| {
             i.expect(&[Phase::Instantiated], "fmi2SetupExperiment")?;
-            if !start_time.is_finite() {
-                return Err(format!("startTime = {start_time} is not finite"));
-            }
-            i.start_time = start_time;
-            i.time = start_time;
+            set_start_time(i, start_time)?;
             Ok(OK)
+        })
+    }
+}
+
+// The bodies of the calls FMI 2.0 and 3.0 have in common; `what` names the caller in messages.
+
+/// FMI 3.0 passes the start time to fmi3EnterInitializationMode, FMI 2.0 to fmi2SetupExperiment.
+fn set_start_time(i: &mut Instance, start_time: f64) -> Result<(), String> {
+    if !start_time.is_finite() {
+        return Err(format!("startTime = {start_time} is not finite"));
+    }
+    i.start_time = start_time;
+    i.time = start_time;
+    Ok(())
+}
+
+/// `start_time`: FMI 3.0's, checked after the state as FMI 2.0's in fmi2SetupExperiment.
+pub(crate) fn enter_initialization(
+    i: &mut Instance,
+    what: &str,
+    start_time: Option<f64>,
+) -> Result<Fmi2Status, String> {
+    i.expect(&[Phase::Instantiated], what)?;
+    if let Some(t) = start_time {
+        set_start_time(i, t)?;
+    }
+    i.phase = Phase::Initialization;
+    Ok(OK)
+}
+
+pub(crate) fn exit_initialization(i: &mut Instance, what: &str) -> Result<Fmi2Status, String> {
+    i.expect(&[Phase::Initialization], what)?;
+    if let Some(w) = i.model.initialize(i.start_time)? {
+        i.log(WARNING, &w);
+    }
+    // Straight into step mode (FMI 3.0: no event mode).
+    i.phase = Phase::Stepping;
+    i.log(OK, &format!("{} initialized at t = {}", i.kind.model_identifier(), i.start_time));
+    Ok(OK)
+}
+
+pub(crate) fn terminate(i: &mut Instance, what: &str) -> Result<Fmi2Status, String> {
+    i.expect(&[Phase::Initialization, Phase::Stepping], what)?;
+    i.phase = Phase::Terminated;
+    Ok(OK)
+}
+
+pub(crate) fn reset(i: &mut Instance) -> Result<Fmi2Status, String> {
+    // As if just instantiated: parameters and inputs back to their start values.
+    i.model = new_model(i.kind);
+    i.phase = Phase::Instantiated;
+    i.start_time = 0.0;
+    i.time = 0.0;
+    i.last_step = OK;
+    Ok(OK)
+}
+
+/// One communication step from `t` (the state already checked): the status, or the error.
+pub(crate) fn step(i: &mut Instance, what: &str, t: f64, h: f64) -> Result<Fmi2Status, String> {
+    // No rollback and no skipping: each step starts where the last one ended.
+    if (t - i.time).abs() > 1e-9 * t.abs().max(1.0) {
+        return Err(format!(
+            "currentCommunicationPoint = {t} does not continue from the FMU's time {}",
+            i.time
+        ));
+    }
+    let status = match i.model.do_step(t, h) {
+        Ok(None) => OK,
+        Ok(Some(w)) => {
+            i.log(WARNING, &format!("{what} at t = {t}: {w}"));
+            WARNING
+        }
+        Err(e) => {
+            i.last_step = ERROR;
+            return Err(format!("at t = {t}: {e}"));
+        }
+    };
+    i.time = t + h;
+    i.last_step = status;
+    Ok(status)
+}
+
+/// A variable type, read and written an array at a time by both interfaces' getters and setters;
+/// `Get` and `Set` are the elements of the importer's arrays.
+pub(crate) trait Values {
+    type Get;
+    type Set;
+    fn get(i: &mut Instance, vr: &[u32], out: &mut [Self::Get]) -> Result<(), String>;
+    fn set(i: &mut Instance, vr: &[u32], values: &[Self::Set]) -> Result<(), String>;
+}
+
+/// FMI 2.0 Real, FMI 3.0 Float64 (`f64`).
+pub(crate) struct Real;
+/// FMI 2.0 Integer, FMI 3.0 Int32 (`i32`).
+pub(crate) struct Integer;
+/// String in both (the getters hand out pointers into `Instance::strings`).
+pub(crate) struct Str;
+
+impl Real {
+    pub(crate) fn get_one(i: &Instance, vr: u32) -> Result<f64, String> {
+        i.var(vr, Type::Real)?;
+        i.model.get_real(vr)
+    }
+
+    pub(crate) fn set_one(i: &mut Instance, vr: u32, x: f64) -> Result<(), String> {
+        i.check_set(vr, Type::Real)?;
+        i.model.set_real(vr, x)
+    }
+}
+
+impl Values for Real {
+    type Get = f64;
+    type Set = f64;
+    fn get(i: &mut Instance, vr: &[u32], out: &mut [f64]) -> Result<(), String> {
+        for (r, out) in vr.iter().zip(out.iter_mut()) {
+            *out = Real::get_one(i, *r)?;
+        }
+        Ok(())
+    }
+    fn set(i: &mut Instance, vr: &[u32], values: &[f64]) -> Result<(), String> {
+        for (r, x) in vr.iter().zip(values) {
+            Real::set_one(i, *r, *x)?;
+        }
+        Ok(())
+    }
+}
+
+impl Values for Integer {
+    type Get = c_int;
+    type Set = c_int;
+    fn get(i: &mut Instance, vr: &[u32], out: &mut [c_int]) -> Result<(), String> {
+        for (r, out) in vr.iter().zip(out.iter_mut()) {
+            i.var(*r, Type::Integer)?;
+            *out = i.model.get_integer(*r)?;
+        }
+        Ok(())
+    }
+    fn set(i: &mut Instance, vr: &[u32], values: &[c_int]) -> Result<(), String> {
+        for (r, x) in vr.iter().zip(values) {
+            i.check_set(*r, Type::Integer)?;
+            i.model.set_integer(*r, *x)?;
+        }
+        Ok(())
+    }
+}
+
+impl Values for Str {
+    type Get = *const c_char;
+    type Set = *const c_char;
+    fn get(i: &mut Instance, vr: &[u32], out: &mut [*const c_char]) -> Result<(), String> {
+        i.strings.clear();
+        for r in vr {
+            i.var(*r, Type::String)?;
+            let s = i.model.get_string(*r)?;
+            i.strings.push(cstring(&s));
+        }
+        // The pointers only once every string is read, so that an error leaves `out` untouched.
+        for (out, s) in out.iter_mut().zip(&i.strings) {
+            *out = s.as_ptr();
+        }
+        Ok(())
+    }
+    fn set(i: &mut Instance, vr: &[u32], values: &[*const c_char]) -> Result<(), String> {
+        for (r, p) in vr.iter().zip(values) {
+            i.check_set(*r, Type::String)?;
+            // SAFETY: NUL-terminated strings from the importer; null is read as empty.
+            i.model.set_string(*r, &unsafe { text(*p) })?;
+        }
+        Ok(())
+    }
+}
+
+/// The getter of `V` on the importer's arrays of `n` elements.
+pub(crate) unsafe fn get_values<V: Values>(
+    i: &mut Instance,
+    vr: *const c_uint,
+    n: usize,
+    value: *mut V::Get,
+) -> Result<Fmi2Status, String> {
+    let (vr, value) = unsafe { (slice(vr, n)?, slice_mut(value, n)?) };
+    V::get(i, vr, value)?;
+    Ok(OK)
+}
+
+/// The setter of `V` on the importer's arrays of `n` elements.
+pub(crate) unsafe fn set_values<V: Values>(
+    i: &mut Instance,
+    vr: *const c_uint,
+    n: usize,
+    value: *const V::Set,
+) -> Result<Fmi2Status, String> {
+    let (vr, value) = unsafe { (slice(vr, n)?, slice(value, n)?) };
+    V::set(i, vr, value)?;
+    Ok(OK)
+}
+
+/// No Boolean variables: an empty call is fine, any value reference is an error.
+pub(crate) unsafe fn no_boolean(c: *mut c_void, what: &str, vr: *const c_uint, n: usize) -> Fmi2Status {
+    unsafe {
+        with(c, what, |_| match slice(vr, n)?.first() {
+            None => Ok(OK),
+            Some(r) => Err(format!("no Boolean variable with value reference {r}")),
         })
     }
 }
@@ -392,52 +609,24 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
 pub unsafe extern "C" fn fmi2EnterInitializationMode(c: *mut c_void) -> Fmi2Status {
     unsafe {
         with(c, "fmi2EnterInitializationMode", |i| {
-            i.expect(&[Phase::Instantiated], "fmi2EnterInitializationMode")?;
-            i.phase = Phase::Initialization;
-            Ok(OK)
+            enter_initialization(i, "fmi2EnterInitializationMode", None)
         })
     }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2ExitInitializationMode(c: *mut c_void) -> Fmi2Status {
-    unsafe {
-        with(c, "fmi2ExitInitializationMode", |i| {
-            i.expect(&[Phase::Initialization], "fmi2ExitInitializationMode")?;
-            if let Some(w) = i.model.initialize(i.start_time)? {
-                i.log(WARNING, &w);
-            }
-            i.phase = Phase::Stepping;
-            i.log(OK, &format!("{} initialized at t = {}", i.kind.model_identifier(), i.start_time));
-            Ok(OK)
-        })
-    }
+    unsafe { with(c, "fmi2ExitInitializationMode", |i| exit_initialization(i, "fmi2ExitInitializationMode")) }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2Terminate(c: *mut c_void) -> Fmi2Status {
-    unsafe {
-        with(c, "fmi2Terminate", |i| {
-            i.expect(&[Phase::Initialization, Phase::Stepping], "fmi2Terminate")?;
-            i.phase = Phase::Terminated;
-            Ok(OK)
-        })
-    }
+    unsafe { with(c, "fmi2Terminate", |i| terminate(i, "fmi2Terminate")) }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> Fmi2Status {
-    unsafe {
-        with(c, "fmi2Reset", |i| {
-            // As if just instantiated: parameters and inputs back to their start values.
-            i.model = new_model(i.kind);
-            i.phase = Phase::Instantiated;
-            i.start_time = 0.0;
-            i.time = 0.0;
-            i.last_step = OK;
-            Ok(OK)
-        })
-    }
+    unsafe { with(c, "fmi2Reset", reset) }
 }
 
 #[no_mangle]
@@ -447,16 +636,7 @@ pub unsafe extern "C" fn fmi2GetReal(
     n: usize,
     value: *mut c_double,
 ) -> Fmi2Status {
-    unsafe {
-        with(c, "fmi2GetReal", |i| {
-            let (vr, value) = (slice(vr, n)?, slice_mut(value, n)?);
-            for (r, out) in vr.iter().zip(value.iter_mut()) {
-                i.var(*r, Type::Real)?;
-                *out = i.model.get_real(*r)?;
-            }
-            Ok(OK)
-        })
-    }
+    unsafe { with(c, "fmi2GetReal", |i| get_values::<Real>(i, vr, n, value)) }
 }
 
 #[no_mangle]
@@ -466,16 +646,7 @@ pub unsafe extern "C" fn fmi2GetInteger(
     n: usize,
     value: *mut c_int,
 ) -> Fmi2Status {
-    unsafe {
-        with(c, "fmi2GetInteger", |i| {
-            let (vr, value) = (slice(vr, n)?, slice_mut(value, n)?);
-            for (r, out) in vr.iter().zip(value.iter_mut()) {
-                i.var(*r, Type::Integer)?;
-                *out = i.model.get_integer(*r)?;
-            }
-            Ok(OK)
-        })
-    }
+    unsafe { with(c, "fmi2GetInteger", |i| get_values::<Integer>(i, vr, n, value)) }
 }
 
 #[no_mangle]
@@ -485,12 +656,7 @@ pub unsafe extern "C" fn fmi2GetBoolean(
     n: usize,
     _value: *mut c_int,
 ) -> Fmi2Status {
-    unsafe {
-        with(c, "fmi2GetBoolean", |_| match slice(vr, n)?.first() {
-            None => Ok(OK),
-            Some(r) => Err(format!("no Boolean variable with value reference {r}")),
-        })
-    }
+    unsafe { no_boolean(c, "fmi2GetBoolean", vr, n) }
 }
 
 #[no_mangle]
@@ -500,21 +666,7 @@ pub unsafe extern "C" fn fmi2GetString(
     n: usize,
     value: *mut *const c_char,
 ) -> Fmi2Status {
-    unsafe {
-        with(c, "fmi2GetString", |i| {
-            let (vr, value) = (slice(vr, n)?, slice_mut(value, n)?);
-            i.strings.clear();
-            for r in vr {
-                i.var(*r, Type::String)?;
-                let s = i.model.get_string(*r)?;
-                i.strings.push(cstring(&s));
-            }
-            for (out, s) in value.iter_mut().zip(&i.strings) {
-                *out = s.as_ptr();
-            }
-            Ok(OK)
-        })
-    }
+    unsafe { with(c, "fmi2GetString", |i| get_values::<Str>(i, vr, n, value)) }
 }
 
 #[no_mangle]
@@ -524,16 +676,7 @@ pub unsafe extern "C" fn fmi2SetReal(
     n: usize,
     value: *const c_double,
 ) -> Fmi2Status {
-    unsafe {
-        with(c, "fmi2SetReal", |i| {
-            let (vr, value) = (slice(vr, n)?, slice(value, n)?);
-            for (r, x) in vr.iter().zip(value) {
-                i.check_set(*r, Type::Real)?;
-                i.model.set_real(*r, *x)?;
-            }
-            Ok(OK)
-        })
-    }
+    unsafe { with(c, "fmi2SetReal", |i| set_values::<Real>(i, vr, n, value)) }
 }
 
 #[no_mangle]
@@ -543,16 +686,7 @@ pub unsafe extern "C" fn fmi2SetInteger(
     n: usize,
     value: *const c_int,
 ) -> Fmi2Status {
-    unsafe {
-        with(c, "fmi2SetInteger", |i| {
-            let (vr, value) = (slice(vr, n)?, slice(value, n)?);
-            for (r, x) in vr.iter().zip(value) {
-                i.check_set(*r, Type::Integer)?;
-                i.model.set_integer(*r, *x)?;
-            }
-            Ok(OK)
-        })
-    }
+    unsafe { with(c, "fmi2SetInteger", |i| set_values::<Integer>(i, vr, n, value)) }
 }
 
 #[no_mangle]
@@ -562,12 +696,7 @@ pub unsafe extern "C" fn fmi2SetBoolean(
     n: usize,
     _value: *const c_int,
 ) -> Fmi2Status {
-    unsafe {
-        with(c, "fmi2SetBoolean", |_| match slice(vr, n)?.first() {
-            None => Ok(OK),
-            Some(r) => Err(format!("no Boolean variable with value reference {r}")),
-        })
-    }
+    unsafe { no_boolean(c, "fmi2SetBoolean", vr, n) }
 }
 
 #[no_mangle]
@@ -577,22 +706,7 @@ pub unsafe extern "C" fn fmi2SetString(
     n: usize,
     value: *const *const c_char,
 ) -> Fmi2Status {
-    unsafe {
-        with(c, "fmi2SetString", |i| {
-            let (vr, value) = (slice(vr, n)?, slice(value, n)?);
-            for (r, p) in vr.iter().zip(value) {
-                i.check_set(*r, Type::String)?;
-                // SAFETY: NUL-terminated strings from the importer; null is read as empty.
-                let s = if p.is_null() {
-                    String::new()
-                } else {
-                    CStr::from_ptr(*p).to_string_lossy().into_owned()
-                };
-                i.model.set_string(*r, &s)?;
-            }
-            Ok(OK)
-        })
-    }
+    unsafe { with(c, "fmi2SetString", |i| set_values::<Str>(i, vr, n, value)) }
 }
 
 #[no_mangle]
@@ -605,32 +719,12 @@ pub unsafe extern "C" fn fmi2DoStep(
     unsafe {
         with(c, "fmi2DoStep", |i| {
             i.expect(&[Phase::Stepping], "fmi2DoStep")?;
-            // No rollback and no skipping: each step starts where the last one ended.
-            if (t - i.time).abs() > 1e-9 * t.abs().max(1.0) {
-                return Err(format!(
-                    "currentCommunicationPoint = {t} does not continue from the FMU's time {}",
-                    i.time
-                ));
-            }
-            let status = match i.model.do_step(t, h) {
-                Ok(None) => OK,
-                Ok(Some(w)) => {
-                    i.log(WARNING, &format!("fmi2DoStep at t = {t}: {w}"));
-                    WARNING
-                }
-                Err(e) => {
-                    i.last_step = ERROR;
-                    return Err(format!("at t = {t}: {e}"));
-                }
-            };
-            i.time = t + h;
-            i.last_step = status;
-            Ok(status)
+            step(i, "fmi2DoStep", t, h)
         })
     }
 }
 
-unsafe fn unsupported(c: *mut c_void, what: &str, why: &str) -> Fmi2Status {
+pub(crate) unsafe fn unsupported(c: *mut c_void, what: &str, why: &str) -> Fmi2Status {
     unsafe { with(c, what, |_| Err(format!("not supported ({why})"))) }
 }
 

@@ -11,12 +11,12 @@
 #![allow(clippy::missing_safety_doc)]
 
 use crate::ffi::{
-    cstring, free_instance, log3_to, register, slice, slice_mut, with, Fmi2Status as Fmi3Status, Instance,
-    Logger3, Phase, ERROR, OK, WARNING,
+    cstring, enter_initialization, exit_initialization, free_instance, get_values, instantiate, kind_of,
+    log3_to, no_boolean, reset, set_values, step, terminate, text, unsupported, with,
+    Fmi2Status as Fmi3Status, Instance, Integer, Logger3, Phase, Real, Str, Values, ERROR,
 };
-use crate::vars::Type;
-use crate::{new_model, Kind};
-use std::ffi::{c_char, c_double, c_int, c_uint, c_void, CStr};
+use crate::vars::TIME_VR;
+use std::ffi::{c_char, c_double, c_int, c_uint, c_void};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 fn same_count(nvr: usize, n_values: usize) -> Result<(), String> {
@@ -27,12 +27,61 @@ fn same_count(nvr: usize, n_values: usize) -> Result<(), String> {
     }
 }
 
-unsafe fn text(p: *const c_char) -> String {
-    if p.is_null() {
-        String::new()
-    } else {
-        // SAFETY: a NUL-terminated string from the importer.
-        unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+/// Float64: the FMI 2.0 Real plus the independent variable time (vr 999), which is read from
+/// the instance and cannot be set.
+struct Float64;
+
+impl Values for Float64 {
+    type Get = f64;
+    type Set = f64;
+    fn get(i: &mut Instance, vr: &[u32], out: &mut [f64]) -> Result<(), String> {
+        for (r, out) in vr.iter().zip(out.iter_mut()) {
+            *out = if *r == TIME_VR { i.time } else { Real::get_one(i, *r)? };
+        }
+        Ok(())
+    }
+    fn set(i: &mut Instance, vr: &[u32], values: &[f64]) -> Result<(), String> {
+        for (r, x) in vr.iter().zip(values) {
+            if *r == TIME_VR {
+                return Err("time is the independent variable and cannot be set".into());
+            }
+            Real::set_one(i, *r, *x)?;
+        }
+        Ok(())
+    }
+}
+
+/// Every fmi3Get…: the FMI 2.0 getter after checking `nValues`.
+unsafe fn get3<V: Values>(
+    c: *mut c_void,
+    what: &str,
+    vr: *const c_uint,
+    nvr: usize,
+    values: *mut V::Get,
+    n_values: usize,
+) -> Fmi3Status {
+    unsafe {
+        with(c, what, |i| {
+            same_count(nvr, n_values)?;
+            get_values::<V>(i, vr, nvr, values)
+        })
+    }
+}
+
+/// Every fmi3Set…: the FMI 2.0 setter after checking `nValues`.
+unsafe fn set3<V: Values>(
+    c: *mut c_void,
+    what: &str,
+    vr: *const c_uint,
+    nvr: usize,
+    values: *const V::Set,
+    n_values: usize,
+) -> Fmi3Status {
+    unsafe {
+        with(c, what, |i| {
+            same_count(nvr, n_values)?;
+            set_values::<V>(i, vr, nvr, values)
+        })
     }
 }
 
@@ -70,31 +119,14 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
             };
             std::ptr::null_mut()
         };
-        let token = unsafe { text(instantiation_token) };
-        let Some(kind) = Kind::from_guid(&token) else {
-            return refuse(format!(
-                "instantiationToken {token} is neither the controller's {} nor the plant's {}: the modelDescription.xml does not belong to this binary",
-                Kind::Controller.guid(),
-                Kind::Plant.guid()
-            ));
+        let kind = match kind_of("instantiationToken", &unsafe { text(instantiation_token) }) {
+            Ok(kind) => kind,
+            Err(msg) => return refuse(msg),
         };
         if event_mode_used {
             return refuse(format!("{} has no event mode (hasEventMode = false)", kind.model_identifier()));
         }
-        register(Box::new(Instance {
-            kind,
-            name,
-            logger: None,
-            logger3: log_message,
-            env: instance_environment,
-            logging_on,
-            phase: Phase::Instantiated,
-            model: new_model(kind),
-            start_time: 0.0,
-            time: 0.0,
-            last_step: OK,
-            strings: Vec::new(),
-        }))
+        instantiate(kind, name, None, log_message, instance_environment, logging_on)
     }));
     made.unwrap_or(std::ptr::null_mut())
 }
@@ -158,57 +190,24 @@ pub unsafe extern "C" fn fmi3EnterInitializationMode(
 ) -> Fmi3Status {
     unsafe {
         with(c, "fmi3EnterInitializationMode", |i| {
-            i.expect(&[Phase::Instantiated], "fmi3EnterInitializationMode")?;
-            if !start_time.is_finite() {
-                return Err(format!("startTime = {start_time} is not finite"));
-            }
-            i.start_time = start_time;
-            i.time = start_time;
-            i.phase = Phase::Initialization;
-            Ok(OK)
+            enter_initialization(i, "fmi3EnterInitializationMode", Some(start_time))
         })
     }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi3ExitInitializationMode(c: *mut c_void) -> Fmi3Status {
-    unsafe {
-        with(c, "fmi3ExitInitializationMode", |i| {
-            i.expect(&[Phase::Initialization], "fmi3ExitInitializationMode")?;
-            if let Some(w) = i.model.initialize(i.start_time)? {
-                i.log(WARNING, &w);
-            }
-            // Straight into step mode: no event mode.
-            i.phase = Phase::Stepping;
-            i.log(OK, &format!("{} initialized at t = {}", i.kind.model_identifier(), i.start_time));
-            Ok(OK)
-        })
-    }
+    unsafe { with(c, "fmi3ExitInitializationMode", |i| exit_initialization(i, "fmi3ExitInitializationMode")) }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi3Terminate(c: *mut c_void) -> Fmi3Status {
-    unsafe {
-        with(c, "fmi3Terminate", |i| {
-            i.expect(&[Phase::Initialization, Phase::Stepping], "fmi3Terminate")?;
-            i.phase = Phase::Terminated;
-            Ok(OK)
-        })
-    }
+    unsafe { with(c, "fmi3Terminate", |i| terminate(i, "fmi3Terminate")) }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi3Reset(c: *mut c_void) -> Fmi3Status {
-    unsafe {
-        with(c, "fmi3Reset", |i| {
-            i.model = new_model(i.kind);
-            i.phase = Phase::Instantiated;
-            i.start_time = 0.0;
-            i.time = 0.0;
-            i.last_step = OK;
-            Ok(OK)
-        })
-    }
+    unsafe { with(c, "fmi3Reset", reset) }
 }
 
 #[no_mangle]
@@ -219,21 +218,7 @@ pub unsafe extern "C" fn fmi3GetFloat64(
     values: *mut c_double,
     n_values: usize,
 ) -> Fmi3Status {
-    unsafe {
-        with(c, "fmi3GetFloat64", |i| {
-            same_count(nvr, n_values)?;
-            let (vr, values) = (slice(vr, nvr)?, slice_mut(values, nvr)?);
-            for (r, out) in vr.iter().zip(values.iter_mut()) {
-                if *r == crate::vars::TIME_VR {
-                    *out = i.time;
-                    continue;
-                }
-                i.var(*r, Type::Real)?;
-                *out = i.model.get_real(*r)?;
-            }
-            Ok(OK)
-        })
-    }
+    unsafe { get3::<Float64>(c, "fmi3GetFloat64", vr, nvr, values, n_values) }
 }
 
 #[no_mangle]
@@ -244,20 +229,7 @@ pub unsafe extern "C" fn fmi3SetFloat64(
     values: *const c_double,
     n_values: usize,
 ) -> Fmi3Status {
-    unsafe {
-        with(c, "fmi3SetFloat64", |i| {
-            same_count(nvr, n_values)?;
-            let (vr, values) = (slice(vr, nvr)?, slice(values, nvr)?);
-            for (r, x) in vr.iter().zip(values) {
-                if *r == crate::vars::TIME_VR {
-                    return Err("time is the independent variable and cannot be set".into());
-                }
-                i.check_set(*r, Type::Real)?;
-                i.model.set_real(*r, *x)?;
-            }
-            Ok(OK)
-        })
-    }
+    unsafe { set3::<Float64>(c, "fmi3SetFloat64", vr, nvr, values, n_values) }
 }
 
 #[no_mangle]
@@ -268,17 +240,7 @@ pub unsafe extern "C" fn fmi3GetInt32(
     values: *mut i32,
     n_values: usize,
 ) -> Fmi3Status {
-    unsafe {
-        with(c, "fmi3GetInt32", |i| {
-            same_count(nvr, n_values)?;
-            let (vr, values) = (slice(vr, nvr)?, slice_mut(values, nvr)?);
-            for (r, out) in vr.iter().zip(values.iter_mut()) {
-                i.var(*r, Type::Integer)?;
-                *out = i.model.get_integer(*r)?;
-            }
-            Ok(OK)
-        })
-    }
+    unsafe { get3::<Integer>(c, "fmi3GetInt32", vr, nvr, values, n_values) }
 }
 
 #[no_mangle]
@@ -289,17 +251,7 @@ pub unsafe extern "C" fn fmi3SetInt32(
     values: *const i32,
     n_values: usize,
 ) -> Fmi3Status {
-    unsafe {
-        with(c, "fmi3SetInt32", |i| {
-            same_count(nvr, n_values)?;
-            let (vr, values) = (slice(vr, nvr)?, slice(values, nvr)?);
-            for (r, x) in vr.iter().zip(values) {
-                i.check_set(*r, Type::Integer)?;
-                i.model.set_integer(*r, *x)?;
-            }
-            Ok(OK)
-        })
-    }
+    unsafe { set3::<Integer>(c, "fmi3SetInt32", vr, nvr, values, n_values) }
 }
 
 #[no_mangle]
@@ -310,22 +262,7 @@ pub unsafe extern "C" fn fmi3GetString(
     values: *mut *const c_char,
     n_values: usize,
 ) -> Fmi3Status {
-    unsafe {
-        with(c, "fmi3GetString", |i| {
-            same_count(nvr, n_values)?;
-            let (vr, values) = (slice(vr, nvr)?, slice_mut(values, nvr)?);
-            i.strings.clear();
-            for r in vr {
-                i.var(*r, Type::String)?;
-                let s = i.model.get_string(*r)?;
-                i.strings.push(cstring(&s));
-            }
-            for (out, s) in values.iter_mut().zip(&i.strings) {
-                *out = s.as_ptr();
-            }
-            Ok(OK)
-        })
-    }
+    unsafe { get3::<Str>(c, "fmi3GetString", vr, nvr, values, n_values) }
 }
 
 #[no_mangle]
@@ -336,27 +273,7 @@ pub unsafe extern "C" fn fmi3SetString(
     values: *const *const c_char,
     n_values: usize,
 ) -> Fmi3Status {
-    unsafe {
-        with(c, "fmi3SetString", |i| {
-            same_count(nvr, n_values)?;
-            let (vr, values) = (slice(vr, nvr)?, slice(values, nvr)?);
-            for (r, p) in vr.iter().zip(values) {
-                i.check_set(*r, Type::String)?;
-                i.model.set_string(*r, &text(*p))?;
-            }
-            Ok(OK)
-        })
-    }
-}
-
-/// No Boolean variables: an empty call is fine, any value reference is an error.
-unsafe fn no_boolean(c: *mut c_void, what: &str, vr: *const c_uint, nvr: usize) -> Fmi3Status {
-    unsafe {
-        with(c, what, |_| match slice(vr, nvr)?.first() {
-            None => Ok(OK),
-            Some(r) => Err(format!("no Boolean variable with value reference {r}")),
-        })
-    }
+    unsafe { set3::<Str>(c, "fmi3SetString", vr, nvr, values, n_values) }
 }
 
 #[no_mangle]
@@ -403,26 +320,7 @@ pub unsafe extern "C" fn fmi3DoStep(
             if !last_successful_time.is_null() {
                 *last_successful_time = i.time;
             }
-            // No rollback and no skipping: each step starts where the last one ended.
-            if (t - i.time).abs() > 1e-9 * t.abs().max(1.0) {
-                return Err(format!(
-                    "currentCommunicationPoint = {t} does not continue from the FMU's time {}",
-                    i.time
-                ));
-            }
-            let status = match i.model.do_step(t, h) {
-                Ok(None) => OK,
-                Ok(Some(w)) => {
-                    i.log(WARNING, &format!("fmi3DoStep at t = {t}: {w}"));
-                    WARNING
-                }
-                Err(e) => {
-                    i.last_step = ERROR;
-                    return Err(format!("at t = {t}: {e}"));
-                }
-            };
-            i.time = t + h;
-            i.last_step = status;
+            let status = step(i, "fmi3DoStep", t, h)?;
             if !last_successful_time.is_null() {
                 *last_successful_time = i.time;
             }
@@ -437,7 +335,7 @@ macro_rules! unsupported {
     ($($name:ident($($t:ty),*) $why:literal;)*) => {$(
         #[no_mangle]
         pub unsafe extern "C" fn $name(c: *mut c_void $(, _: $t)*) -> Fmi3Status {
-            unsafe { with(c, stringify!($name), |_| Err(concat!("not supported (", $why, ")").to_string())) }
+            unsafe { unsupported(c, stringify!($name), $why) }
         }
     )*};
 }
@@ -507,8 +405,10 @@ unsupported! {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ffi;
-    use crate::vars::{self, Causality};
+    use crate::ffi::{self, OK};
+    use crate::vars::{self, Causality, Type};
+    use crate::Kind;
+    use std::ffi::CStr;
 
     unsafe fn instantiate3(kind: Kind) -> *mut c_void {
         let token = cstring(kind.guid());
