@@ -237,7 +237,7 @@ impl Prepared {
 }
 
 /// What became of one run.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Record {
     /// [`RunSpec::key`].
     pub id: String,
@@ -348,6 +348,22 @@ pub fn parse_specs(text: &str, origin: &str) -> Result<Vec<RunSpec>> {
         specs.push(spec.normalized());
     }
     Ok(specs)
+}
+
+/// Reads records as [`run_all`]'s callers write them, one JSON object a line (a resumed
+/// campaign's `results.jsonl`); `origin` names the text in messages.
+pub fn read_records(text: &str, origin: &str) -> Result<Vec<Record>> {
+    let shorten = |e: serde_json::Error| evsc_config::shorten_quoted(&e.to_string());
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        out.push(
+            serde_json::from_str(line).map_err(|e| anyhow::anyhow!("{origin}:{}: {}", n + 1, shorten(e)))?,
+        );
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

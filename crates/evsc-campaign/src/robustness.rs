@@ -364,6 +364,76 @@ pub fn specs(
     out
 }
 
+/// What a campaign was started with, kept in its folder (`campaign.json`) so that an
+/// interrupted campaign resumes with the same runs: the dispersions as run (runs and seed
+/// included), the controllers, how the runs name the parameters and the parameters themselves
+/// (a changed file is refused on resuming).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Invocation {
+    pub dispersions: Dispersions,
+    pub controllers: Vec<String>,
+    /// The runs' `params`: a built-in set or a file (`None`: the defaults).
+    pub params_name: Option<String>,
+    /// The `estimation.enabled` and `sensors.enabled` switches given over `params_name`.
+    pub switches: BTreeMap<String, bool>,
+    /// The nominal parameters the draws were made from.
+    pub params: SimParams,
+}
+
+/// Why a partial campaign's records cannot be resumed.
+#[derive(Debug, thiserror::Error)]
+pub enum ResumeError {
+    #[error("{origin}: run `{id}` is not one of this campaign's runs")]
+    Unknown { origin: String, id: String },
+    #[error("{origin}: run `{id}` was run with other settings than this campaign plans (was {was}, plans {plans})")]
+    Changed { origin: String, id: String, was: String, plans: String },
+    #[error("{origin}: run `{id}` appears twice")]
+    Twice { origin: String, id: String },
+}
+
+/// The records already done of the planned `specs`, in the specs' order, and the specs still to
+/// run. A record is matched by its id and must have been run from the same specification, the
+/// scenario compared by its file name (the folder may have moved); cancelled runs are run again.
+pub fn resume(
+    specs: &[RunSpec],
+    records: Vec<Record>,
+    origin: &str,
+) -> Result<(Vec<Record>, Vec<RunSpec>), ResumeError> {
+    let file = |s: &str| std::path::Path::new(s).file_name().map(|f| f.to_string_lossy().into_owned());
+    let comparable = |s: &RunSpec| RunSpec { scenario: file(&s.scenario).unwrap_or_default(), ..s.clone() };
+    let planned: BTreeMap<&str, &RunSpec> =
+        specs.iter().map(|s| (s.id.as_deref().unwrap_or(""), s)).collect();
+    let mut done: BTreeMap<String, Record> = BTreeMap::new();
+    for r in records.into_iter().filter(|r| r.error.as_deref() != Some("cancelled")) {
+        let Some(plan) = planned.get(r.id.as_str()) else {
+            return Err(ResumeError::Unknown { origin: origin.into(), id: r.id });
+        };
+        if comparable(plan) != comparable(&r.spec) {
+            let json = |s: &RunSpec| serde_json::to_string(&comparable(s)).unwrap_or_default();
+            return Err(ResumeError::Changed {
+                origin: origin.into(),
+                id: r.id.clone(),
+                was: json(&r.spec),
+                plans: json(plan),
+            });
+        }
+        let id = r.id.clone();
+        if done.insert(id.clone(), Record { spec: (*plan).clone(), ..r }).is_some() {
+            return Err(ResumeError::Twice { origin: origin.into(), id });
+        }
+    }
+    let mut kept = Vec::with_capacity(done.len());
+    let mut todo = Vec::new();
+    for s in specs {
+        match done.remove(s.id.as_deref().unwrap_or("")) {
+            Some(r) => kept.push(r),
+            None => todo.push(s.clone()),
+        }
+    }
+    Ok((kept, todo))
+}
+
 /// Whether a run failed its test: it spun, did not finish, hit more than the test's cones, or (a
 /// sine with dwell) missed FMVSS 126's yaw-rate ratios — and on a dry road (μ ≥ 0.8) its lateral
 /// displacement.
@@ -506,6 +576,37 @@ mod tests {
         // ... and not with fewer.
         let m = n - 10;
         assert!(Probability::wilson(m / 2, m).hi - Probability::wilson(m / 2, m).lo > 0.10);
+    }
+
+    #[test]
+    fn resuming_keeps_the_matching_records_and_refuses_foreign_ones() {
+        let d = Dispersions { runs: 2, ..Dispersions::default() };
+        let p = SimParams::default();
+        let names: Vec<String> = d.tests.iter().map(|t| format!("/old/place/{}.toml", t.name())).collect();
+        let specs = specs(&d, &p, None, &names, &["esc".into(), "off".into()]);
+        let record = |s: &RunSpec, error: Option<&str>| Record {
+            id: s.key(),
+            spec: RunSpec { scenario: s.scenario.replace("/old/place", "/moved"), ..s.clone() },
+            summary: None,
+            error: error.map(str::to_string),
+        };
+        let kept =
+            vec![record(&specs[5], None), record(&specs[1], None), record(&specs[2], Some("cancelled"))];
+        let (done, todo) = resume(&specs, kept, "r.jsonl").unwrap();
+        assert_eq!(done.iter().map(|r| r.id.clone()).collect::<Vec<_>>(), [specs[1].key(), specs[5].key()]);
+        assert_eq!(done[0].spec, specs[1], "named as planned, in the folder where it is now");
+        assert_eq!(todo.len(), specs.len() - 2);
+        assert!(todo.contains(&specs[2]), "a cancelled run runs again");
+        // Another draw under the same id, an unknown id, a run twice: refused, naming the file.
+        let mut other = record(&specs[0], None);
+        other.spec.mu = Some(0.123);
+        let e = resume(&specs, vec![other], "r.jsonl").unwrap_err().to_string();
+        assert!(e.contains("r.jsonl") && e.contains("other settings"), "{e}");
+        let mut stranger = record(&specs[0], None);
+        stranger.id = "nothing/0/esc".into();
+        assert!(matches!(resume(&specs, vec![stranger], "r"), Err(ResumeError::Unknown { .. })));
+        let twice = vec![record(&specs[0], None), record(&specs[0], None)];
+        assert!(matches!(resume(&specs, twice, "r"), Err(ResumeError::Twice { .. })));
     }
 
     #[test]

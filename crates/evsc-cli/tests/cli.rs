@@ -886,3 +886,67 @@ fn robustness_runs_a_dispersion_file_and_refuses_a_bad_one_before_any_run() {
     let html = std::fs::read_to_string(dir.join("robustness.html")).unwrap();
     assert!(html.contains("<td>step-steer</td>") && html.contains("<svg"), "the table and the picture");
 }
+
+#[test]
+fn an_interrupted_robustness_campaign_resumes_to_the_same_figures() {
+    let d = tmp_dir("robustness-resume");
+    let out = d.join("out");
+    let spec = d.join("d.toml");
+    std::fs::write(&spec, "runs = 3\n[[test]]\nscenario = \"step-steer\"\nmu = [0.5, 0.9]\n").unwrap();
+    let args =
+        ["robustness", "--dispersions", spec.to_str().unwrap(), "--controllers", "off,esc", "--threads", "2"];
+    let o = evsc(&[&args[..], &["--out", out.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let full = out.join("robustness-001");
+    let read = |p: &std::path::Path| std::fs::read_to_string(p).unwrap();
+    let json = |p: &std::path::Path| -> serde_json::Value { serde_json::from_str(&read(p)).unwrap() };
+    // A complete campaign has nothing to resume.
+    let o = evsc(&["robustness", "--resume", full.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("complete"), "{}", stderr(&o));
+    // The folder as an interruption leaves it: two of six runs written, marked partial.
+    let part = d.join("part");
+    std::fs::create_dir_all(&part).unwrap();
+    std::fs::copy(full.join("campaign.json"), part.join("campaign.json")).unwrap();
+    let lines: Vec<String> = read(&full.join("results.jsonl")).lines().map(str::to_string).collect();
+    assert_eq!(lines.len(), 6);
+    std::fs::write(part.join("results.jsonl"), format!("{}\n{}\n", lines[3], lines[0])).unwrap();
+    let mut doc = json(&full.join("robustness.json"));
+    doc["partial"] = true.into();
+    std::fs::write(part.join("robustness.json"), doc.to_string()).unwrap();
+    // Parameters are the campaign's own.
+    let o = evsc(&["robustness", "--resume", part.to_str().unwrap(), "--params", "realistic"]);
+    assert!(!o.status.success() && stderr(&o).contains("--params"), "{}", stderr(&o));
+    let o = evsc(&["robustness", "--resume", part.to_str().unwrap(), "--threads", "2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("2 of 6 runs done, 4 to run"), "{}", stderr(&o));
+    let resumed = json(&part.join("robustness.json"));
+    assert_eq!(resumed["partial"], false);
+    assert_eq!(resumed["report"], json(&full.join("robustness.json"))["report"]);
+    // The same records in the same order, the two kept ones as they were.
+    let now: Vec<serde_json::Value> =
+        read(&part.join("results.jsonl")).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let was: Vec<serde_json::Value> = lines.iter().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(now.len(), 6);
+    for (a, b) in now.iter().zip(&was) {
+        assert_eq!(a["id"], b["id"]);
+        for k in ["spun", "completed", "cone_hits", "indices", "max_abs_beta_deg"] {
+            assert_eq!(a["summary"][k], b["summary"][k], "{} {k}", a["id"]);
+        }
+    }
+    assert_eq!(now[3]["summary"]["wall_time_s"], was[3]["summary"]["wall_time_s"], "kept, not run again");
+    // Records of another campaign (another seed) are refused, naming the file and the run.
+    let mut inv = json(&part.join("campaign.json"));
+    inv["dispersions"]["seed"] = 99.into();
+    std::fs::write(part.join("campaign.json"), inv.to_string()).unwrap();
+    let mut doc = json(&part.join("robustness.json"));
+    doc["partial"] = true.into();
+    std::fs::write(part.join("robustness.json"), doc.to_string()).unwrap();
+    let before = read(&part.join("results.jsonl"));
+    let o = evsc(&["robustness", "--resume", part.to_str().unwrap()]);
+    let e = stderr(&o);
+    assert!(!o.status.success() && e.contains("results.jsonl") && e.contains("other settings"), "{e}");
+    assert_eq!(read(&part.join("results.jsonl")), before, "nothing lost");
+    let o = evsc(&["robustness", "--resume", d.join("nowhere").to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("campaign.json"), "{}", stderr(&o));
+    std::fs::remove_dir_all(&d).unwrap();
+}

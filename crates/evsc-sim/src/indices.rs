@@ -8,30 +8,42 @@ use crate::metrics;
 use crate::road::Road;
 use crate::runner::RunOutput;
 use crate::scenario::{Direction, Scenario, Steering};
-use serde::Serialize;
+use serde::{Deserialize, Deserializer, Serialize};
 use serde_json::{json, Map, Value};
+
+/// A summary read back (a resumed campaign's records): `null`, how JSON writes a NaN, is NaN.
+fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
 
 /// Slip ratio beyond which Pκ counts, for every controller alike [-].
 pub const EVAL_SLIP_LIMIT: f64 = 0.10;
 
 /// The paper's performance indices (lower is better for all four).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Indices {
     /// Handling: RMS of γ − γref [rad/s].
+    #[serde(deserialize_with = "f64_or_nan")]
     pub p_gamma: f64,
     /// Stability: ∫ |Vy| dt [m].
+    #[serde(deserialize_with = "f64_or_nan")]
     pub p_vy: f64,
     /// Energy: ∫ Σ |ΔT_i ω_i| dt, the work of the additional torques [J].
+    #[serde(deserialize_with = "f64_or_nan")]
     pub p_t: f64,
     /// Anti-skid: ∫ Σ max(0, |κ_i| − 0.1) dt [s].
+    #[serde(deserialize_with = "f64_or_nan")]
     pub p_kappa: f64,
 }
 
 /// Step-time statistics [µs].
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StepTimes {
+    #[serde(deserialize_with = "f64_or_nan")]
     pub median: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub p99: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub max: f64,
 }
 
@@ -46,22 +58,30 @@ fn step_times(log: &[Sample]) -> StepTimes {
 }
 
 /// The summary of one run (`summary.json`; fields are added over time, never renamed).
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Summary {
     pub scenario: String,
     pub controller: String,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub mu: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub duration_s: f64,
     pub completed: bool,
     pub spun: bool,
     pub indices: Indices,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub max_abs_beta_deg: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub max_abs_vy_mps: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub max_abs_yaw_err_radps: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub max_abs_slip: f64,
     pub cone_hits: usize,
     pub min_stability_index: Option<f64>,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub wall_time_s: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub realtime_factor: f64,
     /// Wall time of the controller's step [µs]: median, 99th percentile, largest.
     pub step_us: StepTimes,
@@ -76,8 +96,10 @@ pub struct Summary {
     pub torque_oscillation: TorqueOscillation,
     /// Longest uninterrupted time [s] with a wheel's |slip ratio| beyond 0.2 while the car runs at
     /// 15 km/h or more (UN ECE R13 allows wheel lock below that speed).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub longest_wheel_slip_s: f64,
     /// Mean over the run of Σ|ΔT| over the four wheels [N·m]: how much the controller intervenes.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub mean_abs_torque_add_nm: f64,
     /// Figures of the maneuver (sine with dwell, step steer, lane change, μ-split).
     pub maneuver: Map<String, Value>,
@@ -88,19 +110,24 @@ pub struct Summary {
 /// The estimator against the plant's truth (`docs/estimation.md`). Each estimate is set against
 /// the truth at the instant of the measurement it came from (the sample before it), at Vx ≥
 /// [`ESTIMATION_MIN_SPEED`].
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct EstimationErrors {
     /// RMS errors of Vx and Vy [m/s] and of the sideslip β [deg].
+    #[serde(deserialize_with = "f64_or_nan")]
     pub vx_rms_mps: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub vy_rms_mps: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub beta_rms_deg: f64,
     /// Largest |Vy| error [m/s].
+    #[serde(deserialize_with = "f64_or_nan")]
     pub vy_max_mps: f64,
     /// When the car first used half the road's friction (√(ax² + ay²) ≥ 0.5 μ g) [s], if it did.
     pub excited_at_s: Option<f64>,
     /// |μ̂ − μ| one second after that [-].
     pub mu_error_1s: Option<f64>,
     /// Longest stretch with μ̂ > μ + 0.1 while the car used half the friction or more [s].
+    #[serde(deserialize_with = "f64_or_nan")]
     pub mu_over_s: f64,
     /// Periods with a sensor fault flagged.
     pub fault_periods: usize,
@@ -445,11 +472,13 @@ fn braking_in_turn(out: &RunOutput, log: &[Sample], radius_m: Option<f64>) -> Ma
 }
 
 /// Chatter of the additional torques (docs/indices.md).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TorqueOscillation {
     /// Share of the ΔT power above 10 Hz, power-weighted over the wheels [-].
+    #[serde(deserialize_with = "f64_or_nan")]
     pub hf_share: f64,
     /// Direction reversals of ΔT per second (5 N·m hysteresis), the largest over the wheels [1/s].
+    #[serde(deserialize_with = "f64_or_nan")]
     pub reversals_per_s: f64,
 }
 

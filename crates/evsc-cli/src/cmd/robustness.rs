@@ -40,6 +40,10 @@ pub struct Args {
     /// Print the report's JSON instead of the table.
     #[arg(long)]
     json: bool,
+    /// Finish an interrupted campaign in its folder: the runs it holds are kept, the others run
+    /// (with the dispersions, controllers and parameters it was started with).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["dispersions", "show", "runs", "seed", "write_specs"])]
+    resume: Option<PathBuf>,
     #[command(flatten)]
     params: ParamsArg,
 }
@@ -50,6 +54,9 @@ pub fn run(a: Args) -> Result<()> {
     if a.show {
         print!("{}", Dispersions::show());
         return Ok(());
+    }
+    if let Some(dir) = &a.resume {
+        return resume(&a, dir);
     }
     let known = evsc_campaign::controllers::available();
     anyhow::ensure!(!a.controllers.is_empty(), "--controllers is empty");
@@ -89,17 +96,19 @@ pub fn run(a: Args) -> Result<()> {
         (None, Some(r)) => r.path().join("scenarios"),
         (None, None) => unreachable!("a campaign without --write-specs has its folder"),
     };
-    let scenarios = robustness::prepare_scenarios(&d, &params, &scenario_dir)?;
-    let mut specs = robustness::specs(&d, &params, name.as_deref(), &scenarios, &a.controllers);
     // The on/off switches as the keys they set, so that each run reads them as `--params` did.
-    let switches = [("estimation.enabled", a.params.estimation), ("sensors.enabled", a.params.sensors)];
-    for s in &mut specs {
-        for (k, v) in switches {
-            if let Some(v) = v {
-                s.overrides.insert(k.into(), serde_json::json!(v == Switch::On));
-            }
-        }
-    }
+    let switches = [("estimation.enabled", a.params.estimation), ("sensors.enabled", a.params.sensors)]
+        .into_iter()
+        .filter_map(|(k, v)| Some((k.to_string(), v? == Switch::On)))
+        .collect();
+    let invocation = robustness::Invocation {
+        dispersions: d,
+        controllers: a.controllers.clone(),
+        params_name: name,
+        switches,
+        params,
+    };
+    let specs = plan(&invocation, &scenario_dir)?;
     if let Some(path) = &a.write_specs {
         let mut lines = Vec::new();
         for s in &specs {
@@ -110,6 +119,128 @@ pub fn run(a: Args) -> Result<()> {
         println!("wrote {} run specifications to {}", specs.len(), path.display());
         return Ok(());
     }
+    let Some(run_dir) = run_dir else { unreachable!("a campaign without --write-specs has its folder") };
+    evsc_report::atomic::write(
+        &run_dir.path().join("campaign.json"),
+        serde_json::to_string_pretty(&invocation)?.as_bytes(),
+    )?;
+    let (from, to) = (run_dir.path().display().to_string(), run_dir.dest().display().to_string());
+    let todo = specs.clone();
+    let outcome = execute(&a, &invocation, run_dir.path(), &specs, Vec::new(), todo, 0.0, &|r| {
+        // The records name the scenarios in the campaign's folder under its final name.
+        if let Some(rest) = r.spec.scenario.strip_prefix(&from) {
+            r.spec.scenario = format!("{to}{rest}");
+        }
+    })?;
+    let dir = run_dir.finish()?;
+    conclude(&a, outcome, &dir, specs.len())
+}
+
+/// Every run of a campaign, its scenarios written into `scenario_dir`.
+fn plan(
+    inv: &robustness::Invocation,
+    scenario_dir: &std::path::Path,
+) -> Result<Vec<evsc_campaign::batch::RunSpec>> {
+    let scenarios = robustness::prepare_scenarios(&inv.dispersions, &inv.params, scenario_dir)?;
+    let mut specs = robustness::specs(
+        &inv.dispersions,
+        &inv.params,
+        inv.params_name.as_deref(),
+        &scenarios,
+        &inv.controllers,
+    );
+    for s in &mut specs {
+        for (k, v) in &inv.switches {
+            s.overrides.insert(k.clone(), serde_json::json!(v));
+        }
+    }
+    Ok(specs)
+}
+
+/// `--resume DIR`: the campaign as it was started, the runs its records hold kept, the others run,
+/// the folder's files rewritten in place (each atomically).
+fn resume(a: &Args, dir: &std::path::Path) -> Result<()> {
+    anyhow::ensure!(
+        a.params.params.is_none() && a.params.estimation.is_none() && a.params.sensors.is_none(),
+        "--resume runs the campaign with the parameters it was started with: leave out --params, --estimation \
+         and --sensors"
+    );
+    let read = |name: &str| {
+        let path = dir.join(name);
+        std::fs::read_to_string(&path).with_context(|| {
+            format!("{}: cannot read (is {} a robustness campaign's folder?)", path.display(), dir.display())
+        })
+    };
+    let origin = dir.join("campaign.json").display().to_string();
+    let invocation: robustness::Invocation = serde_json::from_str(&read("campaign.json")?)
+        .with_context(|| format!("{origin}: not a campaign's invocation"))?;
+    let status: serde_json::Value = serde_json::from_str(&read("robustness.json")?)
+        .with_context(|| format!("{}: not a campaign's results", dir.join("robustness.json").display()))?;
+    anyhow::ensure!(
+        status.get("partial").and_then(|p| p.as_bool()) == Some(true),
+        "{}: the campaign is complete, nothing to resume",
+        dir.display()
+    );
+    let elapsed = status.get("elapsed_s").and_then(|e| e.as_f64()).unwrap_or(0.0);
+    // The parameters must be what the draws were made from.
+    let now = ParamsArg {
+        params: invocation.params_name.as_ref().map(PathBuf::from),
+        estimation: None,
+        sensors: None,
+    }
+    .load()?;
+    let mut now = now;
+    for (k, v) in &invocation.switches {
+        match k.as_str() {
+            "estimation.enabled" => now.estimation.enabled = *v,
+            "sensors.enabled" => now.sensors.enabled = *v,
+            _ => anyhow::bail!("{origin}: unknown switch `{k}`"),
+        }
+    }
+    anyhow::ensure!(
+        now == invocation.params,
+        "{origin}: the parameters `{}` have changed since the campaign started; resuming would mix two cars",
+        invocation.params_name.as_deref().unwrap_or("(built-in defaults)")
+    );
+    robustness::Dispersions::check(&invocation.dispersions, &origin, invocation.controllers.len())?;
+    let specs = plan(&invocation, &dir.join("scenarios"))?;
+    let results = dir.join("results.jsonl");
+    let records =
+        evsc_campaign::batch::read_records(&read("results.jsonl")?, &results.display().to_string())?;
+    let (done, todo) = robustness::resume(&specs, records, &results.display().to_string())?;
+    eprintln!(
+        "resuming {}: {} of {} runs done, {} to run",
+        dir.display(),
+        done.len(),
+        specs.len(),
+        todo.len()
+    );
+    let outcome = execute(a, &invocation, dir, &specs, done, todo, elapsed, &|_| {})?;
+    conclude(a, outcome, dir, specs.len())
+}
+
+/// What a campaign's execution leaves: its report document, the records, the time.
+struct Outcome {
+    doc: serde_json::Value,
+    report: Report,
+    runs: usize,
+    elapsed: f64,
+    partial: bool,
+}
+
+/// Runs `todo` beside the records `done`, then writes results.jsonl, robustness.json, the
+/// picture and the page into `dir` (every run of `specs` in their order; cancelled ones left out).
+#[allow(clippy::too_many_arguments)]
+fn execute(
+    a: &Args,
+    inv: &robustness::Invocation,
+    dir: &std::path::Path,
+    specs: &[evsc_campaign::batch::RunSpec],
+    done: Vec<evsc_campaign::batch::Record>,
+    todo: Vec<evsc_campaign::batch::RunSpec>,
+    elapsed_before: f64,
+    rename: &dyn Fn(&mut evsc_campaign::batch::Record),
+) -> Result<Outcome> {
     let _ = ctrlc::set_handler(|| {
         if CANCEL.swap(true, Ordering::SeqCst) {
             std::process::exit(130);
@@ -120,71 +251,63 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(w) = capped {
         eprintln!("warning: {w}");
     }
-    let bar = progress_bar(specs.len() as u64, "robustness");
+    let bar = progress_bar(todo.len() as u64, "robustness");
     let start = std::time::Instant::now();
-    let records = run_all(&specs, threads, &|n| bar.set_position(n as u64), &CANCEL);
-    let elapsed = start.elapsed().as_secs_f64();
+    let ran = run_all(&todo, threads, &|n| bar.set_position(n as u64), &CANCEL);
+    let elapsed = elapsed_before + start.elapsed().as_secs_f64();
     bar.finish_and_clear();
     // Interrupted: what finished is written, marked partial (the cancelled runs left out).
     let partial = CANCEL.load(Ordering::SeqCst);
-    let records: Vec<_> = records.into_iter().filter(|r| r.error.as_deref() != Some("cancelled")).collect();
-    let report = robustness::report(&d, &a.controllers, &records);
-    let Some(run_dir) = run_dir else { unreachable!("a campaign without --write-specs has its folder") };
-    let part = run_dir.path().to_path_buf();
-    let (from, to) = (part.display().to_string(), run_dir.dest().display().to_string());
-    let records: Vec<_> = records
+    let mut by_id: std::collections::HashMap<String, evsc_campaign::batch::Record> = done
         .into_iter()
+        .chain(ran.into_iter().filter(|r| r.error.as_deref() != Some("cancelled")))
         .map(|mut r| {
-            if let Some(rest) = r.spec.scenario.strip_prefix(&from) {
-                r.spec.scenario = format!("{to}{rest}");
-            }
-            r
+            rename(&mut r);
+            (r.id.clone(), r)
         })
         .collect();
+    let records: Vec<_> = specs.iter().filter_map(|s| by_id.remove(&s.key())).collect();
+    let report = robustness::report(&inv.dispersions, &inv.controllers, &records);
     let mut lines = Vec::new();
     for r in &records {
         serde_json::to_writer(&mut lines, r)?;
         lines.write_all(b"\n")?;
     }
-    evsc_report::atomic::write(&part.join("results.jsonl"), &lines)?;
+    evsc_report::atomic::write(&dir.join("results.jsonl"), &lines)?;
     let doc = serde_json::json!({
         "elapsed_s": elapsed, "runs": records.len(), "planned": specs.len(), "partial": partial, "report": &report,
     });
-    evsc_report::atomic::write(
-        &part.join("robustness.json"),
-        serde_json::to_string_pretty(&doc)?.as_bytes(),
-    )?;
-    figure(&report).save(&part.join("robustness")).context("cannot draw the failure probabilities")?;
+    evsc_report::atomic::write(&dir.join("robustness.json"), serde_json::to_string_pretty(&doc)?.as_bytes())?;
+    figure(&report).save(&dir.join("robustness")).context("cannot draw the failure probabilities")?;
     let svg = evsc_report::html::Figure::from_file(
         "Failure probability against road friction, a panel per test (dashed: Wilson 95 %)",
-        &part.join("robustness.svg"),
+        &dir.join("robustness.svg"),
     )?;
+    let sensors_on = inv.params.sensors.enabled || inv.switches.get("sensors.enabled") == Some(&true);
     evsc_report::atomic::write(
-        &part.join("robustness.html"),
-        page(
-            &report,
-            records.len(),
-            elapsed,
-            params.sensors.enabled || a.params.sensors == Some(Switch::On),
-            svg,
-        )
-        .as_bytes(),
+        &dir.join("robustness.html"),
+        page(&report, records.len(), elapsed, sensors_on, svg).as_bytes(),
     )?;
-    let dir = run_dir.finish()?;
-    if partial {
+    Ok(Outcome { doc, report, runs: records.len(), elapsed, partial })
+}
+
+/// The last word: exit 130 on an interrupted campaign, else the table (or the JSON).
+fn conclude(a: &Args, o: Outcome, dir: &std::path::Path, planned: usize) -> Result<()> {
+    if o.partial {
         eprintln!(
-            "interrupted: {} holds the {} of {} runs that finished (partial)",
+            "interrupted: {} holds the {} of {planned} runs that finished (partial; `evsc robustness --resume {}` \
+             finishes it)",
             dir.display(),
-            records.len(),
-            specs.len()
+            o.runs,
+            dir.display()
         );
         std::process::exit(130);
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&doc)?);
+        println!("{}", serde_json::to_string_pretty(&o.doc)?);
         return Ok(());
     }
-    print_table(&report, records.len(), elapsed);
+    print_table(&o.report, o.runs, o.elapsed);
     println!("Wrote {}", dir.display());
     Ok(())
 }
