@@ -64,9 +64,9 @@ const FIELDS: usize = Measurement::FIELDS;
 /// The lower layer's solver: the host's default.
 type Lower = HingeNewton;
 
-/// The lower layer's solver as built.
-fn lower() -> Lower {
-    HingeNewton::default()
+/// The lower layer's solver as built, in its place.
+fn lower_in(s: &mut MaybeUninit<Lower>) -> &mut Lower {
+    HingeNewton::default_in(s)
 }
 
 /// Controller A as the host builds it (crates/evsc-campaign's `adaptive`, on true states).
@@ -120,27 +120,73 @@ fn tick_clock() -> f64 {
     ticks() as f64 * PROF_SCALE
 }
 
-/// Controller A in the static storage.
+/// Controller A built in the static storage, in place (evsc-core's `new_in`): it never passes
+/// through the stack.
 #[inline(never)]
 fn new_controller() -> &'static mut ControllerA {
     let p = Params::default();
-    let c = Plausible::new(
-        &p,
-        Nmpc::new(&p, Mode::Adaptive, "adaptive", NewtonSolver::from_params(&p), lower(), zero_clock),
-        false,
-    );
     // SAFETY: single-threaded, no interrupts, called once, before `new_profiled`.
-    unsafe { (*CONTROLLER.a).write(c) }
+    let slot = unsafe { &mut *CONTROLLER.a };
+    Plausible::new_in(
+        slot,
+        &p,
+        |s| {
+            let mode = Mode::Adaptive;
+            Nmpc::new_in(
+                s,
+                &p,
+                mode,
+                "adaptive",
+                |s| NewtonSolver::from_params_in(s, &p),
+                lower_in,
+                zero_clock,
+            )
+        },
+        false,
+    )
 }
 
-/// Controller A with timed solvers and the counting clock, in the same storage.
+/// Controller A with timed solvers and the counting clock, in the same storage, in place.
 #[inline(never)]
 fn new_profiled() -> &'static mut ProfiledA {
     let p = Params::default();
-    let (u, q) = (Timed(NewtonSolver::from_params(&p)), Timed(lower()));
-    let c = Plausible::new(&p, Nmpc::new(&p, Mode::Adaptive, "adaptive", u, q, tick_clock), false);
     // SAFETY: as above; the first controller is no longer used.
-    unsafe { (*CONTROLLER.profiled).write(c) }
+    let slot = unsafe { &mut *CONTROLLER.profiled };
+    Plausible::new_in(
+        slot,
+        &p,
+        |s| {
+            let (mode, lower, clock) = (Mode::Adaptive, timed_lower_in, tick_clock);
+            Nmpc::new_in(
+                s,
+                &p,
+                mode,
+                "adaptive",
+                |s| timed_in(s, |s| NewtonSolver::from_params_in(s, &p)),
+                lower,
+                clock,
+            )
+        },
+        false,
+    )
+}
+
+/// The timed lower-layer solver, in its place.
+fn timed_lower_in(s: &mut MaybeUninit<Timed<Lower>>) -> &mut Timed<Lower> {
+    timed_in(s, lower_in)
+}
+
+/// A timed solver built in place by `build`, the solver's own in-place constructor.
+fn timed_in<S>(
+    slot: &mut MaybeUninit<Timed<S>>,
+    build: impl FnOnce(&mut MaybeUninit<S>) -> &mut S,
+) -> &mut Timed<S> {
+    let inner = slot.as_mut_ptr().cast::<S>();
+    // SAFETY: `Timed` is `repr(transparent)` over `S`: its slot is a slot of `S`.
+    let built = build(unsafe { &mut *inner.cast::<MaybeUninit<S>>() });
+    assert!(core::ptr::eq(built, inner), "built elsewhere than in its slot");
+    // SAFETY: the `S` in the slot is initialized (built there), and with it the `Timed<S>`.
+    unsafe { slot.assume_init_mut() }
 }
 
 /// Ticks and iterations of the last upper solve and of the QP solves since the last reset.
@@ -150,6 +196,7 @@ static QP_TICKS: AtomicU32 = AtomicU32::new(0);
 static QP_ITERATIONS: AtomicU32 = AtomicU32::new(0);
 
 /// A solver that times its calls; it solves exactly as the solver it wraps.
+#[repr(transparent)]
 struct Timed<S>(S);
 
 impl<S: UpperSolver> UpperSolver for Timed<S> {

@@ -206,7 +206,8 @@ size_t evsc_ecu_align_of_controller(void);
 //
 // The controller lives in `memory` until the caller reuses it; nothing needs freeing (call
 // [`evsc_ecu_init`] again on the same memory to rebuild it; there is no destructor to run). The
-// construction needs about 2 × the controller's size of stack on top of the caller's.
+// controller is built in place: the construction needs a few KiB of stack on top of the
+// caller's, not a copy of the controller.
 //
 // # Safety
 //

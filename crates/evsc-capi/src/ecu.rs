@@ -17,7 +17,7 @@ use crate::{
     guard, EvscMeasurement, EvscOutput, EVSC_ERR_ARGUMENT, EVSC_ERR_INTERNAL, EVSC_ERR_NULL, EVSC_OK,
 };
 use core::ffi::c_void;
-use core::mem::{align_of, size_of};
+use core::mem::{align_of, size_of, MaybeUninit};
 use evsc_core::control::Controller;
 use evsc_core::params::Params;
 
@@ -31,6 +31,20 @@ pub struct EvscEcuController {
 /// A fresh controller A at the defaults, as `firmware/src/main.rs` builds it.
 pub fn controller_a() -> ControllerA {
     evsc_core::ecu::controller_a(&Params::default(), evsc_core::ecu::zero_clock)
+}
+
+/// Builds controller A in `*c` in place (`evsc_core::ecu::controller_a_in`): it does not pass
+/// through the stack.
+///
+/// # Safety
+///
+/// `c` must be valid for writes of an `EvscEcuController` and aligned, and not otherwise used
+/// during the call.
+unsafe fn build_in(c: *mut EvscEcuController) {
+    // SAFETY: the caller's contract; `inner` is the struct's only field, so the struct is
+    // initialized once it is.
+    let slot = unsafe { &mut *core::ptr::addr_of_mut!((*c).inner).cast::<MaybeUninit<ControllerA>>() };
+    evsc_core::ecu::controller_a_in(slot, &Params::default(), evsc_core::ecu::zero_clock);
 }
 
 /// Bytes of memory [`evsc_ecu_init`] needs.
@@ -52,7 +66,8 @@ pub extern "C" fn evsc_ecu_align_of_controller() -> usize {
 ///
 /// The controller lives in `memory` until the caller reuses it; nothing needs freeing (call
 /// [`evsc_ecu_init`] again on the same memory to rebuild it; there is no destructor to run). The
-/// construction needs about 2 × the controller's size of stack on top of the caller's.
+/// controller is built in place: the construction needs a few KiB of stack on top of the
+/// caller's, not a copy of the controller.
 ///
 /// # Safety
 ///
@@ -78,9 +93,10 @@ pub unsafe extern "C" fn evsc_ecu_init(
             if size < size_of::<EvscEcuController>() || !c.is_aligned() {
                 return EVSC_ERR_ARGUMENT;
             }
-            // SAFETY: `memory` holds `size` writable bytes, enough and aligned (checked above).
+            // SAFETY: `memory` holds `size` writable bytes, enough and aligned (checked above);
+            // the controller, the struct's only field, is built there in place.
             unsafe {
-                c.write(EvscEcuController { inner: controller_a() });
+                build_in(c);
                 out.write(c);
             }
             EVSC_OK
@@ -134,10 +150,10 @@ pub unsafe extern "C" fn evsc_ecu_reset(c: *mut EvscEcuController) -> i32 {
             if c.is_null() {
                 return EVSC_ERR_NULL;
             }
-            // Built anew rather than `Controller::reset`, which keeps the lower layer's warm
-            // start: the same stack as `evsc_ecu_init`.
-            // SAFETY: the caller's contract.
-            unsafe { (*c).inner = controller_a() };
+            // Built anew in place rather than `Controller::reset`, which keeps the lower layer's
+            // warm start: the same stack as `evsc_ecu_init`.
+            // SAFETY: the caller's contract; the old controller has no destructor to run.
+            unsafe { build_in(c) };
             EVSC_OK
         },
         |_| EVSC_ERR_INTERNAL,

@@ -7,7 +7,10 @@
 //! positive counter-clockwise). Wheels are indexed `0 = front-left, 1 = front-right, 2 = rear-left,
 //! 3 = rear-right` (the paper's 1–4).
 #![no_std]
-#![forbid(unsafe_code)]
+// Denied everywhere but in the in-place constructors (`new_in`, [`inplace`]), which allow it
+// item by item: they build the controller where it lives, a static say, without it passing
+// through the stack.
+#![deny(unsafe_code)]
 
 #[cfg(test)]
 extern crate std;
@@ -17,6 +20,7 @@ pub mod control;
 pub mod ecu;
 pub mod esc;
 pub mod estimation;
+pub mod inplace;
 pub mod lower;
 pub mod math;
 pub mod nmpc;

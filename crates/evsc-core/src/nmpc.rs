@@ -19,6 +19,7 @@
 use crate::adaptive::requirements;
 use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
 use crate::estimation::spin_balance_force;
+use crate::inplace::{self, built_in_place};
 use crate::lower::{condense, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS};
 use crate::math::ramp;
 use crate::online::{Handling, OnlineCar};
@@ -33,6 +34,8 @@ use crate::vehicle::kinematics::{slip_angle, wheel_positions, wheel_speed_coeffs
 use crate::vehicle::loads::wheel_loads;
 use crate::vehicle::three_dof::{Context, Model};
 use crate::vehicle::wheel::slip_ratio;
+use core::mem::MaybeUninit;
+use core::ptr::addr_of_mut;
 use nalgebra::{Vector3, Vector4};
 
 /// The slip ratios the driver's torque alone would hold on each wheel: Fx = Td / Re against the
@@ -136,25 +139,53 @@ pub fn low_speed_fade(p: &Params, vx: f64) -> f64 {
 impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
     /// `clock` returns seconds (for the solvers' time caps and the step times).
     pub fn new(p: &Params, mode: Mode, name: &'static str, upper: U, qp: Q, clock: fn() -> f64) -> Self {
-        Nmpc {
-            p: *p,
-            mode,
-            name,
-            upper,
-            qp,
-            reference: YawReference::new(p.upper.ts),
-            u_prev: [0.0; 4],
-            xs: [[0.0; MAX_VARS]; 4],
-            clock,
-            last_torque: [0.0; 4],
-            last_omega: None,
-            slip: SlipControl::default(),
-            online: OnlineCar::new(p),
-            ay_ref: 0.0,
-            fallbacks: 0,
-            held: 0,
-            times: [0.0; Stage::ALL.len()],
-            mark_at: 0.0,
+        let mut slot = MaybeUninit::uninit();
+        Nmpc::new_in(&mut slot, p, mode, name, |s| s.write(upper), |s| s.write(qp), clock);
+        // SAFETY: `new_in` initialized the slot.
+        #[allow(unsafe_code)]
+        unsafe {
+            slot.assume_init()
+        }
+    }
+
+    /// [`Nmpc::new`] built where it is to live ([`crate::inplace`]), the solvers by `upper` and
+    /// `qp` in their places (each must return its place: checked).
+    pub fn new_in<'a>(
+        slot: &'a mut MaybeUninit<Self>,
+        p: &Params,
+        mode: Mode,
+        name: &'static str,
+        upper: impl FnOnce(&mut MaybeUninit<U>) -> &mut U,
+        qp: impl FnOnce(&mut MaybeUninit<Q>) -> &mut Q,
+        clock: fn() -> f64,
+    ) -> &'a mut Self {
+        let s = slot.as_mut_ptr();
+        // SAFETY: `s` points to the slot, valid for writes; the solvers are built in their
+        // fields (checked) and every other field written before the slot is taken as
+        // initialized.
+        #[allow(unsafe_code)]
+        unsafe {
+            let field = addr_of_mut!((*s).upper);
+            built_in_place(upper(inplace::slot(field)), field);
+            let field = addr_of_mut!((*s).qp);
+            built_in_place(qp(inplace::slot(field)), field);
+            addr_of_mut!((*s).p).write(*p);
+            addr_of_mut!((*s).mode).write(mode);
+            addr_of_mut!((*s).name).write(name);
+            addr_of_mut!((*s).reference).write(YawReference::new(p.upper.ts));
+            addr_of_mut!((*s).u_prev).write([0.0; 4]);
+            addr_of_mut!((*s).xs).write([[0.0; MAX_VARS]; 4]);
+            addr_of_mut!((*s).clock).write(clock);
+            addr_of_mut!((*s).last_torque).write([0.0; 4]);
+            addr_of_mut!((*s).last_omega).write(None);
+            addr_of_mut!((*s).slip).write(SlipControl::default());
+            addr_of_mut!((*s).online).write(OnlineCar::new(p));
+            addr_of_mut!((*s).ay_ref).write(0.0);
+            addr_of_mut!((*s).fallbacks).write(0);
+            addr_of_mut!((*s).held).write(0);
+            addr_of_mut!((*s).times).write([0.0; Stage::ALL.len()]);
+            addr_of_mut!((*s).mark_at).write(0.0);
+            slot.assume_init_mut()
         }
     }
 }

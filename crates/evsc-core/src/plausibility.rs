@@ -19,7 +19,10 @@
 //! checked here. No heap: a few numbers per signal.
 
 use crate::control::{additional_torque_range, Controller, Diagnostics, Measurement, Output, Status};
+use crate::inplace::{self, built_in_place};
 use crate::params::{Params, Plausibility, MU_RANGE};
+use core::mem::MaybeUninit;
+use core::ptr::addr_of_mut;
 
 /// The signals, in [`Measurement::to_fields`] order: bit `i` of `Diagnostics::rejected` is
 /// `SIGNALS[i]`.
@@ -135,25 +138,48 @@ pub struct Plausible<C: Controller> {
 impl<C: Controller> Plausible<C> {
     /// `measured`: the inner controller estimates Vx, Vy and μ itself.
     pub fn new(p: &Params, inner: C, measured: bool) -> Self {
-        Plausible {
-            inner,
-            cfg: p.plausibility,
-            ts: p.upper.ts,
-            steering_ratio: p.vehicle.steering_ratio,
-            wheel_radius: p.vehicle.wheel_radius,
-            track: p.vehicle.track,
-            torque_add_max: p.vehicle.torque_add_max,
-            measured,
-            held: [f64::NAN; Measurement::FIELDS],
-            held_t: [f64::NAN; Measurement::FIELDS],
-            rejected_since: [f64::NAN; Measurement::FIELDS],
-            last_t: f64::NAN,
-            cross_since: f64::NAN,
-            steer_since: f64::NAN,
-            wheelbase: p.vehicle.wheelbase(),
-            understeer: p.upper.reference_understeer,
-            latched: false,
-            plausible_since: f64::NAN,
+        let mut slot = MaybeUninit::uninit();
+        Plausible::new_in(&mut slot, p, |s| s.write(inner), measured);
+        // SAFETY: `new_in` initialized the slot.
+        #[allow(unsafe_code)]
+        unsafe {
+            slot.assume_init()
+        }
+    }
+
+    /// [`Plausible::new`] built where it is to live ([`crate::inplace`]), the inner controller
+    /// by `inner` in its place (it must return that place: checked).
+    pub fn new_in<'a>(
+        slot: &'a mut MaybeUninit<Self>,
+        p: &Params,
+        inner: impl FnOnce(&mut MaybeUninit<C>) -> &mut C,
+        measured: bool,
+    ) -> &'a mut Self {
+        let s = slot.as_mut_ptr();
+        // SAFETY: `s` points to the slot, valid for writes; the inner controller is built in its
+        // field (checked) and every other field written before the slot is taken as initialized.
+        #[allow(unsafe_code)]
+        unsafe {
+            let field = addr_of_mut!((*s).inner);
+            built_in_place(inner(inplace::slot(field)), field);
+            addr_of_mut!((*s).cfg).write(p.plausibility);
+            addr_of_mut!((*s).ts).write(p.upper.ts);
+            addr_of_mut!((*s).steering_ratio).write(p.vehicle.steering_ratio);
+            addr_of_mut!((*s).wheel_radius).write(p.vehicle.wheel_radius);
+            addr_of_mut!((*s).track).write(p.vehicle.track);
+            addr_of_mut!((*s).torque_add_max).write(p.vehicle.torque_add_max);
+            addr_of_mut!((*s).measured).write(measured);
+            addr_of_mut!((*s).held).write([f64::NAN; Measurement::FIELDS]);
+            addr_of_mut!((*s).held_t).write([f64::NAN; Measurement::FIELDS]);
+            addr_of_mut!((*s).rejected_since).write([f64::NAN; Measurement::FIELDS]);
+            addr_of_mut!((*s).last_t).write(f64::NAN);
+            addr_of_mut!((*s).cross_since).write(f64::NAN);
+            addr_of_mut!((*s).steer_since).write(f64::NAN);
+            addr_of_mut!((*s).wheelbase).write(p.vehicle.wheelbase());
+            addr_of_mut!((*s).understeer).write(p.upper.reference_understeer);
+            addr_of_mut!((*s).latched).write(false);
+            addr_of_mut!((*s).plausible_since).write(f64::NAN);
+            slot.assume_init_mut()
         }
     }
 

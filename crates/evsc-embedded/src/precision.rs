@@ -159,8 +159,11 @@ pub fn harness_patches(v: Variant) -> Vec<Patch> {
         ));
         p.push(("type Lower = HingeNewton;".into(), "type Lower = DenseIpm;".into(), 1, ""));
         p.push((
-            "HingeNewton::default()".into(),
-            format!("DenseIpm::new(IpmSettings {{ tol: {:e}, ..IpmSettings::default() }})", v.ipm_tol),
+            "HingeNewton::default_in(s)".into(),
+            format!(
+                "s.write(DenseIpm::new(IpmSettings {{ tol: {:e}, ..IpmSettings::default() }}))",
+                v.ipm_tol
+            ),
             1,
             "at the IPM's tolerance, in both passes",
         ));
@@ -630,7 +633,7 @@ mod tests {
         assert_eq!(
             harness_source(&main_rs, Variant { scalar: Scalar::F64, ipm_tol: default_tol() })
                 .unwrap()
-                .matches("HingeNewton::default()")
+                .matches("HingeNewton::default_in(s)")
                 .count(),
             1
         );

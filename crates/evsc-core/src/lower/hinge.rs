@@ -23,6 +23,9 @@
 
 use super::ipm::DenseIpm;
 use super::{to_dense, DenseQp, QpError, QpSolver, WheelQp, MAX_CONS, MAX_LOWER_HORIZON, MAX_VARS};
+use crate::inplace;
+use core::mem::MaybeUninit;
+use core::ptr::addr_of_mut;
 
 const N: usize = MAX_LOWER_HORIZON;
 
@@ -56,6 +59,22 @@ pub struct HingeNewton {
 impl HingeNewton {
     pub fn new(settings: HingeSettings) -> Self {
         HingeNewton { settings, ..HingeNewton::default() }
+    }
+
+    /// [`HingeNewton::default`] built where it is to live ([`crate::inplace`]): the fallback's
+    /// dense QP is written in place.
+    pub fn default_in(slot: &mut MaybeUninit<Self>) -> &mut Self {
+        let s = slot.as_mut_ptr();
+        // SAFETY: `s` points to the slot, valid for writes; every field is written (as `default`
+        // sets it) before the slot is taken as initialized.
+        #[allow(unsafe_code)]
+        unsafe {
+            addr_of_mut!((*s).settings).write(HingeSettings::default());
+            addr_of_mut!((*s).ipm).write(DenseIpm::default());
+            DenseQp::default_in(inplace::slot(addr_of_mut!((*s).dense)));
+            addr_of_mut!((*s).fallbacks).write(0);
+            slot.assume_init_mut()
+        }
     }
 }
 
@@ -274,15 +293,22 @@ impl QpSolver for HingeNewton {
                     }
                     Ok(it)
                 }
-                None => {
-                    self.fallbacks += 1;
-                    to_dense(w, &mut self.dense);
-                    let mut zs = [0.0; MAX_CONS];
-                    self.ipm.solve(&self.dense, &mut x[i], &mut zs)
-                }
+                None => self.fallback(w, &mut x[i]),
             };
         }
         out
+    }
+}
+
+impl HingeNewton {
+    /// Wheel `w` by its dense QP with [`DenseIpm`]. Not inlined: its working arrays (a few KiB)
+    /// are on the stack only when it runs, not in every call of the structured solve.
+    #[inline(never)]
+    fn fallback(&mut self, w: &WheelQp, x: &mut [f64; MAX_VARS]) -> Result<u32, QpError> {
+        self.fallbacks += 1;
+        to_dense(w, &mut self.dense);
+        let mut zs = [0.0; MAX_CONS];
+        self.ipm.solve(&self.dense, x, &mut zs)
     }
 }
 

@@ -20,6 +20,10 @@
 pub mod hinge;
 pub mod ipm;
 
+use crate::inplace::fill;
+use core::mem::MaybeUninit;
+use core::ptr::addr_of_mut;
+
 /// Longest lower-layer horizon. A build with `--cfg evsc_small_capacity` (the firmware's option,
 /// `docs/embedded.md`) holds only the default horizon, 5.
 #[cfg(not(evsc_small_capacity))]
@@ -51,6 +55,25 @@ impl Default for DenseQp {
             q: [0.0; MAX_VARS],
             a: [[0.0; MAX_VARS]; MAX_CONS],
             b: [0.0; MAX_CONS],
+        }
+    }
+}
+
+impl DenseQp {
+    /// [`DenseQp::default`] built where it is to live ([`crate::inplace`]), row by row.
+    pub fn default_in(slot: &mut MaybeUninit<Self>) -> &mut Self {
+        let s = slot.as_mut_ptr();
+        // SAFETY: `s` points to the slot, valid for writes; every field is written (as `default`
+        // sets it) before the slot is taken as initialized.
+        #[allow(unsafe_code)]
+        unsafe {
+            addr_of_mut!((*s).nv).write(0);
+            addr_of_mut!((*s).nc).write(0);
+            fill(addr_of_mut!((*s).p), [0.0; MAX_VARS]);
+            addr_of_mut!((*s).q).write([0.0; MAX_VARS]);
+            fill(addr_of_mut!((*s).a), [0.0; MAX_VARS]);
+            addr_of_mut!((*s).b).write([0.0; MAX_CONS]);
+            slot.assume_init_mut()
         }
     }
 }
@@ -270,7 +293,13 @@ pub fn condense(s: &LowerSettings, w: &WheelProblem) -> WheelQp {
 /// x = [v(0..n), ρ(0..n)].
 pub fn to_dense(w: &WheelQp, qp: &mut DenseQp) {
     let n = w.n;
-    *qp = DenseQp { nv: 2 * n, nc: 6 * n, ..DenseQp::default() };
+    // Cleared in place: a `DenseQp::default()` to assign would be a temporary of the QP's size.
+    qp.nv = 2 * n;
+    qp.nc = 6 * n;
+    qp.p.iter_mut().for_each(|r| r.fill(0.0));
+    qp.q.fill(0.0);
+    qp.a.iter_mut().for_each(|r| r.fill(0.0));
+    qp.b.fill(0.0);
     let (h, kfree, rho_max) = (&w.h, &w.kfree, w.rho_max);
     let (gamma_kappa, gamma_t, gamma_rho) = (w.gamma_kappa, w.gamma_t, w.gamma_rho);
     // Weight of v(j) in κ(k+1).

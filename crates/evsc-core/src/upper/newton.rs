@@ -24,22 +24,27 @@
 
 use super::pmp::{Settings, Status};
 use super::{Ocp, MAX_HORIZON};
+use crate::inplace::fill;
 use crate::params::{Tire, Vehicle};
 use crate::vehicle::three_dof::Model;
+use core::mem::MaybeUninit;
+use core::ptr::addr_of_mut;
 use nalgebra::{Matrix3, Matrix3x4, Matrix4, SMatrix, SVector, Vector3, Vector4};
 
 type M7 = SMatrix<f64, 7, 7>;
 type M47 = SMatrix<f64, 4, 7>;
 type V7 = SVector<f64, 7>;
-/// A Newton step to roll out: step length α and the nominal inputs and states.
-type Step<'a> = (f64, &'a [Vector4<f64>; MAX_HORIZON], &'a [Vector3<f64>; MAX_HORIZON + 1]);
 
-/// The Newton/Riccati solver with its workspace and warm start.
+/// The Newton/Riccati solver with its workspace and warm start. The solve works in this
+/// workspace alone: no trajectory-sized array on the stack.
 #[derive(Clone, Debug)]
 pub struct NewtonSolver {
     pub settings: Settings,
+    /// The current trajectory; after a solve its solution (the next warm start).
     u: [Vector4<f64>; MAX_HORIZON],
     x: [Vector3<f64>; MAX_HORIZON + 1],
+    /// The nominal trajectory of a Newton step: the rollout's feedback is about it, and it is put
+    /// back when no trial step is accepted.
     un: [Vector4<f64>; MAX_HORIZON],
     xn: [Vector3<f64>; MAX_HORIZON + 1],
     fx: [Matrix3<f64>; MAX_HORIZON],
@@ -57,38 +62,67 @@ pub struct NewtonSolver {
 
 impl Default for NewtonSolver {
     fn default() -> Self {
-        NewtonSolver::new(Settings { tol: 5e-3, max_iter: 20, ..Settings::default() })
+        NewtonSolver::new(NewtonSolver::default_settings())
     }
 }
 
 impl NewtonSolver {
     /// The default solver with the iteration and time caps of `upper.max_iter` / `upper.max_time`.
     pub fn from_params(p: &crate::params::Params) -> Self {
-        let mut s = NewtonSolver::default();
-        s.settings.max_iter = p.upper.max_iter as u32;
-        s.settings.max_time = p.upper.max_time;
-        s
+        NewtonSolver::new(NewtonSolver::params_settings(p))
     }
 
     /// `settings.tol`: converged when the largest projected-gradient component of J is below
     /// it, relative to 1 + J.
     pub fn new(settings: Settings) -> Self {
-        NewtonSolver {
-            settings,
-            u: [Vector4::zeros(); MAX_HORIZON],
-            x: [Vector3::zeros(); MAX_HORIZON + 1],
-            un: [Vector4::zeros(); MAX_HORIZON],
-            xn: [Vector3::zeros(); MAX_HORIZON + 1],
-            fx: [Matrix3::zeros(); MAX_HORIZON],
-            fu: [Matrix3x4::zeros(); MAX_HORIZON],
-            fuu: [Matrix3x4::zeros(); MAX_HORIZON],
-            lg: [Vector3::zeros(); MAX_HORIZON + 1],
-            lh: [Vector3::zeros(); MAX_HORIZON + 1],
-            k: [Vector4::zeros(); MAX_HORIZON],
-            kk: [M47::zeros(); MAX_HORIZON],
-            last_n: 0,
-            fallbacks: 0,
+        let mut slot = MaybeUninit::uninit();
+        NewtonSolver::new_in(&mut slot, settings);
+        // SAFETY: `new_in` initialized the slot.
+        #[allow(unsafe_code)]
+        unsafe {
+            slot.assume_init()
         }
+    }
+
+    /// [`NewtonSolver::new`] built where it is to live (a static, say): the workspace is written
+    /// in place, element by element, and never passes through the stack.
+    pub fn new_in(slot: &mut MaybeUninit<Self>, settings: Settings) -> &mut Self {
+        let s = slot.as_mut_ptr();
+        // SAFETY: `s` points to the slot, valid for writes; every field is written (as `new`
+        // sets it) before the slot is taken as initialized.
+        #[allow(unsafe_code)]
+        unsafe {
+            addr_of_mut!((*s).settings).write(settings);
+            fill(addr_of_mut!((*s).u), Vector4::zeros());
+            fill(addr_of_mut!((*s).x), Vector3::zeros());
+            fill(addr_of_mut!((*s).un), Vector4::zeros());
+            fill(addr_of_mut!((*s).xn), Vector3::zeros());
+            fill(addr_of_mut!((*s).fx), Matrix3::zeros());
+            fill(addr_of_mut!((*s).fu), Matrix3x4::zeros());
+            fill(addr_of_mut!((*s).fuu), Matrix3x4::zeros());
+            fill(addr_of_mut!((*s).lg), Vector3::zeros());
+            fill(addr_of_mut!((*s).lh), Vector3::zeros());
+            fill(addr_of_mut!((*s).k), Vector4::zeros());
+            fill(addr_of_mut!((*s).kk), M47::zeros());
+            addr_of_mut!((*s).last_n).write(0);
+            addr_of_mut!((*s).fallbacks).write(0);
+            slot.assume_init_mut()
+        }
+    }
+
+    /// [`NewtonSolver::from_params`] built in place ([`NewtonSolver::new_in`]).
+    pub fn from_params_in<'a>(slot: &'a mut MaybeUninit<Self>, p: &crate::params::Params) -> &'a mut Self {
+        NewtonSolver::new_in(slot, NewtonSolver::params_settings(p))
+    }
+
+    /// The settings of [`NewtonSolver::default`].
+    fn default_settings() -> Settings {
+        Settings { tol: 5e-3, max_iter: 20, ..Settings::default() }
+    }
+
+    /// The default settings with the caps of `upper.max_iter` / `upper.max_time`.
+    fn params_settings(p: &crate::params::Params) -> Settings {
+        Settings { max_iter: p.upper.max_iter as u32, max_time: p.upper.max_time, ..Self::default_settings() }
     }
 
     pub fn reset(&mut self) {
@@ -99,17 +133,19 @@ impl NewtonSolver {
         &self.u[..n.min(MAX_HORIZON)]
     }
 
-    /// Rollout (into `x`, Jacobians stored); returns the cost. With `step = Some((α, u0, x0))`
-    /// the inputs come from the Newton step with feedback about the nominal (u0, x0):
-    /// `u(i) = clip(u0(i) + α d(i) + K(i) [x(i) − x0(i); u(i−1) − u0(i−1)])`. The second slip
-    /// derivatives are evaluated with the Jacobians, at every trial point.
-    fn rollout(&mut self, ocp: &Ocp, m: &Model<'_>, step: Option<Step<'_>>) -> f64 {
+    /// Rollout (into `x`, Jacobians stored); returns the cost. With `step = Some(α)` the inputs
+    /// come from the Newton step with feedback about the nominal (u0, x0) = (`un`, `xn`):
+    /// `u(i) = clip(u0(i) + α d(i) + K(i) [x(i) − x0(i); u(i−1) − u0(i−1)])`; with `None` they
+    /// are `u` as it is. The second slip derivatives are evaluated with the Jacobians, at every
+    /// trial point.
+    fn rollout(&mut self, ocp: &Ocp, m: &Model<'_>, step: Option<f64>) -> f64 {
         let n = ocp.horizon();
         let mut before = Vector4::from(ocp.u_prev);
         self.x[0] = Vector3::from(ocp.x0);
         let mut cost = 0.0;
         for i in 0..n {
-            if let Some((alpha, u0, x0)) = step {
+            if let Some(alpha) = step {
+                let (u0, x0) = (&self.un, &self.xn);
                 let mut dz = V7::zeros();
                 dz.fixed_view_mut::<3, 1>(0, 0).copy_from(&(self.x[i] - x0[i]));
                 if i > 0 {
@@ -138,6 +174,7 @@ impl NewtonSolver {
     /// derivatives recomputed for today's references.
     fn shift(&mut self, ocp: &Ocp) {
         let n = ocp.horizon();
+        self.keep_nominal(n);
         for i in 0..n {
             let j = (i + 1).min(n - 1);
             let mut u = self.un[j];
@@ -155,6 +192,12 @@ impl NewtonSolver {
             self.lg[i] = g;
             self.lh[i] = h;
         }
+    }
+
+    /// The current trajectory (`u`, `x` over horizon `n`) kept as the nominal (`un`, `xn`).
+    fn keep_nominal(&mut self, n: usize) {
+        self.un[..n].copy_from_slice(&self.u[..n]);
+        self.xn[..=n].copy_from_slice(&self.x[..=n]);
     }
 
     /// One backward Riccati sweep about the current trajectory (after a solve: its solution) —
@@ -315,11 +358,14 @@ impl NewtonSolver {
             // new initial state; its rollout is the first trajectory of this instance.
             self.shift(ocp);
             self.backward(ocp);
-            let (u0, x0) = (self.u, self.x);
+            self.keep_nominal(n);
             st.iterations = 1;
-            self.rollout(ocp, &m, Some((1.0, &u0, &x0)))
+            self.rollout(ocp, &m, Some(1.0))
         } else {
-            ocp.shifted_inputs(&self.un[..self.last_n], &mut self.u[..n]);
+            // The last solution (`u` over the last horizon) as the nominal, shifted into `u`.
+            let last = self.last_n;
+            self.un[..last].copy_from_slice(&self.u[..last]);
+            ocp.shifted_inputs(&self.un[..last], &mut self.u[..n]);
             self.rollout(ocp, &m, None)
         };
         st.passes = 1;
@@ -340,13 +386,11 @@ impl NewtonSolver {
             st.iterations += 1;
             // Forward pass with feedback, backtracking on the cost; what a rejected trial
             // overwrites is put back.
-            let (u0, x0) = (self.u, self.x);
-            let (fx0, fu0, fuu0) = (self.fx, self.fu, self.fuu);
-            let (lg0, lh0) = (self.lg, self.lh);
+            self.keep_nominal(n);
             let mut accepted = false;
             let mut alpha = 1.0;
             for _ in 0..8 {
-                let c = self.rollout(ocp, &m, Some((alpha, &u0, &x0)));
+                let c = self.rollout(ocp, &m, Some(alpha));
                 st.passes += 1;
                 if c < cost || (c - cost).abs() <= 1e-14 * cost.abs().max(1.0) {
                     cost = c;
@@ -356,13 +400,11 @@ impl NewtonSolver {
                 alpha *= 0.5;
             }
             if !accepted {
-                self.u = u0;
-                self.x = x0;
-                self.fx = fx0;
-                self.fu = fu0;
-                self.fuu = fuu0;
-                self.lg = lg0;
-                self.lh = lh0;
+                // The nominal back: its inputs, and by their rollout (the one that made them the
+                // current trajectory, repeated: the same bits) its states, Jacobians and costs.
+                self.u[..n].copy_from_slice(&self.un[..n]);
+                let again = self.rollout(ocp, &m, None);
+                debug_assert_eq!(again.to_bits(), cost.to_bits());
                 break;
             }
         }
@@ -371,8 +413,6 @@ impl NewtonSolver {
             st.fallback = true;
             self.fallbacks += 1;
         }
-        self.un[..n].copy_from_slice(&self.u[..n]);
-        self.xn[..=n].copy_from_slice(&self.x[..=n]);
         self.last_n = n;
         st.solve_time = clock() - t0;
         st

@@ -1,0 +1,41 @@
+//! Building the controller where it lives (`new_in`): a firmware keeps it in a static, the C API
+//! in caller memory. `new` returns its value, which passes through the stack on its way there
+//! (the upper solver's workspace is tens of KiB at the default capacities); `new_in` writes each
+//! field in place, the large arrays element by element, and gives back the initialized slot.
+//! The unsafe code of evsc-core is here and in those constructors alone.
+
+use core::mem::MaybeUninit;
+
+/// Writes `v` into every element of the array at `a`, so that the array is never a value of its
+/// own (on the stack).
+///
+/// # Safety
+///
+/// `a` must be valid for writes of `[T; N]` and aligned.
+#[allow(unsafe_code)]
+pub(crate) unsafe fn fill<T: Copy, const N: usize>(a: *mut [T; N], v: T) {
+    let p = a.cast::<T>();
+    for i in 0..N {
+        // SAFETY: element i of the array at `a` (the caller's contract).
+        unsafe { p.add(i).write(v) };
+    }
+}
+
+/// The slot of the field at `field` (a pointer into a slot being built) as a slot of its own,
+/// for the field's type's `new_in`.
+///
+/// # Safety
+///
+/// `field` must be valid for writes and aligned, and not otherwise used while the returned slot
+/// is.
+#[allow(unsafe_code)]
+pub(crate) unsafe fn slot<'a, T>(field: *mut T) -> &'a mut MaybeUninit<T> {
+    // SAFETY: `MaybeUninit<T>` has the layout of `T`; valid and exclusive (the caller's contract).
+    unsafe { &mut *field.cast::<MaybeUninit<T>>() }
+}
+
+/// Checks that a builder of a part built it in its slot, not elsewhere: only then is the slot
+/// initialized.
+pub(crate) fn built_in_place<T>(built: &mut T, slot: *const T) {
+    assert!(core::ptr::eq(built, slot), "an in-place builder returned another place than its slot");
+}
