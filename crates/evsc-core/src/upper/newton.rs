@@ -51,9 +51,10 @@ pub struct NewtonSolver {
     fu: [Matrix3x4<f64>; MAX_HORIZON],
     /// ∂²f/∂κ_i² (column i; each slip ratio acts on its own wheel only).
     fuu: [Matrix3x4<f64>; MAX_HORIZON],
-    /// Gradient and Hessian diagonal of ℓ at x(i), from the rollout.
-    lg: [Vector3<f64>; MAX_HORIZON + 1],
-    lh: [Vector3<f64>; MAX_HORIZON + 1],
+    /// Gradient and Hessian diagonal of ℓ at x(i), from the rollout: only their entries that
+    /// vary ([`Ocp::stage2`]: ∂ℓ/∂Vx = 0, ∂²ℓ/∂Vx² = 0, ∂²ℓ/∂γ² = 2Γγ), see [`NewtonSolver::grad`].
+    lg: [[f64; 2]; MAX_HORIZON + 1],
+    lh: [f64; MAX_HORIZON + 1],
     k: [Vector4<f64>; MAX_HORIZON],
     kk: [M47; MAX_HORIZON],
     last_n: usize,
@@ -100,8 +101,8 @@ impl NewtonSolver {
             fill(addr_of_mut!((*s).fx), Matrix3::zeros());
             fill(addr_of_mut!((*s).fu), Matrix3x4::zeros());
             fill(addr_of_mut!((*s).fuu), Matrix3x4::zeros());
-            fill(addr_of_mut!((*s).lg), Vector3::zeros());
-            fill(addr_of_mut!((*s).lh), Vector3::zeros());
+            fill(addr_of_mut!((*s).lg), [0.0; 2]);
+            fill(addr_of_mut!((*s).lh), 0.0);
             fill(addr_of_mut!((*s).k), Vector4::zeros());
             fill(addr_of_mut!((*s).kk), M47::zeros());
             addr_of_mut!((*s).last_n).write(0);
@@ -161,8 +162,7 @@ impl NewtonSolver {
             self.fu[i] = lin.fu;
             self.x[i + 1] = self.x[i] + ocp.ts * lin.f;
             let (l, g, h) = ocp.stage2(&self.x[i + 1]);
-            self.lg[i + 1] = g;
-            self.lh[i + 1] = h;
+            self.keep_stage(ocp, i + 1, &g, &h);
             cost += ocp.input_cost(&self.u[i], &before) + l;
             before = self.u[i];
         }
@@ -189,9 +189,26 @@ impl NewtonSolver {
         }
         for i in 1..=n {
             let (_, g, h) = ocp.stage2(&self.x[i]);
-            self.lg[i] = g;
-            self.lh[i] = h;
+            self.keep_stage(ocp, i, &g, &h);
         }
+    }
+
+    /// Keeps ℓ's gradient `g` and Hessian diagonal `h` at x(i) by their varying entries.
+    fn keep_stage(&mut self, ocp: &Ocp, i: usize, g: &Vector3<f64>, h: &Vector3<f64>) {
+        self.lg[i] = [g[1], g[2]];
+        self.lh[i] = h[1];
+        let bits = |v: Vector3<f64>| v.map(f64::to_bits);
+        debug_assert!(bits(*g) == bits(self.grad(i)) && bits(*h) == bits(self.hess(ocp, i)));
+    }
+
+    /// ∇ℓ at x(i), as [`Ocp::stage2`] gave it.
+    fn grad(&self, i: usize) -> Vector3<f64> {
+        Vector3::new(0.0, self.lg[i][0], self.lg[i][1])
+    }
+
+    /// ℓ's Hessian diagonal at x(i), as [`Ocp::stage2`] gave it (the same expression for Γγ's).
+    fn hess(&self, ocp: &Ocp, i: usize) -> Vector3<f64> {
+        Vector3::new(0.0, self.lh[i], 2.0 * ocp.weights.gamma_r)
     }
 
     /// The current trajectory (`u`, `x` over horizon `n`) kept as the nominal (`un`, `xn`).
@@ -214,7 +231,7 @@ impl NewtonSolver {
         let mut kkt: f64 = 0.0;
         let mut lam = Vector3::zeros(); // λ(i+1) while handling step i
         for i in (0..n).rev() {
-            lam += self.lg[i + 1];
+            lam += self.grad(i + 1);
             let g = ocp.input_gradient(&self.u[..n], i, ocp.ts * self.fu[i].transpose() * lam);
             for j in 0..4 {
                 let at_lo = self.u[i][j] <= ocp.u_low[j] + 1e-12 && g[j] > 0.0;
@@ -234,7 +251,7 @@ impl NewtonSolver {
         let w = ocp.weights;
         let ts = ocp.ts;
         // Value function in z = [δx; δu_prev]: V(z) = ½ zᵀ Vzz z + vzᵀ z.
-        let (hn, gn) = (Matrix3::from_diagonal(&self.lh[n]), self.lg[n]);
+        let (hn, gn) = (Matrix3::from_diagonal(&self.hess(ocp, n)), self.grad(n));
         let mut vzz = M7::zeros();
         let mut vz = V7::zeros();
         vzz.fixed_view_mut::<3, 3>(0, 0).copy_from(&hn);
@@ -338,9 +355,10 @@ impl NewtonSolver {
             vz = qz + qux.transpose() * d;
             vzz = 0.5 * (vzz + vzz.transpose());
             if i > 0 {
+                let (h, g) = (self.hess(ocp, i), self.grad(i));
                 for j in 0..3 {
-                    vzz[(j, j)] += self.lh[i][j];
-                    vz[j] += self.lg[i][j];
+                    vzz[(j, j)] += h[j];
+                    vz[j] += g[j];
                 }
             }
         }
