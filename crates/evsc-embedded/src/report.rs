@@ -413,7 +413,8 @@ pub fn report(m: &Measured) -> String {
     let _ = writeln!(
         w,
         "* **Firmware** (`firmware/`, its own cargo workspace: cortex-m-rt, cortex-m-semihosting, \
-         panic-semihosting). A fresh controller A in `.bss`, zero clock, steps the recording and \
+         panic-semihosting). A fresh controller A, built in place in `.bss`, zero clock, steps the \
+         recording and \
          prints each step's four torques as f64 bit patterns, its status and its timer ticks. Then a \
          second pass splits the steps into their parts: a clock that counts timer ticks (scaled to \
          10⁻¹⁵ s a tick, far below the time cap, so the solves are the same: the torques' checksum \
@@ -500,19 +501,26 @@ pub fn report(m: &Measured) -> String {
          0xCCCCCCCC at reset (cortex-m-rt's `paint-stack`) and scanned for the lowest overwritten \
          word once the controller is built; then painted again below the stack pointer and scanned \
          after the first pass. The marks include the firmware's own frames (output formatting, \
-         semihosting). With the default capacities, building the controller takes the most stack: \
-         `NewtonSolver::from_params` and `Nmpc::new` return the upper solver's fixed-capacity \
-         workspace by value, so it passes through the stack (twice, in two frames) before it lands \
-         in `.bss`; evsc-core's API has no way to build it in place. The steps' mark is set by the \
-         upper solve's and the QP build's working copies of fixed-capacity arrays, which shrink \
-         with the capacities too."
+         semihosting). The controller is built in place (evsc-core's `new_in` constructors: \
+         `Plausible::new_in`, `Nmpc::new_in`, `NewtonSolver::from_params_in`, \
+         `HingeNewton::default_in`; `evsc_core::ecu::controller_a_in` for the host's type): each \
+         field is written where the static lies, the large arrays element by element, so no part \
+         of it passes through the stack and building takes only the constructors' and the \
+         firmware's own frames. In the steps no solver keeps a trajectory-sized working copy on \
+         the stack: the upper solve's line search keeps its nominal trajectory in the solver's \
+         workspace (a rejected step is undone by rolling the nominal out again), the dense QP of \
+         the lower layer's fallback is cleared in place, and that fallback (`HingeNewton::fallback`: \
+         the interior-point solver's working arrays) is a frame of its own, on the stack only when \
+         a wheel needs it. The marks are those of the path this recording takes."
     );
     let _ = writeln!(
         w,
         "* **Controller state**: `size_of::<Plausible<Nmpc<NewtonSolver, HingeNewton>>>()` = {} bytes on the \
          Cortex-M7 with the default capacities ({} on the host). It is sized by evsc-core's fixed \
          capacities, not by the horizons in use: the upper solver's workspace holds `MAX_HORIZON` \
-         stages and each of the four wheels' `DenseQp` holds `MAX_VARS` × `MAX_CONS` = \
+         stages (its largest part: per stage the trajectory, the model's Jacobians and curvature, \
+         the stage cost's varying derivatives, the Riccati gains and the line search's nominal) \
+         and the lower solver keeps for its fallback one `DenseQp` of `MAX_VARS` × `MAX_CONS` = \
          2·`MAX_LOWER_HORIZON` × 6·`MAX_LOWER_HORIZON`.\n",
         fw0.nmpc_size, m.host_nmpc_size
     );
