@@ -200,6 +200,8 @@ impl HingeNewton {
         for x in v[..n].iter_mut() {
             *x = if x.is_finite() { x.clamp(-1.0, 1.0) } else { 0.0 };
         }
+        // Never below what the scalar can resolve (an f32 build: 1e-12 is under its epsilon).
+        let tol = self.settings.tol.max(super::TOL_FLOOR);
         let (mut g, mut hess) = ([0.0; N], [[0.0; N]; N]);
         let mut f = cost(w, v);
         for it in 0..self.settings.max_iter {
@@ -214,7 +216,7 @@ impl HingeNewton {
             if !pg.is_finite() {
                 return None;
             }
-            if pg <= self.settings.tol * curv.max(1.0) {
+            if pg <= tol * curv.max(1.0) {
                 return Some(it);
             }
             // ε-active bounds: at (or within ε of) a bound with the gradient pushing out.
@@ -258,7 +260,7 @@ impl HingeNewton {
             }
             if !accepted {
                 // No decrease left at machine precision: optimal if the gradient says so.
-                return (pg <= 1e3 * self.settings.tol * curv.max(1.0)).then_some(it);
+                return (pg <= 1e3 * tol * curv.max(1.0)).then_some(it);
             }
         }
         None

@@ -157,7 +157,8 @@ impl QpSolver for DenseIpm {
             if !(res_d.is_finite() && res_p.is_finite() && mu.is_finite()) {
                 return near.ok_or(QpError::NotConverged);
             }
-            let tol = self.settings.tol;
+            // Never below what the scalar can resolve (an f32 build: 1e-9 is under its epsilon).
+            let tol = self.settings.tol.max(super::TOL_FLOOR);
             if res_d <= tol * scale_d && res_p <= tol * scale_p && mu <= tol {
                 x_out[..n].copy_from_slice(&x[..n]);
                 z_out[..m].copy_from_slice(&z[..m]);

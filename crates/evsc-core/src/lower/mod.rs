@@ -30,6 +30,10 @@ use core::ptr::addr_of_mut;
 pub const MAX_LOWER_HORIZON: usize = 10;
 #[cfg(evsc_small_capacity)]
 pub const MAX_LOWER_HORIZON: usize = 5;
+/// The least stopping tolerance of the QP solvers: 32 units of rounding of the scalar (7e-15 in
+/// f64, below every tolerance set; 3.8e-6 in an f32 build, where 1e-12 and 1e-9 cannot be met
+/// and the solvers would run to their caps).
+pub const TOL_FLOOR: f64 = 32.0 * f64::EPSILON;
 /// Variables of one wheel's QP: v and ρ over the horizon.
 pub const MAX_VARS: usize = 2 * MAX_LOWER_HORIZON;
 /// Constraints of one wheel's QP.
@@ -238,22 +242,27 @@ pub fn condense(s: &LowerSettings, w: &WheelProblem) -> WheelQp {
     let mut h = [0.0; MAX_LOWER_HORIZON];
     if s.relaxation_length > 0.0 {
         // The force follows its slip-linear value with the lag σ/Vx:
-        // F' = (Vx/σ)(F̃x + Cs (κ − κ0) − F), F(0) = F̃x. State (ω, F), exact ZOH over Ts.
+        // F' = (Vx/σ)(F̃x + Cs (κ − κ0) − F), F(0) = F̃x. Exact ZOH over Ts on the deviations from
+        // now, δω = ω − ω0 and δF = (F − F̃x) / u, both 0 at the start: the force's affine term
+        // Cs (1 + κ0) − F̃x (large, cancelling Cs a ω) drops out, and u, a power of two that
+        // balances the two couplings, keeps the exponential's norm and so its squarings (each
+        // doubles the rounding error) few. κ(k) = κ0 + a δω(k).
         let r = w.vx_wheel.abs().max(crate::vehicle::wheel::SLIP_RATIO_VX_MIN) / s.relaxation_length;
         let (re, iw) = (s.wheel_radius, s.wheel_inertia);
+        let u = libm::exp2(libm::round(0.5 * libm::log2((r * cs * a * iw / re).max(1.0))));
         let m = [
-            [0.0, -re / iw, s.torque_max / iw, w.torque_driver / iw],
-            [r * cs * a, -r, 0.0, r * (w.fx - cs * (1.0 + kappa0))],
+            [0.0, -re * u / iw, s.torque_max / iw, (w.torque_driver - re * w.fx) / iw],
+            [r * cs * a / u, -r, 0.0, 0.0],
             [0.0; 4],
             [0.0; 4],
         ];
         let e = expm4(m, s.ts);
-        let (mut om, mut f) = (w.omega, w.fx);
-        // Response of (ω, F) to v(j) = 1 after d more steps.
+        let (mut om, mut f) = (0.0, 0.0);
+        // Response of (δω, δF) to v(j) = 1 after d more steps.
         let (mut gw, mut gf) = (e[0][2], e[1][2]);
         for k in 0..n {
             (om, f) = (e[0][0] * om + e[0][1] * f + e[0][3], e[1][0] * om + e[1][1] * f + e[1][3]);
-            kfree[k] = a * om - 1.0;
+            kfree[k] = kappa0 + a * om;
             h[k] = a * gw;
             (gw, gf) = (e[0][0] * gw + e[0][1] * gf, e[1][0] * gw + e[1][1] * gf);
         }
