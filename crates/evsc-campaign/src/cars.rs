@@ -123,6 +123,7 @@ pub fn run_cars(
                 &car_progress,
                 cancel,
                 std::time::Instant::now(),
+                &crate::registry,
             )
             .with_context(|| format!("car {}", c.name))?;
             finished

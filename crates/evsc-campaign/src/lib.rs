@@ -144,9 +144,15 @@ struct Done {
     folder: String,
 }
 
+/// Builds a controller by name for a run: [`controllers::make`] in [`run`]; [`run_with`] takes
+/// another (a controller outside the registry, e.g. an f32 build of A).
+pub type MakeController =
+    dyn Fn(&str, &SimParams) -> Result<Box<dyn evsc_core::control::Controller + Send>, String> + Sync;
+
 /// The shared state of a campaign while it runs.
 struct Ctx<'a> {
     params: &'a SimParams,
+    make: &'a MakeController,
     dir: &'a Path,
     runs: Runs,
     cancel: &'a AtomicBool,
@@ -173,7 +179,7 @@ impl Ctx<'_> {
         }
         started.fetch_add(1, Ordering::Relaxed);
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<Done, String> {
-            let mut c = controllers::make(controller, self.params).map_err(|e| e.to_string())?;
+            let mut c = (self.make)(controller, self.params)?;
             let out = runner::run(scenario, self.params, c.as_mut(), &mut |_| {});
             let summary = summarize(&out);
             let path = self.dir.join(folder);
@@ -572,20 +578,42 @@ pub fn run(
     progress: &(dyn Fn(usize, usize) + Sync),
     cancel: &AtomicBool,
 ) -> Result<Outcome> {
+    run_with(campaign, params, opts, progress, cancel, &registry)
+}
+
+/// The registry's controllers ([`controllers::make`]) as a [`MakeController`].
+pub(crate) fn registry(
+    name: &str,
+    p: &SimParams,
+) -> Result<Box<dyn evsc_core::control::Controller + Send>, String> {
+    controllers::make(name, p).map_err(|e| e.to_string())
+}
+
+/// [`run`] with the controllers built by `make` (the campaign's names are not checked against
+/// the registry here: `make` refuses what it does not know).
+pub fn run_with(
+    campaign: &Campaign,
+    params: &SimParams,
+    opts: &Options,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    cancel: &AtomicBool,
+    make: &MakeController,
+) -> Result<Outcome> {
     let started = std::time::Instant::now();
     let rows = plan(campaign, params)?;
     check_rows(&rows, params)?;
     // Written as `.campaign-NNN.part`, renamed once the scorecard is written.
     let run_dir = new_run_dir(&opts.out, "campaign")?;
     let dir = run_dir.path().to_path_buf();
-    let (scorecard, files) = match run_in(campaign, params, &rows, &dir, opts, progress, cancel, started) {
-        Ok(done) => done,
-        // The runs may be hours of work: an incomplete folder keeps its `.part` name, not its runs' loss.
-        Err(e) => {
-            let part = run_dir.keep();
-            return Err(e.context(format!("the runs written so far are in {}", part.display())));
-        }
-    };
+    let (scorecard, files) =
+        match run_in(campaign, params, &rows, &dir, opts, progress, cancel, started, make) {
+            Ok(done) => done,
+            // The runs may be hours of work: an incomplete folder keeps its `.part` name, not its runs' loss.
+            Err(e) => {
+                let part = run_dir.keep();
+                return Err(e.context(format!("the runs written so far are in {}", part.display())));
+            }
+        };
     let final_dir = run_dir.finish()?;
     let files = files
         .iter()
@@ -623,6 +651,7 @@ fn run_in(
     progress: &(dyn Fn(usize, usize) + Sync),
     cancel: &AtomicBool,
     started: std::time::Instant,
+    make: &MakeController,
 ) -> Result<(Scorecard, Vec<PathBuf>)> {
     let needs_a = rows.iter().any(|r| matches!(r.plan, Plan::Fmvss { .. }));
     let a_deg: Result<f64, String> =
@@ -631,6 +660,7 @@ fn run_in(
         * campaign.controllers.len();
     let ctx = Ctx {
         params,
+        make,
         dir,
         runs: opts.runs,
         cancel,

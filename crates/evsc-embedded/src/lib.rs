@@ -22,6 +22,7 @@ pub mod precision;
 pub mod qemu;
 pub mod recording;
 pub mod report;
+pub mod single;
 
 pub use build::{build_firmware, check_tools, firmware_dir, Capacity, Tools, RECORDING_ENV, TARGET};
 pub use elf::{elf_sizes, ElfSizes, RECORDING_SYMBOL, SOFT_FLOAT_HELPERS};

@@ -12,10 +12,51 @@ struct Args {
     /// Write the report here (e.g. docs/embedded.md) instead of printing it.
     #[arg(long, value_name = "FILE")]
     write: Option<PathBuf>,
+    /// Print the f32 controller's differences from the f64 one on the recording, step by step
+    /// (CSV), and stop.
+    #[arg(long)]
+    f32_trace: bool,
+    /// Run the test battery (default, true states) with the f32 controller A beside the f64 one,
+    /// print the judged tests of each, and stop.
+    #[arg(long)]
+    f32_battery: bool,
 }
 
 fn main() -> Result<()> {
     let args = Args::parse();
+    if args.f32_trace {
+        let ms = evsc_embedded::record()?;
+        println!("step,t_s,dxi,dlimit_f,dlimit_r,dundersteer,dyaw_rate_ref,dslip_fl,dslip_fr,dslip_rl,dslip_rr,dt_fl,dt_fr,dt_rl,dt_rr,status64,status32");
+        for (i, s) in evsc_embedded::single::trace(&ms)?.iter().enumerate() {
+            let f = |x: f64| format!("{x:.3e}");
+            println!(
+                "{i},{:.2},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                s.t,
+                f(s.xi),
+                f(s.limits[0]),
+                f(s.limits[1]),
+                f(s.understeer),
+                f(s.yaw_rate_ref),
+                f(s.slip_ref[0]),
+                f(s.slip_ref[1]),
+                f(s.slip_ref[2]),
+                f(s.slip_ref[3]),
+                f(s.torque[0]),
+                f(s.torque[1]),
+                f(s.torque[2]),
+                f(s.torque[3]),
+                s.status.0,
+                s.status.1
+            );
+        }
+        return Ok(());
+    }
+    if args.f32_battery {
+        let tmp = evsc_embedded::TempDir::new("evsc-f32-battery")?;
+        let (sc, tallies) = evsc_embedded::single::battery(tmp.path())?;
+        print!("{}", evsc_embedded::single::battery_text(&sc, &tallies));
+        return Ok(());
+    }
     let m =
         evsc_embedded::measure_with(&evsc_embedded::Capacity::ALL, &evsc_embedded::precision::variants())?;
     let text = evsc_embedded::report(&m);

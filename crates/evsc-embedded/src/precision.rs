@@ -20,7 +20,6 @@ use crate::{
 use anyhow::{bail, Context as _, Result};
 use evsc_core::control::Measurement;
 use evsc_core::lower::ipm::IpmSettings;
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -68,52 +67,9 @@ pub fn variants() -> Vec<Variant> {
     v
 }
 
-/// The rewrites of evsc-core's copy, in the order applied, to every `.rs` file under `src/`:
-/// (what, why).
-pub const CORE_REWRITES: [(&str, &str); 2] = [
-    (
-        "`libm::<name>(` → `libm::<name>f(`",
-        "the libm crate's f32 version of each maths function (sqrtf, expf, sincosf, …)",
-    ),
-    (
-        "`f64` → `f32`, everywhere",
-        "types, `f64::NAN`/`INFINITY`/`consts::PI`/`max`, literal suffixes (`0.0f64`, `1e-9_f64`)",
-    ),
-];
-
-/// What the rewrites of evsc-core's copy changed.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct CoreRewriteCounts {
-    /// Files rewritten.
-    pub files: usize,
-    /// libm calls renamed, by function.
-    pub libm: BTreeMap<String, usize>,
-    /// Occurrences of `f64` replaced.
-    pub f64_to_f32: usize,
-}
-
-/// evsc-core source text in f32: [`CORE_REWRITES`] applied to `src`.
-pub fn core_source_f32(src: &str, counts: &mut CoreRewriteCounts) -> String {
-    // 1. `libm::<ident>(` → `libm::<ident>f(`.
-    let mut out = String::with_capacity(src.len());
-    let mut rest = src;
-    while let Some(i) = rest.find("libm::") {
-        let (head, tail) = rest.split_at(i + "libm::".len());
-        out.push_str(head);
-        let name_len = tail.find(|c: char| !(c.is_ascii_alphanumeric() || c == '_')).unwrap_or(tail.len());
-        let name = &tail[..name_len];
-        out.push_str(name);
-        if tail[name_len..].starts_with('(') && !name.is_empty() {
-            out.push('f');
-            *counts.libm.entry(format!("{name} → {name}f")).or_default() += 1;
-        }
-        rest = &tail[name_len..];
-    }
-    out.push_str(rest);
-    // 2. Every `f64` → `f32`.
-    counts.f64_to_f32 += out.matches("f64").count();
-    out.replace("f64", "f32")
-}
+// The rewrites of evsc-core's copy (shared with crates/evsc-core-f32's build script, which
+// makes the host's f32 copy the same way).
+pub use evsc_core_f32::rewrite::{core_source_f32, CoreRewriteCounts, CORE_REWRITES};
 
 /// One patch of the firmware's `src/main.rs` in a comparison build: (from, to, occurrences
 /// expected, why).
