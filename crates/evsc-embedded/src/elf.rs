@@ -20,6 +20,20 @@ pub const SOFT_FLOAT_HELPERS: [&str; 13] = [
     "__extendsfdf2",
     "__truncdfsf2",
 ];
+/// Soft-float helpers of f32 arithmetic: none may be in an f32 build's ELF on an FPU with single
+/// precision (the conversions to and from f64 are [`SOFT_FLOAT_HELPERS`]').
+pub const SOFT_FLOAT_F32_HELPERS: [&str; 10] = [
+    "__aeabi_fadd",
+    "__aeabi_fsub",
+    "__aeabi_frsub",
+    "__aeabi_fmul",
+    "__aeabi_fdiv",
+    "__addsf3",
+    "__subsf3",
+    "__mulsf3",
+    "__divsf3",
+    "__aeabi_fcmpeq",
+];
 /// The name of the recording's symbol in the firmware.
 pub const RECORDING_SYMBOL: &str = "EVSC_RECORDING";
 
@@ -36,6 +50,8 @@ pub struct ElfSizes {
     pub recording: u64,
     /// f64 soft-float helpers found among the symbols (must be none).
     pub soft_float: Vec<String>,
+    /// f32 soft-float helpers found among the symbols.
+    pub soft_float_f32: Vec<String>,
     /// Code and read-only data by where it comes from: (what, bytes), largest first.
     pub by_origin: Vec<(&'static str, u64)>,
 }
@@ -123,6 +139,9 @@ pub fn elf_sizes(elf: &Path) -> Result<ElfSizes> {
         if SOFT_FLOAT_HELPERS.contains(&name) {
             s.soft_float.push(name.to_string());
         }
+        if SOFT_FLOAT_F32_HELPERS.contains(&name) {
+            s.soft_float_f32.push(name.to_string());
+        }
         let Some(idx) = sym.section_index() else { continue };
         let Ok(sec) = file.section_by_index(idx) else { continue };
         let flash =
@@ -136,6 +155,8 @@ pub fn elf_sizes(elf: &Path) -> Result<ElfSizes> {
     }
     s.soft_float.sort();
     s.soft_float.dedup();
+    s.soft_float_f32.sort();
+    s.soft_float_f32.dedup();
     let mut by: Vec<(&'static str, u64)> = by.into_iter().collect();
     by.sort_by_key(|&(_, b)| std::cmp::Reverse(b));
     s.by_origin = by;

@@ -25,10 +25,10 @@ pub mod report;
 pub mod single;
 
 pub use build::{build_firmware, check_tools, firmware_dir, Capacity, Tools, RECORDING_ENV, TARGET};
-pub use elf::{elf_sizes, ElfSizes, RECORDING_SYMBOL, SOFT_FLOAT_HELPERS};
+pub use elf::{elf_sizes, ElfSizes, RECORDING_SYMBOL, SOFT_FLOAT_F32_HELPERS, SOFT_FLOAT_HELPERS};
 pub use qemu::{
-    parse_output, run_qemu, FirmwareRun, FirmwareStep, ProfileStep, CALIBRATION_ITERATIONS, NS_PER_TICK,
-    QEMU, QEMU_ARGS, QEMU_TIMEOUT,
+    parse_output, run_qemu, run_qemu_on, FirmwareRun, FirmwareStep, ProfileStep, CALIBRATION_ITERATIONS,
+    NS_PER_TICK, QEMU, QEMU_ARGS, QEMU_TIMEOUT,
 };
 pub use recording::{
     checksum, controller_a, decode, encode, record, replay, zero_clock, ControllerA, HostStep, FIELDS,

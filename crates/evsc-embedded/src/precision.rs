@@ -14,8 +14,8 @@
 
 use crate::build::cargo_build_firmware;
 use crate::{
-    elf_sizes, firmware_dir, run_qemu, stats, Capacity, ElfSizes, FirmwareRun, HostStep, Stats, Tools,
-    NS_PER_TICK, QEMU_TIMEOUT,
+    elf_sizes, firmware_dir, stats, Capacity, ElfSizes, FirmwareRun, HostStep, Stats, Tools, NS_PER_TICK,
+    QEMU_TIMEOUT,
 };
 use anyhow::{bail, Context as _, Result};
 use evsc_core::control::Measurement;
@@ -39,11 +39,43 @@ impl Scalar {
     }
 }
 
-/// One comparison build: its scalar and the dense IPM's tolerance (`IpmSettings::tol`).
+/// The CPU a comparison build is for and runs on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cpu {
+    /// Cortex-M7 with FPv5-D16 (f64 and f32 in hardware) on `mps2-an500`, as the f64 builds.
+    M7,
+    /// Cortex-M4F with FPv4-SP (f32 only in hardware) on `mps2-an386`.
+    M4,
+}
+
+impl Cpu {
+    pub fn name(self) -> &'static str {
+        match self {
+            Cpu::M7 => "Cortex-M7",
+            Cpu::M4 => "Cortex-M4F",
+        }
+    }
+    /// `-C target-cpu`, QEMU's machine and CPU.
+    pub fn target_cpu(self) -> &'static str {
+        match self {
+            Cpu::M7 => "cortex-m7",
+            Cpu::M4 => "cortex-m4",
+        }
+    }
+    pub fn machine(self) -> &'static str {
+        match self {
+            Cpu::M7 => "mps2-an500",
+            Cpu::M4 => "mps2-an386",
+        }
+    }
+}
+
+/// One comparison build: its scalar, the dense IPM's tolerance (`IpmSettings::tol`) and its CPU.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Variant {
     pub scalar: Scalar,
     pub ipm_tol: f64,
+    pub cpu: Cpu,
 }
 
 /// The capacities of every comparison build (those that meet the RAM target in f64).
@@ -57,13 +89,16 @@ pub fn default_tol() -> f64 {
     IpmSettings::default().tol
 }
 
-/// The comparison builds: f32 at the default tolerance, then f32 and f64 at each raised one.
+/// The comparison builds: f32 at the default tolerance, then f32 and f64 at each raised one, all
+/// for the Cortex-M7; last f32 as the default for the Cortex-M4F.
 pub fn variants() -> Vec<Variant> {
-    let mut v = vec![Variant { scalar: Scalar::F32, ipm_tol: default_tol() }];
+    let m7 = |scalar, ipm_tol| Variant { scalar, ipm_tol, cpu: Cpu::M7 };
+    let mut v = vec![m7(Scalar::F32, default_tol())];
     for tol in RAISED_TOLERANCES {
-        v.push(Variant { scalar: Scalar::F32, ipm_tol: tol });
-        v.push(Variant { scalar: Scalar::F64, ipm_tol: tol });
+        v.push(m7(Scalar::F32, tol));
+        v.push(m7(Scalar::F64, tol));
     }
+    v.push(Variant { scalar: Scalar::F32, ipm_tol: default_tol(), cpu: Cpu::M4 });
     v
 }
 
@@ -202,8 +237,13 @@ pub fn prepare(root: &Path, v: Variant) -> Result<(PathBuf, Option<CoreRewriteCo
     std::fs::write(fw.join("src/main.rs"), harness_source(&main_rs, v)?)?;
     // The repository's config (the CPU: `target-cpu=cortex-m7`), found by cargo above the firmware.
     std::fs::create_dir_all(root.join(".cargo"))?;
-    std::fs::copy(repo.join(".cargo/config.toml"), root.join(".cargo/config.toml"))
-        .context(".cargo/config.toml")?;
+    let config = std::fs::read_to_string(repo.join(".cargo/config.toml")).context(".cargo/config.toml")?;
+    let cpu_flag = "\"target-cpu=cortex-m7\"";
+    if config.matches(cpu_flag).count() != 1 {
+        bail!(".cargo/config.toml: no single `{cpu_flag}`: update the precision study");
+    }
+    let config = config.replace(cpu_flag, &format!("\"target-cpu={}\"", v.cpu.target_cpu()));
+    std::fs::write(root.join(".cargo/config.toml"), config)?;
     match v.scalar {
         Scalar::F64 => {
             // The real evsc-core, unchanged.
@@ -321,16 +361,20 @@ pub fn measure_variant(
     host: &[HostStep],
     v: Variant,
 ) -> Result<VariantRun> {
-    let root = tmp.join(format!("{}-tol{:e}", v.scalar.name(), v.ipm_tol));
+    let root = tmp.join(format!("{}-tol{:e}-{}", v.scalar.name(), v.ipm_tol, v.cpu.target_cpu()));
     let (fw_dir, rewrites) = prepare(&root, v)?;
-    let target_dir = firmware_dir().canonicalize()?.join("target/precision");
-    let what = format!("{}, IPM tolerance {:e}", v.scalar.name(), v.ipm_tol);
+    let target_dir = firmware_dir().canonicalize()?.join(match v.cpu {
+        Cpu::M7 => "target/precision",
+        Cpu::M4 => "target/precision-m4",
+    });
+    let what = format!("{}, IPM tolerance {:e}, {}", v.scalar.name(), v.ipm_tol, v.cpu.name());
     let t0 = Instant::now();
     let elf = cargo_build_firmware(tools, &fw_dir, &target_dir, recording, COMPARISON_CAPACITY, &what)?;
     let build_time = t0.elapsed().as_secs_f64();
     // Read before the next build overwrites it.
     let sizes = elf_sizes(&elf)?;
-    let firmware = run_qemu(&elf, QEMU_TIMEOUT).with_context(|| format!("the firmware ({what})"))?;
+    let firmware = crate::run_qemu_on(&elf, QEMU_TIMEOUT, v.cpu.machine(), v.cpu.target_cpu())
+        .with_context(|| format!("the firmware ({what})"))?;
     if firmware.steps.len() != ms.len() {
         bail!("the firmware ({what}) ran {} steps of {}", firmware.steps.len(), ms.len());
     }
@@ -392,8 +436,14 @@ pub fn report(w: &mut String, m: &crate::Measured) {
          controller state |"
     );
     let _ = writeln!(w, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
-    let rows = std::iter::once((Scalar::F64, default_tol(), &base_row, " (the build above)"))
-        .chain(m.comparisons.iter().map(|c| (c.variant.scalar, c.variant.ipm_tol, &c.row, "")));
+    let rows = std::iter::once((Scalar::F64, default_tol(), &base_row, " (the build above)".to_string()))
+        .chain(m.comparisons.iter().map(|c| {
+            let note = match c.variant.cpu {
+                Cpu::M7 => String::new(),
+                Cpu::M4 => format!(", {} (`{}`)", c.variant.cpu.name(), c.variant.cpu.machine()),
+            };
+            (c.variant.scalar, c.variant.ipm_tol, &c.row, note)
+        }));
     for (scalar, tol, r, note) in rows {
         let t = time(r.instructions.median);
         let failures = r.qp_failures.or((r.fallbacks == 0).then_some(0));
@@ -421,35 +471,27 @@ pub fn report(w: &mut String, m: &crate::Measured) {
         );
     }
     let _ = writeln!(w);
-    let f32_default =
-        m.comparisons.iter().find(|c| c.variant.scalar == Scalar::F32 && c.variant.ipm_tol == default_tol());
+    let f32_default = m.comparisons.iter().find(|c| {
+        c.variant.scalar == Scalar::F32 && c.variant.ipm_tol == default_tol() && c.variant.cpu == Cpu::M7
+    });
     if let Some(c) = f32_default {
         let cap = IpmSettings::default().max_iter;
         let ratio = c.row.qp_solve.median / base_row.qp_solve.median.max(1.0);
         let _ = writeln!(
             w,
-            "* **f32 at the default tolerance.** The four QP solves take {ratio:.2}× the f64 build's \
+            "* **f32 at the default tolerances.** The four QP solves take {ratio:.2}× the f64 build's \
              instructions (median); {} of {} QP solves return an error and {} of {n} steps fall back. \
-             A tolerance of {:e} lies below f32's resolution (machine epsilon {:.2e}): {}. The iterations \
-             column counts only what the solves report (an error reports none; a solve that stalls and \
-             returns its last near-converged iterate reports that iterate's index, not the {cap} iterations \
-             it ran), so the instructions are the measure of the work.",
+             The structured solver's tolerance (1e-12) and the IPM's ({:e}) lie below f32's resolution \
+             (machine epsilon {:.2e}); the solvers stop at `lower::TOL_FLOOR`, 32 ε of the scalar \
+             ({:.2e} in f32, {:.1e} in f64, where it changes no tolerance) — without it they ran to \
+             their caps ({cap} IPM iterations) and the f32 step took 4.8 M instructions.",
             c.row.qp_failures.unwrap_or(0),
             4 * n,
             c.row.fallbacks,
             default_tol(),
             f32::EPSILON,
-            if ratio > 1.5 {
-                format!(
-                    "the IPM does not reach it and iterates to its cap of {cap}, returning its last \
-                     near-converged iterate (the four QPs report {:.0} iterations, {:.0} each), so the \
-                     raised tolerances are measured too",
-                    c.row.qp_iterations.median,
-                    c.row.qp_iterations.median / 4.0
-                )
-            } else {
-                "yet the solves end about as early as in f64".to_string()
-            }
+            32.0 * f32::EPSILON,
+            evsc_core::lower::TOL_FLOOR
         );
     }
     for tol in RAISED_TOLERANCES {
@@ -478,7 +520,7 @@ pub fn report(w: &mut String, m: &crate::Measured) {
     let f32_devs: Vec<f64> = m
         .comparisons
         .iter()
-        .filter(|c| c.variant.scalar == Scalar::F32)
+        .filter(|c| c.variant.scalar == Scalar::F32 && c.variant.cpu == Cpu::M7)
         .map(|c| c.row.worst_deviation)
         .collect();
     if f32_devs.len() > 1 {
@@ -502,6 +544,43 @@ pub fn report(w: &mut String, m: &crate::Measured) {
                 evsc_core::params::Params::default().vehicle.torque_add_max
             );
         }
+    }
+    if let Some(c) = m.comparisons.iter().find(|c| c.variant.cpu == Cpu::M4) {
+        let f32_m7 = f32_default.map(|c| &c.row);
+        let _ = writeln!(
+            w,
+            "* **Cortex-M4F.** The f32 build for `-C target-cpu=cortex-m4` (FPv4-SP: f32 in hardware, \
+             f64 in software) on QEMU's `{}` (`-cpu cortex-m4`; the board's memory map is the \
+             an500's: 4 MiB code SSRAM at 0, 4 MiB data SSRAM at 0x2000_0000, so the same `memory.x`): \
+             {} instructions per step median, {} max, beside the Cortex-M7's {} / {} in f64 and {} in \
+             f32; largest deviation from the f64 host {} N·m. f32 soft-float helpers in its ELF ({}): \
+             {}. f64 helpers: {} — the harness's deliberate f64 (the recording read as f64 and rounded, \
+             the torques printed as f64 bit patterns) and, in the step, the libm crate's `sincosf` \
+             and `rem_pio2f` (musl's f32 trigonometry evaluates its kernels in f64), inlined into \
+             the stability space (`Space::new`, `Space::index`) and the reference (found by \
+             llvm-objdump when this was written): software f64 on the Cortex-M4F, in the count.",
+            c.variant.cpu.machine(),
+            minstr(c.row.instructions.median),
+            minstr(c.row.instructions.max),
+            minstr(base_row.instructions.median),
+            minstr(base_row.instructions.max),
+            f32_m7.map_or("—".into(), |r| format!(
+                "{} / {}",
+                minstr(r.instructions.median),
+                minstr(r.instructions.max)
+            )),
+            newton(c.row.worst_deviation),
+            crate::SOFT_FLOAT_F32_HELPERS.join(", "),
+            if c.sizes.soft_float_f32.is_empty() {
+                "none".to_string()
+            } else {
+                c.sizes.soft_float_f32.join(", ")
+            },
+            if c.sizes.soft_float.is_empty() { "none".to_string() } else { c.sizes.soft_float.join(", ") },
+        );
+    }
+    if let Some((trace, battery)) = &m.f32_host {
+        host_f32_report(w, trace, battery);
     }
     let _ = writeln!(
         w,
@@ -537,7 +616,7 @@ pub fn report(w: &mut String, m: &crate::Measured) {
         "The firmware harness's copy (`src/main.rs`), for f32 with every `f64` first made `f32`:\n"
     );
     let mut seen = std::collections::BTreeSet::new();
-    for v in variants().into_iter().chain([Variant { scalar: Scalar::F32, ipm_tol: RAISED_TOLERANCES[0] }]) {
+    for v in variants() {
         for (from, to, k, why) in harness_patches(v) {
             let to = if from.starts_with("HingeNewton::default") {
                 to.replace(&format!("{:e}", v.ipm_tol), "<tol>")
@@ -560,6 +639,51 @@ pub fn report(w: &mut String, m: &crate::Measured) {
          of the test suite.\n",
         m.comparisons.len()
     );
+}
+
+/// The f32 controller on the host: where the torques parted and the battery in closed loop.
+fn host_f32_report(w: &mut String, trace: &[crate::single::TraceStep], battery: &str) {
+    use std::fmt::Write;
+    let worst = |f: &dyn Fn(&crate::single::TraceStep) -> f64| {
+        trace.iter().map(f).fold(0.0f64, |a, x| a.max(x.abs()))
+    };
+    let amax = |a: &[f64]| a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let _ = writeln!(
+        w,
+        "* **Where f32 and f64 parted (traced).** The same rewrite builds for the host \
+         (crates/evsc-core-f32, generated from evsc-core's source at build time), so the f32 \
+         controller replays the recording beside the f64 one stage by stage \
+         (`cargo run --release -p evsc-embedded -- --f32-trace`: what each stage hands on). Over the \
+         {} steps, f32 − f64: ξ {:.1e}, slip limits {:.1e}, understeer gradient {:.1e}, yaw-rate \
+         reference {:.1e} rad/s, the upper layer's slips {:.1e}, torques {:.1e} N·m. Before the \
+         fix every stage up to the upper layer agreed as closely and the torques parted by 2.914 N·m \
+         from the first step: the lower layer's wheel model. Its exact discretization (the wheel \
+         with tire relaxation, a 4×4 matrix exponential by scaling and squaring) had the force's \
+         affine term Cs (1 + κ0) − F̃x (about 8e6 N/s, cancelling Cs a ω) in the matrix, whose norm \
+         then asked for 18 squarings, each doubling the rounding error: in f32 the free slip response \
+         was off by 3e-5 and the torque response by 5e-4 (relative), which the QP turned into \
+         newtons. The model now runs on the deviations from now (δω, δF), the force scaled by a \
+         power of two that balances the two couplings (4 squarings); in f64 this moves the torques \
+         by rounding only (at most 2.3e-7 N·m in the default lane changes).",
+        trace.len(),
+        worst(&|s| s.xi),
+        worst(&|s| amax(&s.limits)),
+        worst(&|s| s.understeer),
+        worst(&|s| s.yaw_rate_ref),
+        worst(&|s| amax(&s.slip_ref)),
+        worst(&|s| amax(&s.torque)),
+    );
+    let _ = writeln!(
+        w,
+        "* **In closed loop.** The f32 controller A (its plausibility checks in f32 too, the \
+         measurement rounded to f32 on the way in, the torques widened on the way out) drives the \
+         f64 plant through the default test battery on true states, beside the f64 A \
+         (`cargo run --release -p evsc-embedded -- --f32-battery`; about a minute):\n"
+    );
+    for line in battery.lines() {
+        let _ = writeln!(w, "  {line}");
+    }
+    let _ = writeln!(w);
 }
 
 #[cfg(test)]
@@ -587,7 +711,7 @@ mod tests {
             assert_eq!(s.contains("f64::from_le_bytes(b) as f32"), v.scalar == Scalar::F32);
         }
         assert_eq!(
-            harness_source(&main_rs, Variant { scalar: Scalar::F64, ipm_tol: default_tol() })
+            harness_source(&main_rs, Variant { scalar: Scalar::F64, ipm_tol: default_tol(), cpu: Cpu::M7 })
                 .unwrap()
                 .matches("HingeNewton::default_in(s)")
                 .count(),

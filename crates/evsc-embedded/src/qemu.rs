@@ -156,9 +156,18 @@ pub fn parse_output(text: &str) -> Result<FirmwareRun> {
 
 /// Runs the firmware under QEMU (see [`QEMU_ARGS`]), killed after `timeout`.
 pub fn run_qemu(elf: &Path, timeout: Duration) -> Result<FirmwareRun> {
+    run_qemu_on(elf, timeout, QEMU_ARGS[1], QEMU_ARGS[3])
+}
+
+/// [`run_qemu`] on another MPS2 board and CPU (`-M machine -cpu cpu`), e.g. `mps2-an386`,
+/// `cortex-m4`: the same memory map (4 MiB code SSRAM at 0, 4 MiB data SSRAM at 0x2000_0000),
+/// timers and semihosting.
+pub fn run_qemu_on(elf: &Path, timeout: Duration, machine: &str, cpu: &str) -> Result<FirmwareRun> {
     let start = Instant::now();
+    let mut args = QEMU_ARGS;
+    (args[1], args[3]) = (machine, cpu);
     let mut child = Command::new(QEMU)
-        .args(QEMU_ARGS)
+        .args(args)
         .arg(elf)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())

@@ -143,6 +143,9 @@ pub struct Measured {
     pub record_time: f64,
     /// The comparison builds (f32, other IPM tolerances), in the order asked for.
     pub comparisons: Vec<precision::VariantRun>,
+    /// The f32 controller on the host (`single`): the trace on the recording and the battery's
+    /// figures in words, where they were run (`--write` runs them).
+    pub f32_host: Option<(Vec<crate::single::TraceStep>, String)>,
 }
 
 /// A folder under the system's temporary directory, removed when dropped.
@@ -210,6 +213,7 @@ pub fn measure_with(capacities: &[Capacity], variants: &[precision::Variant]) ->
         host_nmpc_size: core::mem::size_of::<ControllerA>() as u64,
         record_time,
         comparisons,
+        f32_host: None,
     })
 }
 
