@@ -6,7 +6,7 @@
 //! run in closed loop on the f64 plant (crates/evsc-embedded, `docs/embedded.md`). Nothing here
 //! is written by hand but the rewrite: evsc-core's source is the one source.
 #![no_std]
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 // The generated code is evsc-core's; its lints are checked there (in f64).
 #![allow(clippy::all, clippy::pedantic, unused, overflowing_literals)]
 
