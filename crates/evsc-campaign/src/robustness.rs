@@ -498,6 +498,8 @@ pub struct Report {
     pub dispersions: Dispersions,
     pub controllers: Vec<String>,
     pub cells: Vec<Cell>,
+    /// Every two controllers on the same draws, test by test ([`Paired`]).
+    pub pairs: Vec<Paired>,
 }
 
 /// The figures of the records of [`specs`] (in any order; matched by their ids).
@@ -515,14 +517,7 @@ pub fn report(d: &Dispersions, controllers: &[String], records: &[Record]) -> Re
                     errors += 1;
                     continue;
                 };
-                // A run that could not be set up is an error, not a failure; one that ran and ended
-                // in a fault (the simulation became non-finite, a panic) failed.
-                let usable = match (&r.summary, &r.error) {
-                    (Some(s), Some(_)) if s.duration_s > 0.0 => Some(true),
-                    (Some(s), None) => Some(failed(s, t.cones)),
-                    _ => None,
-                };
-                match usable {
+                match outcome(r, t.cones) {
                     Some(f) => {
                         n += 1;
                         k += f as usize;
@@ -552,7 +547,138 @@ pub fn report(d: &Dispersions, controllers: &[String], records: &[Record]) -> Re
             });
         }
     }
-    Report { dispersions: d.clone(), controllers: controllers.to_vec(), cells }
+    let mut pairs = Vec::new();
+    for t in &d.tests {
+        for (i, a) in controllers.iter().enumerate() {
+            for b in &controllers[i + 1..] {
+                let (mut fail_a, mut fail_b) = (Vec::new(), Vec::new());
+                for run in 0..d.runs {
+                    let get = |c: &str| by_id.get(format!("{}/{run}/{c}", t.name()).as_str()).copied();
+                    let (Some(ra), Some(rb)) = (get(a), get(b)) else { continue };
+                    if let (Some(x), Some(y)) = (outcome(ra, t.cones), outcome(rb, t.cones)) {
+                        fail_a.push(x);
+                        fail_b.push(y);
+                    }
+                }
+                pairs.push(Paired::of(t.name(), a, b, &fail_a, &fail_b));
+            }
+        }
+    }
+    Report { dispersions: d.clone(), controllers: controllers.to_vec(), cells, pairs }
+}
+
+/// A record's verdict: failed or not; `None` for a run that could not be set up (an error, not a
+/// failure). A run that ran and ended in a fault (the simulation became non-finite, a panic)
+/// failed.
+fn outcome(r: &Record, cones: Option<usize>) -> Option<bool> {
+    match (&r.summary, &r.error) {
+        (Some(s), Some(_)) if s.duration_s > 0.0 => Some(true),
+        (Some(s), None) => Some(failed(s, cones)),
+        _ => None,
+    }
+}
+
+/// Two controllers on the same draws of one test: the runs both have a verdict for, how many
+/// failed with both, with only the one or only the other, the difference of their failure
+/// probabilities `p_a − p_b` with its 95 % interval (Newcombe's square-and-add interval for paired
+/// proportions, 1998: it uses that the two ran on the same cars and roads, so it is much narrower
+/// than two separate intervals when they fail on the same draws), and the exact McNemar test's
+/// two-sided p-value (the discordant runs against an even split).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Paired {
+    pub test: String,
+    pub a: String,
+    pub b: String,
+    pub runs: usize,
+    pub both: usize,
+    pub only_a: usize,
+    pub only_b: usize,
+    pub diff: f64,
+    pub lo: f64,
+    pub hi: f64,
+    pub mcnemar_p: f64,
+}
+
+impl Paired {
+    pub fn of(test: String, a: &str, b: &str, fail_a: &[bool], fail_b: &[bool]) -> Paired {
+        let runs = fail_a.len().min(fail_b.len());
+        let count = |f: &dyn Fn(bool, bool) -> bool| (0..runs).filter(|&i| f(fail_a[i], fail_b[i])).count();
+        let (both, only_a, only_b) = (count(&|x, y| x && y), count(&|x, y| x && !y), count(&|x, y| !x && y));
+        let neither = runs - both - only_a - only_b;
+        let (lo, hi, diff) = newcombe_paired(both, only_a, only_b, neither);
+        Paired {
+            test,
+            a: a.into(),
+            b: b.into(),
+            runs,
+            both,
+            only_a,
+            only_b,
+            diff,
+            lo,
+            hi,
+            mcnemar_p: mcnemar_exact(only_a, only_b),
+        }
+    }
+
+    /// `a` fails less often than `b`: the interval of `p_a − p_b` lies below zero.
+    pub fn a_below(&self) -> bool {
+        self.hi < 0.0
+    }
+
+    /// `b` fails less often than `a`.
+    pub fn b_below(&self) -> bool {
+        self.lo > 0.0
+    }
+}
+
+/// Newcombe's square-and-add 95 % interval for `p1 − p2` from a paired table: `both` failed with
+/// both, `only1` with the first only, `only2` with the second only, `neither`. Returns (lower,
+/// upper, estimate); an empty table gives (−1, 1, NaN).
+pub fn newcombe_paired(both: usize, only1: usize, only2: usize, neither: usize) -> (f64, f64, f64) {
+    let n = both + only1 + only2 + neither;
+    if n == 0 {
+        return (-1.0, 1.0, f64::NAN);
+    }
+    let nf = n as f64;
+    let (k1, k2) = (both + only1, both + only2);
+    let (p1, p2) = (k1 as f64 / nf, k2 as f64 / nf);
+    let (w1, w2) = (Probability::wilson(k1, n), Probability::wilson(k2, n));
+    // The correlation of the two estimates, corrected toward zero as Newcombe does.
+    let margins = [k1, n - k1, k2, n - k2];
+    let psi = if margins.contains(&0) {
+        0.0
+    } else {
+        let prod: f64 = margins.iter().map(|&m| m as f64).product();
+        let a = both as f64 * neither as f64 - only1 as f64 * only2 as f64;
+        if a > nf / 2.0 {
+            (a - nf / 2.0) / prod.sqrt()
+        } else if a >= 0.0 {
+            0.0
+        } else {
+            a / prod.sqrt()
+        }
+    };
+    let d = p1 - p2;
+    let (dl1, du1, dl2, du2) = (p1 - w1.lo, w1.hi - p1, p2 - w2.lo, w2.hi - p2);
+    let lo = d - (dl1 * dl1 + du2 * du2 - 2.0 * psi * dl1 * du2).max(0.0).sqrt();
+    let hi = d + (dl2 * dl2 + du1 * du1 - 2.0 * psi * dl2 * du1).max(0.0).sqrt();
+    (lo.max(-1.0), hi.min(1.0), d)
+}
+
+/// The exact McNemar test's two-sided p-value: `b` and `c` discordant pairs against Binomial(b + c,
+/// ½), twice the smaller tail, at most 1.
+pub fn mcnemar_exact(b: usize, c: usize) -> f64 {
+    let n = b + c;
+    if n == 0 {
+        return 1.0;
+    }
+    let k = b.min(c);
+    // Σ_{i ≤ k} C(n, i) / 2ⁿ, in logarithms (n may be in the thousands).
+    let ln_choose =
+        |i: usize| -> f64 { (1..=i).map(|j| ((n - i + j) as f64).ln() - (j as f64).ln()).sum::<f64>() };
+    let tail: f64 = (0..=k).map(|i| (ln_choose(i) - n as f64 * core::f64::consts::LN_2).exp()).sum();
+    (2.0 * tail).min(1.0)
 }
 
 #[cfg(test)]
@@ -607,6 +733,57 @@ mod tests {
         assert!(matches!(resume(&specs, vec![stranger], "r"), Err(ResumeError::Unknown { .. })));
         let twice = vec![record(&specs[0], None), record(&specs[0], None)];
         assert!(matches!(resume(&specs, twice, "r"), Err(ResumeError::Twice { .. })));
+    }
+
+    #[test]
+    fn the_paired_comparison_has_its_known_values_and_covers_the_truth() {
+        // Exact McNemar: 12 against 2 discordant pairs, 2 (1 + 14 + 91) / 2^14.
+        assert!((mcnemar_exact(12, 2) - 212.0 / 16384.0).abs() < 1e-12);
+        assert!((mcnemar_exact(2, 12) - mcnemar_exact(12, 2)).abs() < 1e-15);
+        assert_eq!(mcnemar_exact(0, 0), 1.0);
+        assert_eq!(mcnemar_exact(5, 5), 1.0);
+        assert!(mcnemar_exact(0, 40) < 1e-11);
+        // The same verdicts: no difference, an interval about zero.
+        let (lo, hi, d) = newcombe_paired(20, 0, 0, 365);
+        assert!(d == 0.0 && lo < 0.0 && hi > 0.0 && (lo + hi).abs() < 1e-12, "{lo} {hi}");
+        // Paired draws that fail together give a far narrower interval than two separate ones.
+        let (lo, hi, _) = newcombe_paired(30, 12, 0, 343);
+        let (wa, wb) = (Probability::wilson(42, 385), Probability::wilson(30, 385));
+        assert!(lo > 0.0 && wa.lo < wb.hi, "paired apart ({lo}..{hi}), separate overlap");
+        // Coverage: draws of correlated pairs with known failure probabilities.
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut uniform = || {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            (z ^ (z >> 31)) as f64 / u64::MAX as f64
+        };
+        for (p_both, p_only1, p_only2) in [(0.05, 0.03, 0.01), (0.0, 0.02, 0.02), (0.2, 0.1, 0.05)] {
+            let truth = p_only1 - p_only2;
+            let trials = 2000;
+            let mut covered = 0;
+            for _ in 0..trials {
+                let mut t = [0usize; 4];
+                for _ in 0..385 {
+                    let u = uniform();
+                    let cell = if u < p_both {
+                        0
+                    } else if u < p_both + p_only1 {
+                        1
+                    } else if u < p_both + p_only1 + p_only2 {
+                        2
+                    } else {
+                        3
+                    };
+                    t[cell] += 1;
+                }
+                let (lo, hi, _) = newcombe_paired(t[0], t[1], t[2], t[3]);
+                covered += (lo <= truth && truth <= hi) as usize;
+            }
+            let coverage = covered as f64 / trials as f64;
+            assert!((0.93..=0.995).contains(&coverage), "{p_both} {p_only1} {p_only2}: coverage {coverage}");
+        }
     }
 
     #[test]

@@ -329,7 +329,9 @@ fn page(r: &Report, runs: usize, elapsed: f64, sensors_on: bool, fig: evsc_repor
          friction ±{:.0} %, tire stiffness ±{:.0} %; road μ per run), {sensors}, the controllers on their \
          nominal calibration, every controller on the same draws (docs/robustness.md).\n\nA failure: the car \
          spun, did not finish, hit more cones than the test allows, missed FMVSS 126's criteria, or the run \
-         ended in a fault. The interval is Wilson's, 95 %.\n\n{}",
+         ended in a fault. The interval is Wilson's, 95 %.\n\n{}\n\nPaired, on the same draws (the difference \
+         of two controllers' failure probabilities with Newcombe's square-and-add 95 % interval, the runs \
+         only one of them failed, the exact McNemar test):\n\n{}",
         d.runs,
         d.seed,
         100.0 * s.mass,
@@ -339,6 +341,7 @@ fn page(r: &Report, runs: usize, elapsed: f64, sensors_on: bool, fig: evsc_repor
         100.0 * s.tire_peak,
         100.0 * s.tire_stiffness,
         apart(r).join("\n\n"),
+        paired_lines(r).join("\n\n"),
     );
     let rows: Vec<Vec<String>> = r
         .cells
@@ -363,6 +366,28 @@ fn page(r: &Report, runs: usize, elapsed: f64, sensors_on: bool, fig: evsc_repor
         &rows,
         &[fig],
     )
+}
+
+/// Each two controllers on the same draws, test by test: the difference of their failure
+/// probabilities with its paired interval, the discordant runs, McNemar's p, and which fails less
+/// often where the interval excludes zero.
+fn paired_lines(r: &Report) -> Vec<String> {
+    r.pairs
+        .iter()
+        .map(|p| {
+            let verdict = if p.a_below() {
+                format!(": {} fails less often", p.a)
+            } else if p.b_below() {
+                format!(": {} fails less often", p.b)
+            } else {
+                String::new()
+            };
+            format!(
+                "{}: {} − {} = {:+.3} ({:+.3} to {:+.3}), {} only {}, {} only {}, McNemar p {:.3}{verdict}",
+                p.test, p.a, p.b, p.diff, p.lo, p.hi, p.only_a, p.a, p.only_b, p.b, p.mcnemar_p
+            )
+        })
+        .collect()
 }
 
 /// Every pair of controllers whose intervals are apart, test by test.
@@ -399,6 +424,10 @@ fn print_table(r: &Report, runs: usize, elapsed: f64) {
             "{:<22} {:<10} {:>6} {:>8} {:>8.3} {:>8.3}–{:<8.3} {:>7}",
             c.test, c.controller, f.runs, f.failures, f.p, f.lo, f.hi, c.errors
         );
+    }
+    println!("paired, on the same draws: p(a) − p(b) with Newcombe's 95 % interval, runs failed by one only, McNemar");
+    for line in paired_lines(r) {
+        println!("  {line}");
     }
     // Which controller is clearly (non-overlapping intervals) below which, test by test.
     for t in r.dispersions.tests.iter().map(|t| t.name()) {
