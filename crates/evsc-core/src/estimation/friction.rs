@@ -91,7 +91,11 @@ impl Friction {
             }
             let load: f64 = g.iter().map(|&i| fz[i]).sum();
             let sum = |f: &dyn Fn(usize) -> [f64; 2]| {
-                let (a, b) = g.iter().fold((0.0, 0.0), |(a, b), &i| (a + f(i)[0], b + f(i)[1]));
+                // f(i) once per wheel: each is a tire evaluation.
+                let (a, b) = g.iter().fold((0.0, 0.0), |(a, b), &i| {
+                    let [x, y] = f(i);
+                    (a + x, b + y)
+                });
                 libm::hypot(a, b) / load
             };
             let model = |mu: f64| {
