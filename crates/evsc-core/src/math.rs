@@ -50,6 +50,77 @@ impl Real for f64 {
     }
 }
 
+/// Four `f64` lanes operated on elementwise: the four wheels side by side. Each lane computes
+/// exactly what `f64` does (the same operations in the same order), but the wheels' independent
+/// chains of square roots, divisions and exponentials overlap instead of running one after the
+/// other, and the compiler may pair lanes in SIMD registers.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct X4(pub [f64; 4]);
+
+impl X4 {
+    #[inline(always)]
+    pub fn map(self, f: impl Fn(f64) -> f64) -> X4 {
+        let [a, b, c, d] = self.0;
+        X4([f(a), f(b), f(c), f(d)])
+    }
+
+    #[inline(always)]
+    fn zip(self, o: X4, f: impl Fn(f64, f64) -> f64) -> X4 {
+        let ([a, b, c, d], [e, g, h, k]) = (self.0, o.0);
+        X4([f(a, e), f(b, g), f(c, h), f(d, k)])
+    }
+}
+
+macro_rules! x4_op {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl $tr for X4 {
+            type Output = X4;
+            #[inline(always)]
+            fn $f(self, o: X4) -> X4 {
+                self.zip(o, |a, b| a $op b)
+            }
+        }
+        impl $tr<f64> for X4 {
+            type Output = X4;
+            #[inline(always)]
+            fn $f(self, o: f64) -> X4 {
+                self.map(|a| a $op o)
+            }
+        }
+    };
+}
+x4_op!(Add, add, +);
+x4_op!(Sub, sub, -);
+x4_op!(Mul, mul, *);
+x4_op!(Div, div, /);
+
+impl Neg for X4 {
+    type Output = X4;
+    #[inline(always)]
+    fn neg(self) -> X4 {
+        self.map(|a| -a)
+    }
+}
+
+impl Real for X4 {
+    #[inline(always)]
+    fn cst(x: f64) -> Self {
+        X4([x; 4])
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        self.map(Real::sqrt)
+    }
+    #[inline(always)]
+    fn exp(self) -> Self {
+        self.map(Real::exp)
+    }
+    #[inline(always)]
+    fn atan(self) -> Self {
+        self.map(Real::atan)
+    }
+}
+
 /// [`smooth_abs`] in any [`Real`].
 #[inline]
 pub fn smooth_abs_of<T: Real>(x: T, eps: f64) -> T {

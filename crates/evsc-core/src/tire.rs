@@ -19,7 +19,7 @@
 //! which keeps the model smooth (so Jacobians exist everywhere) and finite at standstill. The change
 //! in force is below 0.1 % of Fz at any slip.
 
-use crate::math::{smooth_abs, smooth_abs_of, Real};
+use crate::math::{smooth_abs_of, Real, X4};
 use crate::params::Tire;
 
 /// Regularization of the slip-velocity norm [m/s].
@@ -67,7 +67,7 @@ pub fn lugre_partials(
     vry: f64,
     re_omega: f64,
 ) -> (Forces, ForcePartials) {
-    let (f, p, _) = lugre_core::<false>(t, mu, fz, vrx, vry, re_omega);
+    let (f, p, _) = lugre_core::<f64, false>(t, mu, fz, vrx, vry, re_omega).scalar();
     (f, p)
 }
 
@@ -82,61 +82,112 @@ pub fn lugre_partials_slip2(
     vry: f64,
     re_omega: f64,
 ) -> (Forces, ForcePartials, [f64; 2]) {
-    lugre_core::<true>(t, mu, fz, vrx, vry, re_omega)
+    lugre_core::<f64, true>(t, mu, fz, vrx, vry, re_omega).scalar()
 }
 
 #[inline(always)]
-fn lugre_core<const SLIP2: bool>(
-    t: &Tire,
-    mu: f64,
-    fz: f64,
-    vrx: f64,
-    vry: f64,
-    re_omega: f64,
-) -> (Forces, ForcePartials, [f64; 2]) {
-    let n = libm::sqrt(vrx * vrx + vry * vry + SLIP_EPS * SLIP_EPS);
-    let inv_n = 1.0 / n;
+fn lugre_core<T: Real, const SLIP2: bool>(t: &Tire, mu: f64, fz: T, vrx: T, vry: T, re_omega: T) -> Lugre<T> {
+    // Constants on the right of each operation (commuted where the scalar form had them on the
+    // left, which leaves every result unchanged), so that it runs in f64 and in lanes alike.
+    let one = T::cst(1.0);
+    let n = (vrx * vrx + vry * vry + SLIP_EPS * SLIP_EPS).sqrt();
+    let inv_n = one / n;
     // Stribeck curve and its slope: s = sqrt(n / C3), g = C2 + (C1 − C2) e^{−s}.
     let inv_c3 = 1.0 / t.stribeck_c3;
-    let sq = libm::sqrt(n * inv_c3);
-    let e = libm::exp(-sq);
+    let sq = (n * inv_c3).sqrt();
+    let e = (-sq).exp();
     let dc = t.stribeck_c1 - t.stribeck_c2;
-    let g = t.stribeck_c2 + dc * e;
-    let dg_dn = -0.5 * dc * e * inv_c3 / sq;
-    let w = smooth_abs(re_omega, ROLL_EPS);
-    let k = t.sigma0 / (mu * g); // σ0 / (μ g)
-    let d = k * n + t.sigma2 * w;
-    let inv_d = 1.0 / d;
-    let a = t.sigma0 * inv_d + t.sigma1;
+    let g = e * dc + t.stribeck_c2;
+    let dg_dn = e * (-0.5 * dc) * inv_c3 / sq;
+    let w = smooth_abs_of(re_omega, ROLL_EPS);
+    let k = T::cst(t.sigma0) / (g * mu); // σ0 / (μ g)
+    let d = k * n + w * t.sigma2;
+    let inv_d = one / d;
+    let a = inv_d * t.sigma0 + t.sigma1;
     // A = σ0 / D + σ1,  D = σ0 n / (μ g(n)) + σ2 w
-    let dd_dn = k * (1.0 - n * dg_dn / g);
-    let da_dd = -t.sigma0 * inv_d * inv_d;
+    let dd_dn = k * (one - n * dg_dn / g);
+    let da_dd = inv_d * (-t.sigma0) * inv_d;
     let da_dn_over_n = da_dd * dd_dn * inv_n;
     let da_dvrx = da_dn_over_n * vrx;
     let da_dvry = da_dn_over_n * vry;
     let da_dw = da_dd * t.sigma2 * re_omega / w;
-    let forces = Forces { fx: fz * vrx * a, fy: fz * vry * a };
-    let partials = ForcePartials {
-        fx: [fz * (a + vrx * da_dvrx), fz * vrx * da_dvry, fz * vrx * da_dw],
-        fy: [fz * vry * da_dvrx, fz * (a + vry * da_dvry), fz * vry * da_dw],
-    };
-    let mut slip2 = [0.0; 2];
+    let f = [fz * vrx * a, fz * vry * a];
+    let px = [fz * (a + vrx * da_dvrx), fz * vrx * da_dvry, fz * vrx * da_dw];
+    let py = [fz * vry * da_dvrx, fz * (a + vry * da_dvry), fz * vry * da_dw];
+    let mut slip2 = [T::cst(0.0); 2];
     if SLIP2 {
         // Along (1, 0, 1): n' = vrx/n, n'' = (vry² + ε²)/n³; w' = Re ω/w, w'' = ε_r²/w³.
         let (n1, w1) = (vrx * inv_n, re_omega / w);
         let n2 = (vry * vry + SLIP_EPS * SLIP_EPS) * inv_n * inv_n * inv_n;
-        let w2 = ROLL_EPS * ROLL_EPS / (w * w * w);
+        let w2 = T::cst(ROLL_EPS * ROLL_EPS) / (w * w * w);
         // D = (σ0/μ) P(n) + σ2 w with P = n/g: P'' = −n g''/g² − 2 (g − n g') g'/g³.
-        let d2g_dn2 = dc * e * (1.0 + sq) * inv_c3 * inv_c3 / (4.0 * sq * sq * sq);
-        let d2d_dn2 = t.sigma0 / mu * (-n * d2g_dn2 / (g * g) - 2.0 * (g - n * dg_dn) * dg_dn / (g * g * g));
-        let d1 = dd_dn * n1 + t.sigma2 * w1;
-        let d2 = d2d_dn2 * n1 * n1 + dd_dn * n2 + t.sigma2 * w2;
+        let d2g_dn2 = e * dc * (sq + 1.0) * inv_c3 * inv_c3 / (sq * 4.0 * sq * sq);
+        let d2d_dn2 =
+            ((-n) * d2g_dn2 / (g * g) - (g - n * dg_dn) * 2.0 * dg_dn / (g * g * g)) * (t.sigma0 / mu);
+        let d1 = dd_dn * n1 + w1 * t.sigma2;
+        let d2 = d2d_dn2 * n1 * n1 + dd_dn * n2 + w2 * t.sigma2;
         // A' = −σ0 D'/D², A'' = σ0 (2 D'²/D³ − D''/D²).
         let a1 = da_dd * d1;
-        let a2 = t.sigma0 * inv_d * inv_d * (2.0 * d1 * d1 * inv_d - d2);
-        slip2 = [fz * (2.0 * a1 + vrx * a2), fz * vry * a2];
+        let a2 = inv_d * t.sigma0 * inv_d * (d1 * 2.0 * d1 * inv_d - d2);
+        slip2 = [fz * (a1 * 2.0 + vrx * a2), fz * vry * a2];
     }
-    (forces, partials, slip2)
+    Lugre { f, px, py, slip2 }
+}
+
+/// [`lugre_partials`] of the four wheels at once, lane i wheel i (bit for bit the scalar
+/// function's values, the four evaluations overlapped).
+pub fn lugre_partials_x4(
+    t: &Tire,
+    mu: f64,
+    fz: X4,
+    vrx: X4,
+    vry: X4,
+    re_omega: X4,
+) -> [(Forces, ForcePartials); 4] {
+    let l = lugre_core::<X4, false>(t, mu, fz, vrx, vry, re_omega);
+    core::array::from_fn(|i| {
+        let (f, p, _) = l.lane(i);
+        (f, p)
+    })
+}
+
+/// [`lugre_partials_slip2`] of the four wheels at once, lane i wheel i (bit for bit the scalar
+/// function's values).
+pub fn lugre_partials_slip2_x4(
+    t: &Tire,
+    mu: f64,
+    fz: X4,
+    vrx: X4,
+    vry: X4,
+    re_omega: X4,
+) -> [(Forces, ForcePartials, [f64; 2]); 4] {
+    let l = lugre_core::<X4, true>(t, mu, fz, vrx, vry, re_omega);
+    core::array::from_fn(|i| l.lane(i))
+}
+
+/// What [`lugre_core`] gives, in lanes: forces, partials, curvature along the slip ratio.
+struct Lugre<T> {
+    f: [T; 2],
+    px: [T; 3],
+    py: [T; 3],
+    slip2: [T; 2],
+}
+
+impl Lugre<f64> {
+    fn scalar(self) -> (Forces, ForcePartials, [f64; 2]) {
+        (Forces { fx: self.f[0], fy: self.f[1] }, ForcePartials { fx: self.px, fy: self.py }, self.slip2)
+    }
+}
+
+impl Lugre<X4> {
+    fn lane(&self, i: usize) -> (Forces, ForcePartials, [f64; 2]) {
+        let at = |v: X4| v.0[i];
+        (
+            Forces { fx: at(self.f[0]), fy: at(self.f[1]) },
+            ForcePartials { fx: self.px.map(at), fy: self.py.map(at) },
+            self.slip2.map(at),
+        )
+    }
 }
 
 /// Decay factor of the modified model (5), `1 − ρ (Fx / (μ Fz))²`, floored at zero so that a
@@ -207,6 +258,45 @@ mod tests {
 
     fn rel_err(a: f64, b: f64, scale: f64) -> f64 {
         (a - b).abs() / scale
+    }
+
+    /// Every number of a tire evaluation as bits (so that −0 and +0, or two NaNs, are told apart).
+    fn bits((f, p, c): (Forces, ForcePartials, [f64; 2])) -> [u64; 10] {
+        let v = [f.fx, f.fy, p.fx[0], p.fx[1], p.fx[2], p.fy[0], p.fy[1], p.fy[2], c[0], c[1]];
+        v.map(f64::to_bits)
+    }
+
+    #[test]
+    fn four_lanes_give_each_wheel_its_scalar_evaluation_bit_for_bit() {
+        let t = Tire::default();
+        // Four different wheels per evaluation (loads, slips from small to locked and standstill),
+        // rotated so that every point passes through every lane.
+        let fz = X4([3500.0, 4200.0, 3100.0, 4800.0]);
+        let points = [
+            (0.3, -0.2, 16.0),
+            (3.0, 0.0, 19.0),
+            (-8.0, 1.5, 8.0),
+            (-16.0, -2.0, 0.05),
+            (0.0, -4.0, 22.0),
+            (12.0, 6.0, 30.0),
+            (0.01, 0.0, 0.02),
+            (-0.0, 0.0, 0.0),
+        ];
+        for mu in [0.35, 0.85] {
+            for s in 0..points.len() {
+                let lane = |f: fn((f64, f64, f64)) -> f64| {
+                    X4(core::array::from_fn(|k| f(points[(s + k) % points.len()])))
+                };
+                let (vrx, vry, w) = (lane(|p| p.0), lane(|p| p.1), lane(|p| p.2));
+                let four = lugre_partials_slip2_x4(&t, mu, fz, vrx, vry, w);
+                let plain = lugre_partials_x4(&t, mu, fz, vrx, vry, w);
+                for k in 0..4 {
+                    let one = lugre_partials_slip2(&t, mu, fz.0[k], vrx.0[k], vry.0[k], w.0[k]);
+                    assert_eq!(bits(four[k]), bits(one), "μ {mu}, lane {k} of rotation {s}");
+                    assert_eq!(bits((plain[k].0, plain[k].1, [0.0; 2])), bits((one.0, one.1, [0.0; 2])));
+                }
+            }
+        }
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! Wheel kinematics: where the wheels are, how fast their centres move, and their slip angles.
 
-use crate::math::{smooth_abs, smooth_abs_of, Real};
+use crate::math::{smooth_abs_of, Real};
 use crate::params::Vehicle;
 
 /// Regularization of the longitudinal speed in the slip-angle's arctangent [m/s]: keeps α finite
@@ -36,13 +36,20 @@ pub fn wheel_speed_coeffs(v: &Vehicle, delta: f64) -> [f64; 4] {
 /// Returns α and ∂α/∂vxb, ∂α/∂vyb.
 #[inline]
 pub fn slip_angle(vxb: f64, vyb: f64, steer: f64) -> (f64, f64, f64) {
-    let r = smooth_abs(vxb, SLIP_ANGLE_VX_EPS);
-    let inv_r = 1.0 / r;
-    let inv_den = 1.0 / (r * r + vyb * vyb);
-    let alpha = libm::atan(vyb * inv_r) - steer;
+    slip_angle_lanes(vxb, vyb, steer)
+}
+
+/// [`slip_angle`] in f64 or in lanes ([`crate::math::X4`]: four wheels at once, bit for bit).
+#[inline(always)]
+pub fn slip_angle_lanes<T: Real>(vxb: T, vyb: T, steer: T) -> (T, T, T) {
+    let one = T::cst(1.0);
+    let r = smooth_abs_of(vxb, SLIP_ANGLE_VX_EPS);
+    let inv_r = one / r;
+    let inv_den = one / (r * r + vyb * vyb);
+    let alpha = (vyb * inv_r).atan() - steer;
     let da_dvyb = r * inv_den;
     // d|vxb|_ε/dvxb = vxb / r.
-    let da_dvxb = -vyb * inv_den * vxb * inv_r;
+    let da_dvxb = (-vyb) * inv_den * vxb * inv_r;
     (alpha, da_dvxb, da_dvyb)
 }
 
@@ -67,6 +74,20 @@ mod tests {
         let (a, _, _) = slip_angle(20.0, 0.0, 0.05);
         assert!((a + 0.05).abs() < 1e-15);
         assert!(slip_angle(0.0, 0.0, 0.0).0.is_finite());
+    }
+
+    #[test]
+    fn slip_angles_in_lanes_are_the_scalar_ones_bit_for_bit() {
+        use crate::math::X4;
+        let vxb = X4([20.0, 0.0, -3.0, 0.05]);
+        let vyb = X4([0.5, -0.0, 1.2, -0.3]);
+        let steer = X4([0.04, 0.04, 0.0, 0.0]);
+        let (a, dx, dy) = slip_angle_lanes(vxb, vyb, steer);
+        for k in 0..4 {
+            let one = slip_angle(vxb.0[k], vyb.0[k], steer.0[k]);
+            let lane = (a.0[k], dx.0[k], dy.0[k]);
+            assert_eq!([lane.0, lane.1, lane.2].map(f64::to_bits), [one.0, one.1, one.2].map(f64::to_bits));
+        }
     }
 
     #[test]

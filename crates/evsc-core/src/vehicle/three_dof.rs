@@ -26,9 +26,10 @@
 //! As in the paper, aerodynamic drag and rolling resistance are not in this model.
 
 use crate::math::Real;
+use crate::math::X4;
 use crate::params::{Tire, Vehicle};
-use crate::tire::{lugre_of, lugre_partials, lugre_partials_slip2, Forces};
-use crate::vehicle::kinematics::{slip_angle, slip_angle_of, wheel_positions, wheel_speed_coeffs};
+use crate::tire::{lugre_of, lugre_partials_slip2_x4, lugre_partials_x4, ForcePartials, Forces};
+use crate::vehicle::kinematics::{slip_angle_lanes, slip_angle_of, wheel_positions, wheel_speed_coeffs};
 use nalgebra::{Matrix3, Matrix3x4, Vector3, Vector4};
 
 /// What the 3-DoF model holds fixed over a prediction.
@@ -80,11 +81,19 @@ struct WheelSlip {
     d_re_omega: [f64; 4],
 }
 
-fn wheel_slip(pos: (f64, f64), coeff: f64, steer: f64, x: &Vector3<f64>, kappa: f64) -> WheelSlip {
+/// Wheel `pos`'s slip velocities from its slip angle `(α, ∂α/∂vxb, ∂α/∂vyb)`
+/// ([`crate::vehicle::kinematics::slip_angle`]).
+fn wheel_slip(
+    pos: (f64, f64),
+    coeff: f64,
+    angle: (f64, f64, f64),
+    x: &Vector3<f64>,
+    kappa: f64,
+) -> WheelSlip {
     let (xi, yi) = pos;
-    let (vx, vy, g) = (x[0], x[1], x[2]);
+    let (vx, g) = (x[0], x[2]);
     let vxw = vx + coeff * g;
-    let (alpha, da_dvxb, da_dvyb) = slip_angle(vx - yi * g, vy + xi * g, steer);
+    let (alpha, da_dvxb, da_dvyb) = angle;
     let d_vxw = [1.0, 0.0, coeff, 0.0];
     let d_alpha = [da_dvxb, da_dvyb, da_dvyb * xi - da_dvxb * yi, 0.0];
     let mut s = WheelSlip {
@@ -193,16 +202,27 @@ impl<'a> Model<'a> {
         let mut fu = [[0.0; 4]; 3];
         let mut fuu = Matrix3x4::zeros();
         let mut forces = [Forces::default(); 4];
+        // The four wheels' slip angles and tires each computed as four lanes side by side (the
+        // same arithmetic as one wheel at a time): their square roots, divisions, atan and exp
+        // chains overlap.
+        let lane = |f: &dyn Fn(usize) -> f64| X4(core::array::from_fn(f));
+        let (vxb, vyb) = (lane(&|i| x[0] - self.pos[i].1 * x[2]), lane(&|i| x[1] + self.pos[i].0 * x[2]));
+        let (alpha, da_dvxb, da_dvyb) = slip_angle_lanes(vxb, vyb, lane(&|i| self.steer(i)));
+        let slips: [WheelSlip; 4] = core::array::from_fn(|i| {
+            let angle = (alpha.0[i], da_dvxb.0[i], da_dvyb.0[i]);
+            wheel_slip(self.pos[i], self.coeffs[i], angle, x, u[i])
+        });
+        let ls: [f64; 4] = core::array::from_fn(|i| self.t.lateral_scale(i));
+        let (fz, vrx) = (X4(self.ctx.fz), lane(&|i| slips[i].vrx));
+        let (vry, re_omega) = (lane(&|i| slips[i].vry * ls[i]), lane(&|i| slips[i].re_omega));
+        let tires: [(Forces, ForcePartials, [f64; 2]); 4] = if SLIP2 {
+            lugre_partials_slip2_x4(self.t, self.ctx.mu, fz, vrx, vry, re_omega)
+        } else {
+            lugre_partials_x4(self.t, self.ctx.mu, fz, vrx, vry, re_omega).map(|(f, p)| (f, p, [0.0; 2]))
+        };
         for i in 0..4 {
-            let s = wheel_slip(self.pos[i], self.coeffs[i], self.steer(i), x, u[i]);
-            let ls = self.t.lateral_scale(i);
-            let (fw, mut p, c) = if SLIP2 {
-                lugre_partials_slip2(self.t, self.ctx.mu, self.ctx.fz[i], s.vrx, s.vry * ls, s.re_omega)
-            } else {
-                let (fw, p) =
-                    lugre_partials(self.t, self.ctx.mu, self.ctx.fz[i], s.vrx, s.vry * ls, s.re_omega);
-                (fw, p, [0.0; 2])
-            };
+            let (s, ls) = (&slips[i], ls[i]);
+            let (fw, mut p, c) = tires[i];
             // The scaled lateral slip velocity's chain rule.
             p.fx[1] *= ls;
             p.fy[1] *= ls;
