@@ -313,6 +313,11 @@ impl NewtonSolver {
             let mut kk = M47::zeros();
             if let Some(l) = &factor {
                 for c in 0..7 {
+                    // The columns of δu_prev have a right-hand side only on their own free row
+                    // (and none at the first stage): a zero one solves to the zero column.
+                    if c >= 3 && !(i > 0 && free[c - 3]) {
+                        continue;
+                    }
                     let mut rhs = Vector4::zeros();
                     for j in 0..4 {
                         if free[j] {
@@ -351,7 +356,7 @@ impl NewtonSolver {
                     qz[3 + j] = -rate * e[j];
                 }
             }
-            vzz = qzz + qux.transpose() * kk;
+            vzz = qzz + qux_t_kk(&qux_x, &kk, rate, i > 0);
             vz = qz + qux.transpose() * d;
             vzz = 0.5 * (vzz + vzz.transpose());
             if i > 0 {
@@ -435,6 +440,29 @@ impl NewtonSolver {
         st.solve_time = clock() - t0;
         st
     }
+}
+
+/// `Quxᵀ K` for `Qux = [Qux_x | −2Γdu I]` (the identity block only after the first stage) by
+/// blocks: the products with Qux's zeros left out, the sums in nalgebra's order. Bit for bit
+/// `Quxᵀ * K` once added to Qzz: a zero product only adds to Qzz's +0 or 2Γdu there.
+#[inline]
+fn qux_t_kk(qux_x: &SMatrix<f64, 4, 3>, kk: &M47, rate: f64, rate_block: bool) -> M7 {
+    let mut p = M7::zeros();
+    for c in 0..7 {
+        for r in 0..3 {
+            let mut s = qux_x[(0, r)] * kk[(0, c)];
+            for j in 1..4 {
+                s += qux_x[(j, r)] * kk[(j, c)];
+            }
+            p[(r, c)] = s;
+        }
+        if rate_block {
+            for j in 0..4 {
+                p[(3 + j, c)] = -rate * kk[(j, c)];
+            }
+        }
+    }
+    p
 }
 
 /// The box QP's system on the free set: clamped components fixed at `d`, their rows and columns
