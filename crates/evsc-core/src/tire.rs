@@ -218,6 +218,23 @@ pub fn modified_lateral_partials(
     (k * f.fy, k * p.fy[1], k * p.fy[2])
 }
 
+/// [`modified_lateral_partials`] of the four wheels at once, lane i wheel i (bit for bit).
+pub fn modified_lateral_partials_x4(
+    t: &Tire,
+    mu: f64,
+    fz: [f64; 4],
+    fx: [f64; 4],
+    vry: X4,
+    vx_wheel: X4,
+) -> [(f64, f64, f64); 4] {
+    let l = lugre_partials_x4(t, mu, X4(fz), X4([0.0; 4]), vry, vx_wheel);
+    core::array::from_fn(|i| {
+        let k = decay_factor(t, mu, fz[i], fx[i]);
+        let (f, p) = l[i];
+        (k * f.fy, k * p.fy[1], k * p.fy[2])
+    })
+}
+
 /// Modified lateral force (5), see [`modified_lateral_partials`].
 pub fn modified_lateral(t: &Tire, mu: f64, fz: f64, fx: f64, vry: f64, vx_wheel: f64) -> f64 {
     decay_factor(t, mu, fz, fx) * lugre(t, mu, fz, 0.0, vry, vx_wheel).fy
@@ -294,6 +311,13 @@ mod tests {
                     let one = lugre_partials_slip2(&t, mu, fz.0[k], vrx.0[k], vry.0[k], w.0[k]);
                     assert_eq!(bits(four[k]), bits(one), "μ {mu}, lane {k} of rotation {s}");
                     assert_eq!(bits((plain[k].0, plain[k].1, [0.0; 2])), bits((one.0, one.1, [0.0; 2])));
+                }
+                let fx = [300.0, -1200.0, 0.0, 2500.0];
+                let modified = modified_lateral_partials_x4(&t, mu, fz.0, fx, vry, w);
+                for k in 0..4 {
+                    let one = modified_lateral_partials(&t, mu, fz.0[k], fx[k], vry.0[k], w.0[k]);
+                    let b = |(a, b, c): (f64, f64, f64)| [a, b, c].map(f64::to_bits);
+                    assert_eq!(b(modified[k]), b(one), "modified, μ {mu}, lane {k} of rotation {s}");
                 }
             }
         }

@@ -11,11 +11,12 @@
 //!
 //! Each `Fyi` is the modified lateral force (5) with `Fx = m Ax / 4`, the vertical load from
 //! longitudinal load transfer, the wheel speed `Vx ∓ γ d/2` (paper appendix) and the slip angle of
-//! [`slip_angle`].
+//! [`slip_angle`](crate::vehicle::kinematics::slip_angle).
 
+use crate::math::X4;
 use crate::params::{Tire, Vehicle};
-use crate::tire::modified_lateral_partials;
-use crate::vehicle::kinematics::{slip_angle, wheel_positions};
+use crate::tire::modified_lateral_partials_x4;
+use crate::vehicle::kinematics::{slip_angle_lanes, wheel_positions};
 use crate::vehicle::loads::wheel_loads;
 use nalgebra::{Matrix2, Vector2};
 
@@ -48,15 +49,21 @@ fn lateral_forces(v: &Vehicle, t: &Tire, op: &Operating, vy: f64, gamma: f64) ->
     let pos = wheel_positions(v);
     let mut out = [[0.0; 4]; 4];
     let mut slope = [0.0; 4];
+    // The four wheels' slip angles and tires as four lanes side by side (the same arithmetic as
+    // one wheel at a time): their chains of roots, divisions, atan and exp overlap.
+    let lane = |f: &dyn Fn(usize) -> f64| X4(core::array::from_fn(f));
+    let vxws = lane(&|i| op.vx - pos[i].1 * gamma);
+    let vybs = lane(&|i| vy + pos[i].0 * gamma);
+    let (alphas, da_dvxs, da_dvys) =
+        slip_angle_lanes(vxws, vybs, lane(&|i| if i < 2 { op.delta } else { 0.0 }));
+    let ls: [f64; 4] = core::array::from_fn(|i| t.lateral_scale(i));
+    let vrys = lane(&|i| -vxws.0[i] * alphas.0[i] * ls[i]);
+    let tires = modified_lateral_partials_x4(t, op.mu, fz, [fx; 4], vrys, vxws);
     for i in 0..4 {
         let (xi, yi) = pos[i];
-        let steer = if i < 2 { op.delta } else { 0.0 };
-        let vxw = op.vx - yi * gamma;
-        let vyb = vy + xi * gamma;
-        let (alpha, da_dvx, da_dvy) = slip_angle(vxw, vyb, steer);
-        let vry = -vxw * alpha;
-        let ls = t.lateral_scale(i);
-        let (fy, dfy_dvry, dfy_dvxw) = modified_lateral_partials(t, op.mu, fz[i], fx, vry * ls, vxw);
+        let (vxw, alpha, da_dvx, da_dvy) = (vxws.0[i], alphas.0[i], da_dvxs.0[i], da_dvys.0[i]);
+        let ls = ls[i];
+        let (fy, dfy_dvry, dfy_dvxw) = tires[i];
         let dfy_dvry = dfy_dvry * ls;
         // Partials of (vxw, alpha) with respect to (Vy, γ, δf).
         let dvxw = [0.0, -yi, 0.0];
