@@ -304,12 +304,37 @@ pub fn prepare_scenarios(
     params: &SimParams,
     dir: &std::path::Path,
 ) -> anyhow::Result<Vec<String>> {
+    let mut out = Vec::new();
+    for s in render_scenarios(d, params)? {
+        match s {
+            Scenario::Builtin(name) => out.push(name),
+            Scenario::File { name, text } => {
+                std::fs::create_dir_all(dir)?;
+                let path = dir.join(name);
+                evsc_report::atomic::write(&path, text.as_bytes())?;
+                out.push(path.display().to_string());
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// What a test runs: a built-in scenario by name, or a scenario file's name and text.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Scenario {
+    Builtin(String),
+    File { name: String, text: String },
+}
+
+/// The scenarios of [`prepare_scenarios`], not written: a resumed campaign checks that its folder
+/// holds these very files (the code or the nominal car may have changed since it started).
+pub fn render_scenarios(d: &Dispersions, params: &SimParams) -> anyhow::Result<Vec<Scenario>> {
     let mut a_deg = None;
     let mut out = Vec::new();
     for t in &d.tests {
         let sine = t.scenario == "sine-dwell";
         if !sine && t.set.is_empty() {
-            out.push(t.scenario.clone());
+            out.push(Scenario::Builtin(t.scenario.clone()));
             continue;
         }
         let mut edits: Vec<(&str, Option<toml::Value>)> =
@@ -325,10 +350,7 @@ pub fn prepare_scenarios(
             Some(_) => crate::battery::builtin_with(&t.scenario, &edits)?,
             None => anyhow::bail!("test {}: `set` and the nominal A need a built-in scenario", t.name()),
         };
-        std::fs::create_dir_all(dir)?;
-        let path = dir.join(format!("{}.toml", crate::slug(&t.name())));
-        evsc_report::atomic::write(&path, s.to_toml().as_bytes())?;
-        out.push(path.display().to_string());
+        out.push(Scenario::File { name: format!("{}.toml", crate::slug(&t.name())), text: s.to_toml() });
     }
     Ok(out)
 }

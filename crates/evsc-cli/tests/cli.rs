@@ -852,6 +852,8 @@ fn robustness_runs_a_dispersion_file_and_refuses_a_bad_one_before_any_run() {
         .unwrap();
     let o = evsc(&["robustness", "--dispersions", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(!o.status.success() && stderr(&o).contains("conez"), "{}", stderr(&o));
+    let o = evsc(&["robustness", "--controllers", "off,off", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("twice"), "{}", stderr(&o));
     // A small campaign: the figures in robustness.json, the records, the picture.
     let good = d.join("d.toml");
     std::fs::write(&good, "runs = 3\n[[test]]\nscenario = \"step-steer\"\nmu = [0.5, 0.9]\n").unwrap();
@@ -892,7 +894,8 @@ fn an_interrupted_robustness_campaign_resumes_to_the_same_figures() {
     let d = tmp_dir("robustness-resume");
     let out = d.join("out");
     let spec = d.join("d.toml");
-    std::fs::write(&spec, "runs = 3\n[[test]]\nscenario = \"step-steer\"\nmu = [0.5, 0.9]\n").unwrap();
+    let test = "runs = 3\n[[test]]\nscenario = \"step-steer\"\nmu = [0.5, 0.9]\n[test.set]\nduration = 3.0\n";
+    std::fs::write(&spec, test).unwrap();
     let args =
         ["robustness", "--dispersions", spec.to_str().unwrap(), "--controllers", "off,esc", "--threads", "2"];
     let o = evsc(&[&args[..], &["--out", out.to_str().unwrap()]].concat());
@@ -905,15 +908,28 @@ fn an_interrupted_robustness_campaign_resumes_to_the_same_figures() {
     assert!(!o.status.success() && stderr(&o).contains("complete"), "{}", stderr(&o));
     // The folder as an interruption leaves it: two of six runs written, marked partial.
     let part = d.join("part");
-    std::fs::create_dir_all(&part).unwrap();
-    std::fs::copy(full.join("campaign.json"), part.join("campaign.json")).unwrap();
+    std::fs::create_dir_all(part.join("scenarios")).unwrap();
+    for f in ["campaign.json", "scenarios/step-steer.toml"] {
+        std::fs::copy(full.join(f), part.join(f)).unwrap();
+    }
     let lines: Vec<String> = read(&full.join("results.jsonl")).lines().map(str::to_string).collect();
     assert_eq!(lines.len(), 6);
     std::fs::write(part.join("results.jsonl"), format!("{}\n{}\n", lines[3], lines[0])).unwrap();
     let mut doc = json(&full.join("robustness.json"));
     doc["partial"] = true.into();
     std::fs::write(part.join("robustness.json"), doc.to_string()).unwrap();
-    // Parameters are the campaign's own.
+    // Another scenario than the campaign's (the code changed since): refused, nothing written.
+    let scenario = part.join("scenarios/step-steer.toml");
+    let text = read(&scenario);
+    std::fs::write(&scenario, text.replace("duration = 3.0", "duration = 4.0")).unwrap();
+    let o = evsc(&["robustness", "--resume", part.to_str().unwrap()]);
+    let e = stderr(&o);
+    assert!(!o.status.success() && e.contains("step-steer.toml") && e.contains("mix two scenarios"), "{e}");
+    assert!(read(&scenario).contains("duration = 4.0"), "left as it was");
+    std::fs::write(&scenario, &text).unwrap();
+    // The campaign's own controllers, folder and parameters.
+    let o = evsc(&["robustness", "--resume", part.to_str().unwrap(), "--controllers", "esc"]);
+    assert!(!o.status.success() && stderr(&o).contains("--controllers"), "{}", stderr(&o));
     let o = evsc(&["robustness", "--resume", part.to_str().unwrap(), "--params", "realistic"]);
     assert!(!o.status.success() && stderr(&o).contains("--params"), "{}", stderr(&o));
     let o = evsc(&["robustness", "--resume", part.to_str().unwrap(), "--threads", "2"]);

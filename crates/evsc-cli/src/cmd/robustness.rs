@@ -42,7 +42,7 @@ pub struct Args {
     json: bool,
     /// Finish an interrupted campaign in its folder: the runs it holds are kept, the others run
     /// (with the dispersions, controllers and parameters it was started with).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["dispersions", "show", "runs", "seed", "write_specs"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["dispersions", "show", "runs", "seed", "write_specs", "controllers", "out"])]
     resume: Option<PathBuf>,
     #[command(flatten)]
     params: ParamsArg,
@@ -60,8 +60,9 @@ pub fn run(a: Args) -> Result<()> {
     }
     let known = evsc_campaign::controllers::available();
     anyhow::ensure!(!a.controllers.is_empty(), "--controllers is empty");
-    for c in &a.controllers {
+    for (i, c) in a.controllers.iter().enumerate() {
         anyhow::ensure!(known.contains(&c.as_str()), "unknown controller `{c}`; known: {}", known.join(", "));
+        anyhow::ensure!(!a.controllers[..i].contains(c), "--controllers names `{c}` twice");
     }
     let (mut d, origin) = match &a.dispersions {
         Some(path) => {
@@ -131,7 +132,15 @@ pub fn run(a: Args) -> Result<()> {
         if let Some(rest) = r.spec.scenario.strip_prefix(&from) {
             r.spec.scenario = format!("{to}{rest}");
         }
-    })?;
+    });
+    // A failure after the runs keeps what was written (results.jsonl, campaign.json).
+    let outcome = match outcome {
+        Ok(o) => o,
+        Err(e) => {
+            let kept = run_dir.keep();
+            return Err(e.context(format!("what was written is kept in {}", kept.display())));
+        }
+    };
     let dir = run_dir.finish()?;
     conclude(&a, outcome, &dir, specs.len())
 }
@@ -203,7 +212,28 @@ fn resume(a: &Args, dir: &std::path::Path) -> Result<()> {
         invocation.params_name.as_deref().unwrap_or("(built-in defaults)")
     );
     robustness::Dispersions::check(&invocation.dispersions, &origin, invocation.controllers.len())?;
-    let specs = plan(&invocation, &dir.join("scenarios"))?;
+    let known = evsc_campaign::controllers::available();
+    for (i, c) in invocation.controllers.iter().enumerate() {
+        anyhow::ensure!(known.contains(&c.as_str()), "{origin}: unknown controller `{c}`");
+        anyhow::ensure!(!invocation.controllers[..i].contains(c), "{origin}: controller `{c}` named twice");
+    }
+    // The folder's scenario files must be what this campaign runs, byte for byte; nothing is
+    // written before every check has passed.
+    let scenario_dir = dir.join("scenarios");
+    for s in robustness::render_scenarios(&invocation.dispersions, &invocation.params)? {
+        if let robustness::Scenario::File { name, text } = s {
+            let path = scenario_dir.join(&name);
+            let held =
+                std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+            anyhow::ensure!(
+                held == text,
+                "{}: not the scenario this campaign runs now (the code or the nominal car changed since it \
+                 started); resuming would mix two scenarios",
+                path.display()
+            );
+        }
+    }
+    let specs = plan(&invocation, &scenario_dir)?;
     let results = dir.join("results.jsonl");
     let records =
         evsc_campaign::batch::read_records(&read("results.jsonl")?, &results.display().to_string())?;
