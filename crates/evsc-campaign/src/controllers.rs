@@ -67,6 +67,9 @@ impl Controller for Dyn {
     fn restart(&mut self) {
         self.0.restart()
     }
+    fn confide(&mut self, c: &evsc_core::control::Confidence) {
+        self.0.confide(c)
+    }
 }
 
 /// The lower layer's solver.

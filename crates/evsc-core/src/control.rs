@@ -226,8 +226,28 @@ pub trait Controller {
     ///
     /// [`reset`]: Controller::reset
     /// [`idle`]: Controller::idle
+    /// How sure the estimates in the next step's measurement are (an estimator in front of the
+    /// controller tells it before each step; on true states it is never called and the
+    /// measurement is exact). Ignored by default.
+    fn confide(&mut self, _c: &Confidence) {}
     fn restart(&mut self) {
         self.reset()
+    }
+}
+
+/// The uncertainty of a step's estimated states ([`Controller::confide`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Confidence {
+    /// Standard deviation of the lateral velocity [m/s].
+    pub vy_std: f64,
+    /// Confidence of the friction estimate, 1 sure, 0 as unsure as at the start [-].
+    pub mu: f64,
+}
+
+impl Default for Confidence {
+    /// Exact states.
+    fn default() -> Self {
+        Confidence { vy_std: 0.0, mu: 1.0 }
     }
 }
 

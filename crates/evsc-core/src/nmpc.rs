@@ -17,7 +17,7 @@
 //! [`crate::estimation::Estimated`]); `evsc bench step` times each stage.
 
 use crate::adaptive::requirements;
-use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
+use crate::control::{Confidence, Controller, Diagnostics, Measurement, Output, Status};
 use crate::estimation::spin_balance_force;
 use crate::inplace::{self, built_in_place};
 use crate::lower::{condense, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS};
@@ -102,6 +102,8 @@ pub struct Nmpc<U: UpperSolver, Q: QpSolver> {
     online: OnlineCar,
     /// Lateral acceleration of the last reference, Vx γref [m/s²].
     ay_ref: f64,
+    /// How sure this step's estimated states are ([`Controller::confide`]; exact on true states).
+    confidence: Confidence,
     /// Control steps that fell back (upper not converged or a QP failed).
     pub fallbacks: u64,
     /// The signals substituted this period (`Controller::step_held`): the online adaptation does
@@ -181,6 +183,7 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
             addr_of_mut!((*s).slip).write(SlipControl::default());
             addr_of_mut!((*s).online).write(OnlineCar::new(p));
             addr_of_mut!((*s).ay_ref).write(0.0);
+            addr_of_mut!((*s).confidence).write(Confidence::default());
             addr_of_mut!((*s).fallbacks).write(0);
             addr_of_mut!((*s).held).write(0);
             addr_of_mut!((*s).times).write([0.0; Stage::ALL.len()]);
@@ -239,6 +242,10 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         self.name
     }
 
+    fn confide(&mut self, c: &Confidence) {
+        self.confidence = *c;
+    }
+
     fn reset(&mut self) {
         self.reference.reset();
         self.upper.reset();
@@ -250,6 +257,7 @@ impl<U: UpperSolver, Q: QpSolver> Controller for Nmpc<U, Q> {
         self.slip.reset();
         self.online.reset(&self.p);
         self.ay_ref = 0.0;
+        self.confidence = Confidence::default();
     }
 
     /// The safe mode: the car seen and the reference follow the car; what depends on the
@@ -487,7 +495,11 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
         .map_or(-2.0, |i| i.xi);
         match self.mode {
             Mode::Adaptive => {
-                let r = requirements(&p.adaptive, xi, m.ax, m.mu, libm::atan2(m.vy, m.vx));
+                // The sideslip gate on the sideslip the estimate is sure of: |β| less its standard
+                // deviation (an uncertain β opened and closed the gate, and the weights swung).
+                let beta = libm::atan2(m.vy, m.vx);
+                let sure = (libm::fabs(beta) - self.confidence.vy_std / libm::fabs(m.vx).max(1.0)).max(0.0);
+                let r = requirements(&p.adaptive, xi, m.ax, m.mu, sure);
                 Strategy { xi, gamma_r: r.gamma_r, gamma_y: r.gamma_y, limits: [r.kappa_front, r.kappa_rear] }
             }
             Mode::Fixed => Strategy {
@@ -764,6 +776,24 @@ mod tests {
         assert!(calm.xi > 0.0 && sliding.xi < calm.xi, "ξ {} → {}", calm.xi, sliding.xi);
         assert!(sliding.gamma_y >= calm.gamma_y, "Γy {} → {}", calm.gamma_y, sliding.gamma_y);
         assert_eq!(fixed.xi, calm.xi, "ξ does not depend on the mode");
+    }
+
+    #[test]
+    fn an_uncertain_sideslip_does_not_open_the_gate_a_sure_one_does() {
+        let p = Params::default();
+        let m = Measurement { delta_f: 0.02, yaw_rate: 0.6, vy: 3.0, ..rolling(&p) };
+        let h = Handling::declared(&p, m.vx);
+        let mut a = nmpc(&p, Mode::Adaptive, 0.0);
+        let sure = a.requirements(&m, &h);
+        assert!(sure.xi < 0.0 && sure.gamma_y > p.adaptive.s2, "sliding: Γy {} raised", sure.gamma_y);
+        // The same estimate, told it is ±|Vy| uncertain: β's lower bound is a healthy turn's.
+        a.confide(&Confidence { vy_std: m.vy.abs(), mu: 1.0 });
+        let unsure = a.requirements(&m, &h);
+        assert_eq!(unsure.xi, sure.xi, "ξ is the estimate's");
+        assert_eq!(unsure.gamma_y, p.adaptive.s2.max(p.adaptive.weight_floor), "Γy not raised");
+        // Reset forgets it: exact states again.
+        a.reset();
+        assert_eq!(a.requirements(&m, &h), sure);
     }
 
     #[test]

@@ -316,6 +316,10 @@ impl<C: Controller> Controller for Plausible<C> {
         self.inner.name()
     }
 
+    fn confide(&mut self, c: &crate::control::Confidence) {
+        self.inner.confide(c)
+    }
+
     fn reset(&mut self) {
         self.inner.reset();
         self.clear();

@@ -278,9 +278,11 @@ mod tests {
     }
 
     /// Every number of a tire evaluation as bits (so that −0 and +0, or two NaNs, are told apart).
+    // The conversion is one in the f32 build (evsc-core-f32: `to_bits` gives u32 there).
+    #[allow(clippy::useless_conversion)]
     fn bits((f, p, c): (Forces, ForcePartials, [f64; 2])) -> [u64; 10] {
         let v = [f.fx, f.fy, p.fx[0], p.fx[1], p.fx[2], p.fy[0], p.fy[1], p.fy[2], c[0], c[1]];
-        v.map(f64::to_bits)
+        v.map(|x| u64::from(x.to_bits()))
     }
 
     #[test]

@@ -17,7 +17,8 @@ pub mod speed;
 pub mod tire;
 
 use crate::control::{
-    additional_torque_range, field, Controller, Diagnostics, EstimateDiag, Measurement, Output, Status,
+    additional_torque_range, field, Confidence, Controller, Diagnostics, EstimateDiag, Measurement, Output,
+    Status,
 };
 use crate::params::Params;
 use crate::vehicle::kinematics::wheel_speed_coeffs;
@@ -111,6 +112,8 @@ pub struct Estimate {
     /// Friction under each wheel [-] and the confidence of the lowest one (0…1).
     pub mu_wheel: [f64; 4],
     pub mu_confidence: f64,
+    /// Standard deviation of Vy, the lateral filter's [m/s].
+    pub vy_std: f64,
     /// Tire forces from the wheels' spin balance [N].
     pub fx: [f64; 4],
     /// Wheel spins, filtered [rad/s].
@@ -529,6 +532,7 @@ impl Observer {
             mu: self.friction.mu[low],
             mu_wheel: self.friction.mu,
             mu_confidence: self.friction.confidence(low),
+            vy_std: libm::sqrt(self.lateral.p[0][0].max(0.0)),
             fx,
             omega: self.omega,
             valid: true,
@@ -597,6 +601,7 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
             self.last_command = None;
             return passive(Status::InvalidInput);
         }
+        self.inner.confide(&Confidence { vy_std: est.vy_std, mu: est.mu_confidence });
         let mut out = self.inner.step_held(&seen(m, &est), held);
         out.diag.estimate = Some(diag);
         let (lo, hi) = additional_torque_range(m.torque_driver, self.torque_add_max);
@@ -882,6 +887,31 @@ mod tests {
         let ts = p.upper.ts;
         let est = run(&mut obs, &p, 200, |k, s| s.yaw_rate = if k as f64 * ts >= 1.0 { 0.06 } else { 0.0 });
         assert!(est.faults.gyro && est.faults.code() == 1 << 4, "{est:?}");
+    }
+
+    #[test]
+    fn the_controller_is_told_how_sure_the_estimates_are() {
+        struct Spy(Option<Confidence>);
+        impl Controller for Spy {
+            fn name(&self) -> &'static str {
+                "spy"
+            }
+            fn reset(&mut self) {}
+            fn step(&mut self, m: &Measurement) -> Output {
+                Off.step(m)
+            }
+            fn confide(&mut self, c: &Confidence) {
+                self.0 = Some(*c);
+            }
+        }
+        let p = Params::default();
+        let mut c = Estimated::new(&p, Observer::new(&p), Spy(None));
+        let m = Measurement { vx: VX, omega: [VX / p.vehicle.wheel_radius; 4], ..Measurement::default() };
+        c.step(&m);
+        let told = c.inner.0.expect("told before the step");
+        let lateral = c.estimator.lateral.p[0][0];
+        assert!(told.vy_std > 0.0 && (told.vy_std * told.vy_std - lateral).abs() < 1e-12, "{told:?}");
+        assert!((0.0..=1.0).contains(&told.mu), "{told:?}");
     }
 
     #[test]
