@@ -690,18 +690,25 @@ fn run_in(
         grid[*r].push(res);
     }
     // The linear-range step steers are judged against the uncontrolled car, μ-split braking
-    // against `esc`, when they ran.
+    // against `esc`. A reference that is not among the campaign's controllers runs for the
+    // judgement alone (its cell not shown): a verdict must not depend on which others ran.
     let position = |name: &str| campaign.controllers.iter().position(|c| c == name);
     for (row, cells) in rows.iter().zip(grid.iter_mut()) {
-        let (against, judge): (Option<usize>, Judge) = match &row.plan {
-            Plan::Single { kind: Single::StepSteer { do_no_harm: true }, .. } => {
-                (position("off"), battery::do_no_harm)
-            }
-            Plan::Single { kind: Single::MuSplitBraking, .. } => (position("esc"), battery::against_esc),
+        let (name, judge): (&str, Judge) = match &row.plan {
+            Plan::Single { kind: Single::StepSteer { do_no_harm: true }, .. } => ("off", battery::do_no_harm),
+            Plan::Single { kind: Single::MuSplitBraking, .. } => ("esc", battery::against_esc),
             _ => continue,
         };
-        if let Some(o) = against {
-            judge_against(cells, o, judge);
+        match position(name) {
+            Some(o) => judge_against(cells, o, judge),
+            None if cancel.load(Ordering::Relaxed) => {}
+            None => {
+                ctx.total.fetch_add(planned_runs(row, a_ok), Ordering::Relaxed);
+                cells.push(cell_for(&ctx, row, name, &a_deg, &AtomicUsize::new(0)));
+                let o = cells.len() - 1;
+                judge_against(cells, o, judge);
+                cells.pop();
+            }
         }
     }
     let partial = cancel.load(Ordering::Relaxed);

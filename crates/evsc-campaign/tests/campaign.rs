@@ -212,3 +212,31 @@ fn row_ids_are_folder_names_inside_the_campaign() {
     }
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn a_verdict_does_not_depend_on_which_other_controllers_ran() {
+    // The do-no-harm step steer is judged against the uncontrolled car and μ-split braking
+    // against esc: with neither in the campaign they run for the judgement alone.
+    let mut c = Campaign::resolve("smoke").unwrap();
+    c.tests.retain(|t| {
+        let k = format!("{t:?}");
+        k.contains("StepSteer") || k.contains("MuSplit")
+    });
+    assert_eq!(c.tests.len(), 2, "{:?}", c.tests);
+    let alone = Campaign { controllers: vec!["fixed".into()], ..c.clone() };
+    let with = Campaign { controllers: vec!["off".into(), "esc".into(), "fixed".into()], ..c };
+    let (out_a, out_w) = (tmp("alone"), tmp("with"));
+    let a = run(&alone, &params(), &out_a, false).scorecard;
+    let w = run(&with, &params(), &out_w, false).scorecard;
+    assert_eq!(a.controllers, ["fixed"], "the references are not shown");
+    for (ra, rw) in a.tests.iter().zip(&w.tests) {
+        let (ca, cw) = (&ra.cells[0], &rw.cells[2]);
+        assert_eq!(ca.controller, cw.controller);
+        assert_eq!(ca.criteria, cw.criteria, "{}", ra.id);
+        assert_eq!(ca.verdict, cw.verdict, "{}", ra.id);
+        assert!(ca.criteria.len() > 3, "{}: judged against its reference: {:?}", ra.id, ca.criteria);
+    }
+    for d in [out_a, out_w] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
