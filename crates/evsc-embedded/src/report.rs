@@ -314,8 +314,8 @@ pub fn report(m: &Measured) -> String {
     let _ = writeln!(w, "# The controller on a microcontroller\n");
     let _ = writeln!(
         w,
-        "Controller A (`Nmpc` in `Mode::Adaptive`, Newton–Riccati upper layer, dense interior-point \
-         lower layer, `Params::default()`) built for a Cortex-M7 with its double-precision FPU \
+        "Controller A (`Nmpc` in `Mode::Adaptive`, Newton–Riccati upper layer, the structured lower \
+         layer `HingeNewton`, behind the plausibility checks, `Params::default()`: the host's default) built for a Cortex-M7 with its double-precision FPU \
          (`{TARGET}`, `-C target-cpu=cortex-m7`), run under QEMU on a recorded lane change, compared \
          with the host bit for bit, and measured. Every figure below was written by\n\n```sh\n{COMMAND}\n```\n\n\
          ({}, {}). The test `crates/evsc-embedded/tests/firmware.rs` does the same builds, runs and \
