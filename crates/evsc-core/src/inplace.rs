@@ -39,3 +39,16 @@ pub(crate) unsafe fn slot<'a, T>(field: *mut T) -> &'a mut MaybeUninit<T> {
 pub(crate) fn built_in_place<T>(built: &mut T, slot: *const T) {
     assert!(core::ptr::eq(built, slot), "an in-place builder returned another place than its slot");
 }
+
+/// The value an in-place builder (`new_in`) builds in a slot of its own, returned: the host's
+/// `new`. The builder must return its slot (checked), so the slot is initialized.
+pub(crate) fn by_value<T>(build: impl FnOnce(&mut MaybeUninit<T>) -> &mut T) -> T {
+    let mut slot = MaybeUninit::uninit();
+    let built: *const T = build(&mut slot);
+    assert!(core::ptr::eq(built, slot.as_ptr()), "an in-place builder returned another place than its slot");
+    // SAFETY: the builder returned (a reference to) the slot's value: it is initialized.
+    #[allow(unsafe_code)]
+    unsafe {
+        slot.assume_init()
+    }
+}

@@ -141,13 +141,9 @@ pub fn low_speed_fade(p: &Params, vx: f64) -> f64 {
 impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
     /// `clock` returns seconds (for the solvers' time caps and the step times).
     pub fn new(p: &Params, mode: Mode, name: &'static str, upper: U, qp: Q, clock: fn() -> f64) -> Self {
-        let mut slot = MaybeUninit::uninit();
-        Nmpc::new_in(&mut slot, p, mode, name, |s| s.write(upper), |s| s.write(qp), clock);
-        // SAFETY: `new_in` initialized the slot.
-        #[allow(unsafe_code)]
-        unsafe {
-            slot.assume_init()
-        }
+        crate::inplace::by_value(|slot| {
+            Nmpc::new_in(slot, p, mode, name, |s| s.write(upper), |s| s.write(qp), clock)
+        })
     }
 
     /// [`Nmpc::new`] built where it is to live ([`crate::inplace`]), the solvers by `upper` and

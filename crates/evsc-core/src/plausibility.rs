@@ -138,13 +138,7 @@ pub struct Plausible<C: Controller> {
 impl<C: Controller> Plausible<C> {
     /// `measured`: the inner controller estimates Vx, Vy and μ itself.
     pub fn new(p: &Params, inner: C, measured: bool) -> Self {
-        let mut slot = MaybeUninit::uninit();
-        Plausible::new_in(&mut slot, p, |s| s.write(inner), measured);
-        // SAFETY: `new_in` initialized the slot.
-        #[allow(unsafe_code)]
-        unsafe {
-            slot.assume_init()
-        }
+        crate::inplace::by_value(|slot| Plausible::new_in(slot, p, |s| s.write(inner), measured))
     }
 
     /// [`Plausible::new`] built where it is to live ([`crate::inplace`]), the inner controller

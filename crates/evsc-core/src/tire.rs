@@ -277,6 +277,17 @@ mod tests {
         (a - b).abs() / scale
     }
 
+    /// (vrx, vry, Re ω): small and large slip, braking, locked, near standstill, spinning.
+    const SLIP_POINTS: [(f64, f64, f64); 7] = [
+        (0.3, -0.2, 16.0),
+        (3.0, 0.0, 19.0),
+        (-8.0, 1.5, 8.0),
+        (-16.0, -2.0, 0.05),
+        (0.0, -4.0, 22.0),
+        (12.0, 6.0, 30.0),
+        (0.01, 0.0, 0.02),
+    ];
+
     /// Every number of a tire evaluation as bits (so that −0 and +0, or two NaNs, are told apart).
     // The conversion is one in the f32 build (evsc-core-f32: `to_bits` gives u32 there).
     #[allow(clippy::useless_conversion)]
@@ -291,16 +302,8 @@ mod tests {
         // Four different wheels per evaluation (loads, slips from small to locked and standstill),
         // rotated so that every point passes through every lane.
         let fz = X4([3500.0, 4200.0, 3100.0, 4800.0]);
-        let points = [
-            (0.3, -0.2, 16.0),
-            (3.0, 0.0, 19.0),
-            (-8.0, 1.5, 8.0),
-            (-16.0, -2.0, 0.05),
-            (0.0, -4.0, 22.0),
-            (12.0, 6.0, 30.0),
-            (0.01, 0.0, 0.02),
-            (-0.0, 0.0, 0.0),
-        ];
+        let points: [(f64, f64, f64); 8] =
+            core::array::from_fn(|i| SLIP_POINTS.get(i).copied().unwrap_or((-0.0, 0.0, 0.0)));
         for mu in [0.35, 0.85] {
             for s in 0..points.len() {
                 let lane = |f: fn((f64, f64, f64)) -> f64| {
@@ -329,16 +332,7 @@ mod tests {
     fn slip_curvature_matches_central_differences_of_the_partials() {
         let t = Tire::default();
         let fz = 4000.0;
-        // (vrx, vry, Re ω): small and large slip, braking, locked, near standstill, spinning.
-        let points = [
-            (0.3, -0.2, 16.0),
-            (3.0, 0.0, 19.0),
-            (-8.0, 1.5, 8.0),
-            (-16.0, -2.0, 0.05),
-            (0.0, -4.0, 22.0),
-            (12.0, 6.0, 30.0),
-            (0.01, 0.0, 0.02),
-        ];
+        let points = SLIP_POINTS;
         for mu in [0.35, 0.85] {
             for &(vrx, vry, w) in &points {
                 let (f, p, c) = lugre_partials_slip2(&t, mu, fz, vrx, vry, w);

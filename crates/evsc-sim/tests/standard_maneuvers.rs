@@ -250,3 +250,19 @@ fn the_iso_3888_1_driver_passes_at_80_on_a_dry_road() {
     let sum = summarize(&simulate(&fast));
     assert!(sum.cone_hits > 0 && sum.maneuver["pass"] == false, "{sum:?}");
 }
+
+#[test]
+fn the_example_scenarios_load_and_the_recovery_one_crosses_from_low_to_high_friction() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/scenarios");
+    let mut n = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        let s =
+            Scenario::resolve(path.to_str().unwrap()).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert!(s.duration > 0.0, "{}", path.display());
+        n += 1;
+    }
+    assert!(n >= 1);
+    let s = Scenario::resolve(&format!("{dir}/mu-recovery.toml")).unwrap();
+    assert_eq!((s.road.mu_at(0.0, 0.0), s.road.mu_at(200.0, 0.0)), (0.35, 0.9));
+}

@@ -76,13 +76,7 @@ impl NewtonSolver {
     /// `settings.tol`: converged when the largest projected-gradient component of J is below
     /// it, relative to 1 + J.
     pub fn new(settings: Settings) -> Self {
-        let mut slot = MaybeUninit::uninit();
-        NewtonSolver::new_in(&mut slot, settings);
-        // SAFETY: `new_in` initialized the slot.
-        #[allow(unsafe_code)]
-        unsafe {
-            slot.assume_init()
-        }
+        crate::inplace::by_value(|slot| NewtonSolver::new_in(slot, settings))
     }
 
     /// [`NewtonSolver::new`] built where it is to live (a static, say): the workspace is written
