@@ -150,8 +150,8 @@ pub unsafe extern "C" fn evsc_ecu_reset(c: *mut EvscEcuController) -> i32 {
             if c.is_null() {
                 return EVSC_ERR_NULL;
             }
-            // Built anew in place rather than `Controller::reset`, which keeps the lower layer's
-            // warm start: the same stack as `evsc_ecu_init`.
+            // Built anew in place, exactly as `evsc_ecu_init` builds it (and with its stack): a
+            // fresh controller by construction, whatever state the old one was left in.
             // SAFETY: the caller's contract; the old controller has no destructor to run.
             unsafe { build_in(c) };
             EVSC_OK
