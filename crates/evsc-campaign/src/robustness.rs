@@ -695,11 +695,15 @@ pub fn mcnemar_exact(b: usize, c: usize) -> f64 {
     if n == 0 {
         return 1.0;
     }
-    let k = b.min(c);
-    // Σ_{i ≤ k} C(n, i) / 2ⁿ, in logarithms (n may be in the thousands).
-    let ln_choose =
-        |i: usize| -> f64 { (1..=i).map(|j| ((n - i + j) as f64).ln() - (j as f64).ln()).sum::<f64>() };
-    let tail: f64 = (0..=k).map(|i| (ln_choose(i) - n as f64 * core::f64::consts::LN_2).exp()).sum();
+    // Σ_{i ≤ min(b, c)} C(n, i) / 2ⁿ, each term from the one before (in logarithms: n may be in
+    // the thousands).
+    let (mut ln_term, mut tail) = (-(n as f64) * core::f64::consts::LN_2, 0.0);
+    for i in 0..=b.min(c) {
+        if i > 0 {
+            ln_term += ((n - i + 1) as f64).ln() - (i as f64).ln();
+        }
+        tail += ln_term.exp();
+    }
     (2.0 * tail).min(1.0)
 }
 

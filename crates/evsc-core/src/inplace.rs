@@ -44,8 +44,8 @@ pub(crate) fn built_in_place<T>(built: &mut T, slot: *const T) {
 /// `new`. The builder must return its slot (checked), so the slot is initialized.
 pub(crate) fn by_value<T>(build: impl FnOnce(&mut MaybeUninit<T>) -> &mut T) -> T {
     let mut slot = MaybeUninit::uninit();
-    let built: *const T = build(&mut slot);
-    assert!(core::ptr::eq(built, slot.as_ptr()), "an in-place builder returned another place than its slot");
+    let place = slot.as_ptr();
+    built_in_place(build(&mut slot), place);
     // SAFETY: the builder returned (a reference to) the slot's value: it is initialized.
     #[allow(unsafe_code)]
     unsafe {

@@ -58,12 +58,7 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(dir) = &a.resume {
         return resume(&a, dir);
     }
-    let known = evsc_campaign::controllers::available();
-    anyhow::ensure!(!a.controllers.is_empty(), "--controllers is empty");
-    for (i, c) in a.controllers.iter().enumerate() {
-        anyhow::ensure!(known.contains(&c.as_str()), "unknown controller `{c}`; known: {}", known.join(", "));
-        anyhow::ensure!(!a.controllers[..i].contains(c), "--controllers names `{c}` twice");
-    }
+    check_controllers(&a.controllers, "--controllers")?;
     let (mut d, origin) = match &a.dispersions {
         Some(path) => {
             let text = evsc_config::read_text(path)?;
@@ -109,7 +104,9 @@ pub fn run(a: Args) -> Result<()> {
         switches,
         params,
     };
-    let specs = plan(&invocation, &scenario_dir)?;
+    let scenarios =
+        robustness::prepare_scenarios(&invocation.dispersions, &invocation.params, &scenario_dir)?;
+    let specs = plan(&invocation, &scenarios);
     if let Some(path) = &a.write_specs {
         let mut lines = Vec::new();
         for s in &specs {
@@ -145,17 +142,29 @@ pub fn run(a: Args) -> Result<()> {
     conclude(&a, outcome, &dir, specs.len())
 }
 
-/// Every run of a campaign, its scenarios written into `scenario_dir`.
-fn plan(
-    inv: &robustness::Invocation,
-    scenario_dir: &std::path::Path,
-) -> Result<Vec<evsc_campaign::batch::RunSpec>> {
-    let scenarios = robustness::prepare_scenarios(&inv.dispersions, &inv.params, scenario_dir)?;
+/// The controllers of a campaign (`origin` names where they come from): known, none twice (their
+/// records would collapse under one id).
+fn check_controllers(controllers: &[String], origin: &str) -> Result<()> {
+    let known = evsc_campaign::controllers::available();
+    anyhow::ensure!(!controllers.is_empty(), "{origin}: no controller");
+    for (i, c) in controllers.iter().enumerate() {
+        anyhow::ensure!(
+            known.contains(&c.as_str()),
+            "{origin}: unknown controller `{c}`; known: {}",
+            known.join(", ")
+        );
+        anyhow::ensure!(!controllers[..i].contains(c), "{origin}: controller `{c}` named twice");
+    }
+    Ok(())
+}
+
+/// Every run of a campaign, the tests running `scenarios` (built-in names or files).
+fn plan(inv: &robustness::Invocation, scenarios: &[String]) -> Vec<evsc_campaign::batch::RunSpec> {
     let mut specs = robustness::specs(
         &inv.dispersions,
         &inv.params,
         inv.params_name.as_deref(),
-        &scenarios,
+        scenarios,
         &inv.controllers,
     );
     for s in &mut specs {
@@ -163,7 +172,7 @@ fn plan(
             s.overrides.insert(k.clone(), serde_json::json!(v));
         }
     }
-    Ok(specs)
+    specs
 }
 
 /// `--resume DIR`: the campaign as it was started, the runs its records hold kept, the others run,
@@ -212,28 +221,29 @@ fn resume(a: &Args, dir: &std::path::Path) -> Result<()> {
         invocation.params_name.as_deref().unwrap_or("(built-in defaults)")
     );
     robustness::Dispersions::check(&invocation.dispersions, &origin, invocation.controllers.len())?;
-    let known = evsc_campaign::controllers::available();
-    for (i, c) in invocation.controllers.iter().enumerate() {
-        anyhow::ensure!(known.contains(&c.as_str()), "{origin}: unknown controller `{c}`");
-        anyhow::ensure!(!invocation.controllers[..i].contains(c), "{origin}: controller `{c}` named twice");
-    }
+    check_controllers(&invocation.controllers, &origin)?;
     // The folder's scenario files must be what this campaign runs, byte for byte; nothing is
     // written before every check has passed.
-    let scenario_dir = dir.join("scenarios");
+    // (The files are read, never rewritten: the runs read them where they are.)
+    let mut scenarios = Vec::new();
     for s in robustness::render_scenarios(&invocation.dispersions, &invocation.params)? {
-        if let robustness::Scenario::File { name, text } = s {
-            let path = scenario_dir.join(&name);
-            let held =
-                std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
-            anyhow::ensure!(
-                held == text,
-                "{}: not the scenario this campaign runs now (the code or the nominal car changed since it \
-                 started); resuming would mix two scenarios",
-                path.display()
-            );
-        }
+        scenarios.push(match s {
+            robustness::Scenario::Builtin(name) => name,
+            robustness::Scenario::File { name, text } => {
+                let path = dir.join("scenarios").join(&name);
+                let held =
+                    std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+                anyhow::ensure!(
+                    held == text,
+                    "{}: not the scenario this campaign runs now (the code or the nominal car changed since it \
+                     started); resuming would mix two scenarios",
+                    path.display()
+                );
+                path.display().to_string()
+            }
+        });
     }
-    let specs = plan(&invocation, &scenario_dir)?;
+    let specs = plan(&invocation, &scenarios);
     let results = dir.join("results.jsonl");
     let records =
         evsc_campaign::batch::read_records(&read("results.jsonl")?, &results.display().to_string())?;

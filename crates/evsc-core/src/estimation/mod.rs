@@ -214,6 +214,8 @@ pub struct Observer {
     speed: Speed,
     lateral: Lateral,
     friction: Friction,
+    /// The estimator's tire, its load-independent part found once.
+    tire: tire::Tire,
     non_finite_time: f64,
     /// How long the motion signals have been held [s].
     held_motion_time: f64,
@@ -243,6 +245,7 @@ impl Observer {
             speed: Speed::default(),
             lateral: Lateral::default(),
             friction: Friction::new(&p.estimation),
+            tire: tire::Tire::new(&p.estimation),
             non_finite_time: 0.0,
             held_motion_time: 0.0,
             gyro_time: 0.0,
@@ -357,7 +360,7 @@ impl Estimator for Observer {
             self.check_gyro(s, ay, &fx, &fz, self.p.upper.ts);
         }
         let kappa = self.slips(s.delta_f, gamma, held);
-        let tires = tire::WheelTire::four(&self.p.estimation, &fz);
+        let tires = self.tire.wheels(&self.p.estimation, &fz);
         let mu = self.friction.mu[self.lowest()];
         let (vx, delta) = (self.speed.vx, s.delta_f);
         self.held_motion_time = if motion { 0.0 } else { self.held_motion_time + self.p.upper.ts };

@@ -67,12 +67,46 @@ impl WheelTire {
     /// The four wheels' tires under loads `fz` (the longitudinal shape, the same at every load,
     /// found once).
     pub fn four(e: &Estimation, fz: &[f64; 4]) -> [Self; 4] {
+        Tire::new(e).wheels(e, fz)
+    }
+
+    /// Forces per unit load (Fx/Fz, Fy/Fz) at slip ratio `kappa` and ISO slip angle `alpha` [rad]
+    /// (a positive angle gives a negative lateral force), on friction `mu`.
+    pub fn forces(&self, mu: f64, kappa: f64, alpha: f64) -> (f64, f64) {
+        let (bx, dx, kx) = self.long.at(mu);
+        let (by, dy, ky) = self.lat.at(mu);
+        let (sx, sy) = (kappa / kx, alpha / ky);
+        let s = libm::hypot(sx, sy);
+        if s < 1e-12 {
+            return (0.0, 0.0);
+        }
+        let fx = sx / s * self.long.eval(bx, dx, s * kx);
+        let fy = -(sy / s) * self.lat.eval(by, dy, s * ky);
+        (fx, fy)
+    }
+}
+
+/// The estimator's tire for one parameter set: the longitudinal shape depends on the parameters
+/// alone and is found once (its φ by Newton's method), the lateral one with each wheel's load.
+#[derive(Clone, Copy, Debug)]
+pub struct Tire {
+    long: Shape,
+}
+
+impl Tire {
+    pub fn new(e: &Estimation) -> Self {
         let long = Shape::new(
             e.tire_slip_stiffness,
             e.tire_peak_longitudinal,
             e.tire_shape_longitudinal,
             e.tire_curvature_longitudinal,
         );
+        Tire { long }
+    }
+
+    /// The four wheels' tires at their loads `fz` [N].
+    pub fn wheels(&self, e: &Estimation, fz: &[f64; 4]) -> [WheelTire; 4] {
+        let long = self.long;
         core::array::from_fn(|i| {
             let dz = fz[i] / FZ_NOMINAL - 1.0;
             let peak = (1.0 + e.tire_peak_load * dz).max(0.1);
@@ -90,21 +124,6 @@ impl WheelTire {
                 },
             }
         })
-    }
-
-    /// Forces per unit load (Fx/Fz, Fy/Fz) at slip ratio `kappa` and ISO slip angle `alpha` [rad]
-    /// (a positive angle gives a negative lateral force), on friction `mu`.
-    pub fn forces(&self, mu: f64, kappa: f64, alpha: f64) -> (f64, f64) {
-        let (bx, dx, kx) = self.long.at(mu);
-        let (by, dy, ky) = self.lat.at(mu);
-        let (sx, sy) = (kappa / kx, alpha / ky);
-        let s = libm::hypot(sx, sy);
-        if s < 1e-12 {
-            return (0.0, 0.0);
-        }
-        let fx = sx / s * self.long.eval(bx, dx, s * kx);
-        let fy = -(sy / s) * self.lat.eval(by, dy, s * ky);
-        (fx, fy)
     }
 }
 
