@@ -25,6 +25,8 @@ use evsc_sim::params::SimParams;
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::sync::Mutex;
 
+mod common;
+
 /// Errors the FMU logged (warnings are expected for non-finite inputs and not kept).
 static ERRORS: Mutex<Vec<String>> = Mutex::new(Vec::new());
 
@@ -45,14 +47,7 @@ unsafe extern "C" fn logger(
 }
 
 fn callbacks() -> CallbackFunctions {
-    CallbackFunctions {
-        // SAFETY: see `logger`; the signatures agree in their fixed part.
-        logger: Some(unsafe { std::mem::transmute::<*const (), Logger>(logger as *const ()) }),
-        allocate_memory: None,
-        free_memory: None,
-        step_finished: None,
-        component_environment: std::ptr::null_mut(),
-    }
+    common::callbacks(logger as *const ())
 }
 
 fn is_status(s: i32) -> bool {

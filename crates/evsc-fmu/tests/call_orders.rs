@@ -17,6 +17,8 @@ use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::ptr::{null, null_mut};
 use std::sync::Mutex;
 
+mod common;
+
 /// How many messages each instance name logged.
 static LOGGED: Mutex<Option<HashMap<String, usize>>> = Mutex::new(None);
 
@@ -47,14 +49,7 @@ fn logged(name: &str) -> usize {
 }
 
 fn callbacks() -> CallbackFunctions {
-    CallbackFunctions {
-        // SAFETY: see `logger`; the signatures agree in their fixed part.
-        logger: Some(unsafe { std::mem::transmute::<*const (), Logger>(logger as *const ()) }),
-        allocate_memory: None,
-        free_memory: None,
-        step_finished: None,
-        component_environment: null_mut(),
-    }
+    common::callbacks(logger as *const ())
 }
 
 /// SplitMix64: small, seeded, and the same on every machine.

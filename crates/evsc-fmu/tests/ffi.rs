@@ -9,6 +9,8 @@ use evsc_fmu::Kind;
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::sync::Mutex;
 
+mod common;
+
 /// Messages the FMUs logged: (instance name, status, message).
 static LOG: Mutex<Vec<(String, i32, String)>> = Mutex::new(Vec::new());
 
@@ -29,14 +31,7 @@ unsafe extern "C" fn logger(
 }
 
 fn callbacks() -> CallbackFunctions {
-    CallbackFunctions {
-        // SAFETY: see `logger`; the signatures agree in their fixed part.
-        logger: Some(unsafe { std::mem::transmute::<*const (), Logger>(logger as *const ()) }),
-        allocate_memory: None,
-        free_memory: None,
-        step_finished: None,
-        component_environment: std::ptr::null_mut(),
-    }
+    common::callbacks(logger as *const ())
 }
 
 /// What instance `name` logged so far.
