@@ -611,20 +611,8 @@ fn controller_recording() -> Recording {
         // Relative: read from the host's working directory, the same path on every platform.
         strings: vec![("config_file", "det.toml".into())],
         reals: vec![],
-        inputs: vec![
-            "vx",
-            "vy",
-            "yaw_rate",
-            "ax",
-            "ay",
-            "delta_f",
-            "omega_fl",
-            "omega_fr",
-            "omega_rl",
-            "omega_rr",
-            "torque_driver",
-            "mu",
-        ],
+        // The measurement's fields but the time, which the FMU takes from the step.
+        inputs: evsc_core::plausibility::SIGNALS[1..].to_vec(),
         rows,
     }
 }
