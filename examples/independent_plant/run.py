@@ -124,6 +124,20 @@ except Exception:  # the proxy only formats printf-style arguments; messages sti
     pass
 
 FMU_INPUTS = ["vx", "vy", "yaw_rate", "ax", "delta_f"] + [f"omega_{w}" for w in WHEELS] + ["torque_driver", "mu"]
+# With measured inputs the FMU also reads the lateral accelerometer and estimates Vx, Vy and μ itself.
+FMU_INPUTS_MEASURED = FMU_INPUTS + ["ay"]
+FMU_ESTIMATES = ["vx_est", "vy_est", "mu_est"]
+ESTIMATE_MIN_SPEED = 5.0  # the estimates are judged from this speed up, as evsc's bench does [m/s]
+VY_RMS_TARGET = 0.20  # the lateral-velocity error the estimator is to keep in every run [m/s RMS]
+MU_STUCK_SHARE = 0.5  # μ̂ below this share of the road's μ at a run's end counts as stuck [-]
+
+
+def accelerometers(o):
+    """What body-fixed accelerometers read [m/s²]: the lateral one rolled with the body sees
+    gravity, ay cos φ + g sin φ (φ > 0 rolls the right side down, outward in a left turn); the
+    longitudinal one as the plant gives it (its outputs carry no pitch)."""
+    phi = o["roll"]
+    return o["ax"], o["ay"] * math.cos(phi) + G * math.sin(phi)
 
 
 class ControllerFMU:
@@ -132,9 +146,10 @@ class ControllerFMU:
     `mode` 0 off, 1 fixed (controller B), 2 adaptive (controller A), 3 esc; the vehicle
     parameters are this car's (`plant.controller_parameters`); `config_file` a TOML file."""
 
-    def __init__(self, unzip_dir, md, mode, config_file, name, learnt=None):
+    def __init__(self, unzip_dir, md, mode, config_file, name, learnt=None, measured=False):
         """Instantiates, sets the parameters and leaves initialization mode (raises on an error).
-        `learnt`: an understeer gradient an earlier drive learnt, to start from (adapting on)."""
+        `learnt`: an understeer gradient an earlier drive learnt, to start from (adapting on);
+        `measured`: the FMU's measured inputs (`inputs` = 1: it estimates Vx, Vy and μ)."""
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         vr = self.vr
         self.fmu = FMU2Slave(
@@ -154,9 +169,13 @@ class ControllerFMU:
         if learnt is not None:
             self.fmu.setReal([vr["understeer_gradient"]], [learnt])
             self.fmu.setInteger([vr["online"]], [1])
+        if measured:
+            self.fmu.setInteger([vr["inputs"]], [1])
         self.fmu.exitInitializationMode()
-        self._in = [vr[n] for n in FMU_INPUTS]
+        self.measured = measured
+        self._in = [vr[n] for n in (FMU_INPUTS_MEASURED if measured else FMU_INPUTS)]
         self._out = [vr[f"torque_add_{w}"] for w in WHEELS] + [vr["yaw_rate_ref"], vr["stability_index"]]
+        self._est = [vr[n] for n in FMU_ESTIMATES]
         self._status = [vr["status"]]
 
     def step(self, t, inputs):
@@ -166,6 +185,10 @@ class ControllerFMU:
         self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=TS)
         out = self.fmu.getReal(self._out)
         return out[:4], out[4], out[5], self.fmu.getInteger(self._status)[0]
+
+    def estimates(self):
+        """The estimator's Vx, Vy [m/s] and μ after the last step (measured inputs)."""
+        return self.fmu.getReal(self._est)
 
     def understeer(self):
         """The understeer gradient the controller's reference uses now [rad/(m/s²)]."""
@@ -299,10 +322,12 @@ def learning_drive(controller):
 class Setup:
     """What every run needs: the extracted FMU, its model description and the config file."""
 
-    def __init__(self, unzip_dir, config_file, learnt=None):
+    def __init__(self, unzip_dir, config_file, learnt=None, measured=False):
         """The FMU extracted to `unzip_dir`, the TOML `config_file` every instance reads;
-        `learnt`: per controller, the understeer gradient its learning drive left."""
+        `learnt`: per controller, the understeer gradient its learning drive left; `measured`:
+        the FMU on measured inputs and the calibration logs with the accelerometers' readings."""
         self.unzip_dir = unzip_dir
+        self.measured = measured
         self.md = read_model_description(os.path.join(unzip_dir, "modelDescription.xml"))
         self.config_file = config_file
         self.learnt = learnt or {}
@@ -323,7 +348,7 @@ def closed_loop(controller, vx0, road, duration, handwheel, torque, stop=None):
     fmu = None
     if controller is not None:
         fmu = ControllerFMU(SETUP.unzip_dir, SETUP.md, CONTROLLERS[controller], SETUP.config_file, controller,
-                            SETUP.learnt.get(controller))
+                            SETUP.learnt.get(controller), SETUP.measured)
     o = plant.outputs()
     log = [dict(o, handwheel=0.0, torque_driver=0.0, status=0, yaw_rate_ref=0.0, xi=float("nan"),
                 **{f"torque_add_{w}": 0.0 for w in WHEELS})]
@@ -337,9 +362,22 @@ def closed_loop(controller, vx0, road, duration, handwheel, torque, stop=None):
             td = torque(t, o)
             delta = hw / P.STEERING_RATIO
             add, yref, xi, status = [0.0] * 4, float("nan"), float("nan"), 0
+            est = {}
             if fmu is not None:
-                inputs = [o["vx"], o["vy"], o["yaw_rate"], o["ax"], delta] + [o[f"omega_{w}"] for w in WHEELS]
-                add, yref, xi, status = fmu.step(t, inputs + [td, road.lowest()])
+                if fmu.measured:
+                    # The states and μ are not read with measured inputs: NaN shows it.
+                    ax_s, ay_s = accelerometers(o)
+                    inputs = [math.nan, math.nan, o["yaw_rate"], ax_s, delta] + [o[f"omega_{w}"] for w in WHEELS]
+                    inputs += [td, math.nan, ay_s]
+                else:
+                    inputs = [o["vx"], o["vy"], o["yaw_rate"], o["ax"], delta] + [o[f"omega_{w}"] for w in WHEELS]
+                    inputs += [td, road.lowest()]
+                add, yref, xi, status = fmu.step(t, inputs)
+                if fmu.measured:
+                    # Each estimate against the truth at the instant of the measurement it came from.
+                    vx_e, vy_e, mu_e = fmu.estimates()
+                    est = {"vx_est": vx_e, "vy_est": vy_e, "mu_est": mu_e, "vx_in": o["vx"], "vy_in": o["vy"],
+                           "beta_in": o["beta"], "mu_road": road.lowest()}
                 info["status_counts"][status] = info["status_counts"].get(status, 0) + 1
                 if not all(math.isfinite(a) for a in add):
                     info["finite_torques"] = False
@@ -350,7 +388,7 @@ def closed_loop(controller, vx0, road, duration, handwheel, torque, stop=None):
             plant.step(TS, delta, [td + a for a in add])
             o = plant.outputs()
             log.append(dict(o, handwheel=hw, torque_driver=td, status=status, yaw_rate_ref=yref, xi=xi,
-                            **{f"torque_add_{w}": a for w, a in zip(WHEELS, add)}))
+                            **est, **{f"torque_add_{w}": a for w, a in zip(WHEELS, add)}))
             spinning = o["vx"] > SPIN_MIN_SPEED and abs(math.degrees(o["beta"])) > SPIN_BETA_DEG
             if info["spun_at"] is None and spinning:
                 info["spun_at"] = o["t"]
@@ -430,7 +468,32 @@ def torque_facts(log, info):
         "periods_beyond_torque_range": info["beyond_range"],
         "finite_torques": info["finite_torques"],
         "status_counts": {str(k): v for k, v in sorted(info["status_counts"].items())},
+        **estimation_facts(log),
     }
+
+
+def estimation_facts(log):
+    """With measured inputs, the estimator's errors over the run at Vx ≥ ESTIMATE_MIN_SPEED: RMS of
+    Vx, Vy and β, the largest |Vy| error, μ̂ at the end and its lowest value after the first
+    second, against the road's μ (the lower side). Empty with state inputs."""
+    s = [e for e in log if "vy_est" in e and e["vx_in"] >= ESTIMATE_MIN_SPEED]
+    if not s:
+        return {}
+
+    def rms(f):
+        return math.sqrt(sum(f(e) ** 2 for e in s) / len(s))
+
+    late = [e["mu_est"] for e in log if "mu_est" in e and e["t"] >= 1.0] or [log[-1].get("mu_est", math.nan)]
+    return {"estimation": {
+        "samples": len(s),
+        "vx_rms_mps": rms(lambda e: e["vx_est"] - e["vx_in"]),
+        "vy_rms_mps": rms(lambda e: e["vy_est"] - e["vy_in"]),
+        "vy_max_abs_mps": max(abs(e["vy_est"] - e["vy_in"]) for e in s),
+        "beta_rms_deg": math.degrees(rms(lambda e: math.atan2(e["vy_est"], max(e["vx_est"], 0.1)) - e["beta_in"])),
+        "mu_road": s[-1]["mu_road"],
+        "mu_est_end": [e for e in log if "mu_est" in e][-1]["mu_est"],
+        "mu_est_min_after_1s": min(late),
+    }}
 
 
 # --- the tests ------------------------------------------------------------------------------
@@ -709,7 +772,8 @@ def calibration_manoeuvres():
 def calibration_run(name, kind, kmh, value_deg, sign, folder):
     """Drives the bare car through one calibration manoeuvre at `kmh` held, on a dry road, and
     writes its log `folder/name.csv` in the columns evsc calibrate reads (the plant's exact
-    signals: CommonRoad has no sensor models). Returns the log's path and the largest |ay| [g]."""
+    signals: CommonRoad has no sensor models; with measured inputs the accelerometers' readings,
+    gravity through the body's roll included). Returns the log's path and the largest |ay| [g]."""
     v = kmh / 3.6
     hold = SpeedHold(v)
     stop = None
@@ -750,7 +814,8 @@ def calibration_run(name, kind, kmh, value_deg, sign, folder):
     with open(path, "w") as f:
         f.write(",".join(CAL_COLUMNS) + "\n")
         for s_ in log:
-            row = [s_["t"], s_["handwheel"], s_["yaw_rate"], s_["ax"], s_["ay"], s_["vx"], s_["vy"]]
+            ax, ay = accelerometers(s_) if SETUP.measured else (s_["ax"], s_["ay"])
+            row = [s_["t"], s_["handwheel"], s_["yaw_rate"], ax, ay, s_["vx"], s_["vy"]]
             row += [s_[f"omega_{w}"] for w in WHEELS]
             f.write(",".join(repr(float(x)) for x in row) + "\n")
     return {"name": name, "path": path, "failure": None, "max_ay_g": max(abs(s_["ay"]) for s_ in log) / G}
@@ -822,10 +887,10 @@ TASKS = {
 }
 
 
-def _init_worker(unzip_dir, config_file, learnt):
+def _init_worker(unzip_dir, config_file, learnt, measured):
     """Each worker process's `SETUP`."""
     global SETUP
-    SETUP = Setup(unzip_dir, config_file, learnt)
+    SETUP = Setup(unzip_dir, config_file, learnt, measured)
 
 
 def _run_task(task):
@@ -841,7 +906,7 @@ def run_all(tasks, jobs):
     import multiprocessing
 
     ctx = multiprocessing.get_context("fork")
-    with ctx.Pool(jobs, initializer=_init_worker, initargs=(SETUP.unzip_dir, SETUP.config_file, SETUP.learnt)) as pool:
+    with ctx.Pool(jobs, initializer=_init_worker, initargs=(SETUP.unzip_dir, SETUP.config_file, SETUP.learnt, SETUP.measured)) as pool:
         return pool.map(_run_task, tasks, chunksize=1)
 
 
@@ -1016,7 +1081,71 @@ def markdown(res, controllers):
     row(f"time to {a['v1_kmh']:.0f} km/h", lambda c: fmt(runs[c]["time_to_target_s"], ".2f") + " s")
     row("max |β|", lambda c: beta_cell(runs[c]))
     row("max lateral deviation", lambda c: fmt(runs[c]["max_abs_lateral_deviation_m"], ".2f") + " m")
+
+    est = res.get("estimation")
+    if est:
+        lines += ["", f"The FMU's estimates on measured inputs, every run at Vx ≥ {ESTIMATE_MIN_SPEED:.0f} m/s "
+                  f"(targets: Vy error ≤ {VY_RMS_TARGET:.2f} m/s RMS in every run, no μ̂ stuck)"] + table_head
+        row("runs judged (spun, left out)", lambda c: f"{est[c]['runs']} ({est[c]['spun_runs']})")
+        est = {c: e if e["runs"] else {**e, **dict.fromkeys(
+            ["vy_rms_median_mps", "vy_rms_max_mps", "vy_max_abs_mps", "beta_rms_max_deg", "vx_rms_max_mps",
+             "mu_end_ratio_min"]), "vy_rms_worst_run": "–", "mu_end_worst_run": "–", "mu_stuck_runs": 0}
+               for c, e in est.items()}
+        row("Vy error RMS median / max [m/s]",
+            lambda c: fmt(est[c]["vy_rms_median_mps"], ".3f") + " / " + fmt(est[c]["vy_rms_max_mps"], ".3f"))
+        row("worst Vy run", lambda c: est[c]["vy_rms_worst_run"])
+        row("largest |Vy error| [m/s]", lambda c: fmt(est[c]["vy_max_abs_mps"], ".3f"))
+        row("β error RMS max [°]", lambda c: fmt(est[c]["beta_rms_max_deg"], ".2f"))
+        row("Vx error RMS max [m/s]", lambda c: fmt(est[c]["vx_rms_max_mps"], ".3f"))
+        row("lowest μ̂ / road μ at the end (run)",
+            lambda c: fmt(est[c]["mu_end_ratio_min"], ".2f") + f" ({est[c]['mu_end_worst_run']})")
+        row(f"runs with μ̂ stuck (below {MU_STUCK_SHARE:.1f} μ at the end)", lambda c: str(est[c]["mu_stuck_runs"]))
     return "\n".join(lines)
+
+
+def run_name(kind, r):
+    """A short name of one test run for the tables."""
+    if kind == "sine":
+        return f"sine {r['amplitude_a']:.2f} A {r['direction']}"
+    if kind == "step":
+        return f"step {r['handwheel_deg']:.1f}°"
+    return {"split_brake": "μ-split braking", "split_accel": "μ-split acceleration"}.get(kind, kind)
+
+
+def estimation_summary(named, controllers):
+    """Per controller, the estimation facts of its runs (measured inputs; `named` holds
+    (name, figures) pairs): Vy RMS median and worst, β and Vx worst, μ̂ at the end against the
+    road's μ and the runs where it is stuck. A run in which the car spun is counted apart, not
+    judged: past 20° of sideslip no estimator's model holds. None with state inputs."""
+    out = {}
+    for c in controllers:
+        mine = [(n, r) for n, r in named if r["controller"] == c and "estimation" in r]
+        if not mine:
+            return None
+        spun = sum(bool(r.get("spun")) for _, r in mine)
+        rs = [(n, r["estimation"]) for n, r in mine if not r.get("spun")]
+        if not rs:
+            out[c] = {"runs": 0, "spun_runs": spun}
+            continue
+        vy = sorted(e["vy_rms_mps"] for _, e in rs)
+        worst = max(rs, key=lambda ne: ne[1]["vy_rms_mps"])
+        ratio = [(e["mu_est_end"] / e["mu_road"], n) for n, e in rs]
+        low = min(ratio)
+        out[c] = {
+            "runs": len(rs),
+            "spun_runs": spun,
+            "vy_rms_median_mps": vy[len(vy) // 2] if len(vy) % 2 else 0.5 * (vy[len(vy) // 2 - 1] + vy[len(vy) // 2]),
+            "vy_rms_max_mps": worst[1]["vy_rms_mps"],
+            "vy_rms_worst_run": worst[0],
+            "vy_max_abs_mps": max(e["vy_max_abs_mps"] for _, e in rs),
+            "beta_rms_max_deg": max(e["beta_rms_deg"] for _, e in rs),
+            "vx_rms_max_mps": max(e["vx_rms_mps"] for _, e in rs),
+            "mu_end_ratio_min": low[0],
+            "mu_end_worst_run": low[1],
+            "mu_stuck_runs": sum(q < MU_STUCK_SHARE for q, _ in ratio),
+            "vy_target_met": worst[1]["vy_rms_mps"] <= VY_RMS_TARGET,
+        }
+    return out
 
 
 def main():
@@ -1033,6 +1162,10 @@ def main():
     ap.add_argument("--calibration", default="calibrated", choices=["calibrated", "online"],
                     help="calibrated: drive the calibration manoeuvres and give the FMU what evsc calibrate "
                          "makes of them; online: no calibration, the FMU adapts online from its defaults")
+    ap.add_argument("--inputs", default="states", choices=["states", "measured"],
+                    help="states: the FMU is given the plant's Vx, Vy and μ; measured: only what a car's sensors "
+                         "give (gyro, accelerometers with the body's roll, wheel speeds, steering), the FMU "
+                         "estimates the rest")
     ap.add_argument("--evsc", help="the evsc binary for the calibration (default: $EVSC_BIN, evsc on the PATH, "
                                    "or this repository's target/release or target/debug build)")
     args = ap.parse_args()
@@ -1064,7 +1197,7 @@ def _main(args, controllers, work, wall):
     the tables, writes the JSON, returns the exit status."""
     global SETUP
     unzip_dir = extract(args.fmu, unzipdir=os.path.join(work, "fmu"))
-    SETUP = Setup(unzip_dir, None)
+    SETUP = Setup(unzip_dir, None, measured=args.inputs == "measured")
     quick = args.quick
     levels = [0.2] if quick else [0.2, 0.4]
 
@@ -1121,7 +1254,7 @@ def _main(args, controllers, work, wall):
             "kus_measured": kus_car,
         },
         "calibration": calibration,
-        "config": {"calibration": args.calibration, "config_file": cfg, "torque_add_max_nm": TORQUE_ADD_MAX,
+        "config": {"calibration": args.calibration, "inputs": args.inputs, "config_file": cfg, "torque_add_max_nm": TORQUE_ADD_MAX,
                    "ts_s": TS, "quick": quick},
         "fmvss126": {
             "a_deg": a_deg,
@@ -1146,6 +1279,7 @@ def _main(args, controllers, work, wall):
             "target_g": lvl["target_g"], "handwheel_deg": lvl["handwheel_deg"], "kus": lvl["kus"],
             "bare_car": lvl["steady"], "runs": runs,
         })
+    res["estimation"] = estimation_summary([(run_name(k, r), r) for (k, _), r in zip(tasks, out2)], controllers)
     off_gain = res["step_steer"]["levels"][0]["runs"]["off"]["yaw_gain_per_s"]
     res["checks"] = {
         "off_gain_over_bicycle_0_2g": off_gain / bike["yaw_gain"](FMVSS_SPEED),

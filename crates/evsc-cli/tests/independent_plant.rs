@@ -26,10 +26,9 @@ fn python(tmp: &Path) -> Command {
     c
 }
 
-#[test]
-fn the_controller_fmu_runs_commonroads_multibody_car_through_fmpy() {
-    let d = TmpDir::new("evsc-independent-plant", "quick");
-    let probe = python(&d).args(["-c", "import fmpy, vehiclemodels.vehicle_dynamics_mb"]).output();
+/// Fails, naming the pip line, unless Python 3 has FMPy and CommonRoad's vehicle models.
+fn require_python_packages(d: &Path) {
+    let probe = python(d).args(["-c", "import fmpy, vehiclemodels.vehicle_dynamics_mb"]).output();
     let why = match &probe {
         Ok(o) if o.status.success() => String::new(),
         Ok(o) => text(&o.stderr),
@@ -40,21 +39,33 @@ fn the_controller_fmu_runs_commonroads_multibody_car_through_fmpy() {
         "this test needs Python 3 with FMPy and CommonRoad's vehicle models: python3 -m pip install \
          'commonroad-vehicle-models==3.0.2' 'fmpy==0.3.32' (.ci/run installs them)\n{why}"
     );
+}
 
+/// Exports the FMU of the build under test into `d` and runs `run.py --quick` with `extra`
+/// arguments; returns its JSON.
+fn quick_run(d: &Path, extra: &[&str]) -> Value {
+    require_python_packages(d);
     let fmu = d.join("evsc_controller.fmu");
-    let o = evsc(&["export-fmu", "--out", fmu.to_str().unwrap()]);
+    let o = evsc(&["export-fmu", "--platforms", "linux64", "--out", fmu.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let json = d.join("results.json");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/independent_plant/run.py");
-    let o = python(&d)
+    let o = python(d)
         .arg(&script)
         .args(["--quick", "--fmu", fmu.to_str().unwrap(), "--out", json.to_str().unwrap()])
         .args(["--evsc", env!("CARGO_BIN_EXE_evsc")])
+        .args(extra)
         .output()
         .expect("python3 runs");
     println!("{}", text(&o.stdout));
     assert!(o.status.success(), "run.py failed:\n{}\n{}", text(&o.stdout), text(&o.stderr));
-    let r: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+}
+
+#[test]
+fn the_controller_fmu_runs_commonroads_multibody_car_through_fmpy() {
+    let d = TmpDir::new("evsc-independent-plant", "quick");
+    let r = quick_run(&d, &[]);
 
     // The controller was calibrated from the car's own manoeuvres, not told: evsc calibrate's file
     // is the FMU's config_file. The BMW is neutral: a small-Ay gradient near 0, and its ISO 4138
@@ -142,4 +153,46 @@ fn the_controller_fmu_runs_commonroads_multibody_car_through_fmpy() {
     assert!(lock("off") > 0.5, "off locked for only {} s", lock("off"));
     assert!(lock("esc") <= 0.1 + 1e-9, "esc: a wheel beyond 0.2 slip for {} s", lock("esc"));
     assert_eq!(by("mu_split_braking", "esc")["completed"], true, "{}", by("mu_split_braking", "esc"));
+}
+
+/// The same car with the FMU on measured inputs (`inputs` = 1): it is given only what a car's
+/// sensors give — the gyro, the accelerometers rolled with the body, the wheel speeds, the steering
+/// angle — and estimates Vx, Vy and μ itself; the plant's states go in as NaN. Its estimates are
+/// held against the plant's truth.
+#[test]
+fn on_measured_inputs_the_fmu_estimates_commonroads_car_within_bounds() {
+    let d = TmpDir::new("evsc-independent-plant", "measured");
+    let r = quick_run(&d, &["--inputs", "measured"]);
+    assert_eq!(r["config"]["inputs"], "measured");
+    let mut runs: Vec<&Value> = r["fmvss126"]["runs"].as_array().unwrap().iter().collect();
+    runs.extend(r["step_steer"]["levels"][0]["runs"].as_object().unwrap().values());
+    runs.extend(r["mu_split_braking"]["runs"].as_object().unwrap().values());
+    runs.extend(r["mu_split_accel"]["runs"].as_object().unwrap().values());
+    for run in &runs {
+        let who = format!("{} {}", run["controller"], run.get("amplitude_deg").unwrap_or(&Value::Null));
+        assert!(run["failure"].is_null(), "{who}: {}", run["failure"]);
+        // The NaN states are not read: no invalid-input status, finite torques.
+        assert!(run["status_counts"].get("2").is_none(), "{who}: {}", run["status_counts"]);
+        assert_eq!(run["finite_torques"], true, "{who}");
+        assert!(num(&run["estimation"]["samples"], "samples") > 100.0, "{who}: {}", run["estimation"]);
+    }
+    // In the steady 0.2 g turn (the tires' linear range) the lateral speed is known within
+    // 0.1 m/s RMS, the speed within 0.05 m/s, and μ̂ holds the dry road's.
+    for (c, run) in r["step_steer"]["levels"][0]["runs"].as_object().unwrap() {
+        let e = &run["estimation"];
+        assert!(num(&e["vy_rms_mps"], "Vy") <= 0.10, "{c}: {e}");
+        assert!(num(&e["vx_rms_mps"], "Vx") <= 0.05, "{c}: {e}");
+        assert!(num(&e["mu_est_min_after_1s"], "μ̂") >= 0.8, "{c}: {e}");
+    }
+    // Braking on the μ-split, the controllers' μ̂ (the lower side's) finds the 0.2 side.
+    for c in ["fixed", "adaptive", "esc"] {
+        let e = &r["mu_split_braking"]["runs"][c]["estimation"];
+        assert!((num(&e["mu_est_end"], "μ̂") - 0.2).abs() <= 0.05, "{c}: {e}");
+    }
+    // No μ̂ stuck low on the dry road after the limit manoeuvres, and A still does not spin.
+    for c in ["fixed", "adaptive", "esc"] {
+        let e = &r["estimation"][c];
+        assert_eq!(e["mu_stuck_runs"], 0, "{c}: {e}");
+        assert_eq!(e["spun_runs"], 0, "{c}: {e}");
+    }
 }

@@ -26,6 +26,10 @@ const TOLERANCE: f64 = 0.005;
 const STEPS: usize = 8;
 /// Step of the one-sided sensitivity at the ends of the range [-].
 const SLOPE_STEP: f64 = 0.02;
+/// Largest common slip taken out of the four slip ratios as the speed reference's error [-]
+/// (about 1–2 % after a limit manoeuvre, when the estimated Vx has integrated the lateral
+/// filter's error). See [`common_slip`].
+const COMMON_SLIP_MAX: f64 = 0.02;
 /// Wheels slower than this or carrying less load tell nothing [m/s], [N].
 const VX_MIN: f64 = 3.0;
 const FZ_MIN: f64 = 300.0;
@@ -70,6 +74,9 @@ impl Friction {
         force: &[[f64; 2]; 4],
         transient: bool,
     ) {
+        let common = common_slip(e, kappa, fz, force);
+        let kappa: [f64; 4] = core::array::from_fn(|i| kappa[i] - common);
+        let kappa = &kappa;
         let q = e.mu_process * e.mu_process * ts;
         for var in self.var.iter_mut() {
             *var = (*var + q).min(P0);
@@ -144,6 +151,27 @@ impl Friction {
                 self.var[i] *= 1.0 - gain;
             }
         }
+    }
+}
+
+/// The part of the four slip ratios that the speed reference's error explains: an error δ of the
+/// estimated Vx shifts every wheel's slip by about −δ/Vx alike, whatever its force, while real
+/// slips follow each wheel's own force. Each wheel's slip less the slip its measured force needs
+/// in the tire's linear range; when all four lean the same way, the smallest of them (what all
+/// share), at most [`COMMON_SLIP_MAX`]; otherwise none. Without it a coasting car whose speed
+/// estimate runs 1.4 % low reads as four tires at their limit, and μ̂ falls to its floor on a dry
+/// road; a braking or driving wheel keeps its slip (on a μ-split the high side's wheels, near
+/// their force's slip, leave nothing in common).
+fn common_slip(e: &Estimation, kappa: &[f64; 4], fz: &[f64; 4], force: &[[f64; 2]; 4]) -> f64 {
+    let residual: [f64; 4] =
+        core::array::from_fn(|i| kappa[i] - force[i][0] / (e.tire_slip_stiffness * fz[i].max(FZ_MIN)));
+    let least = residual.iter().fold(f64::INFINITY, |m, r| m.min(libm::fabs(*r)));
+    if residual.iter().all(|r| *r > 0.0) {
+        least.min(COMMON_SLIP_MAX)
+    } else if residual.iter().all(|r| *r < 0.0) {
+        -least.min(COMMON_SLIP_MAX)
+    } else {
+        0.0
     }
 }
 
@@ -234,5 +262,44 @@ mod tests {
             f.step(&e, &v, 0.01, x, 0.0, &small, &fz, &tires, &force, false);
         }
         assert_eq!(f.mu, [e.mu_initial; 4]);
+    }
+
+    #[test]
+    fn a_speed_estimate_off_by_a_common_slip_is_not_read_as_a_tire_at_its_limit() {
+        let e = Estimation::default();
+        let v = Vehicle::default();
+        let fz = [4000.0; 4];
+        let tires: [super::super::tire::WheelTire; 4] =
+            core::array::from_fn(|i| super::super::tire::WheelTire::new(&e, fz[i]));
+        let x = [20.0, 0.0, 0.0];
+        // Coasting (no force on any wheel) with the speed estimate 1.4 % low: every wheel seems to
+        // slip +1.4 %, which at the tire's slip stiffness needs 0.45 of the load. The estimate holds.
+        let kappa = [0.014; 4];
+        let force = [[0.0; 2]; 4];
+        assert_eq!(common_slip(&e, &kappa, &fz, &force), 0.014);
+        let mut f = Friction::new(&e);
+        for _ in 0..100 {
+            f.step(&e, &v, 0.01, x, 0.0, &kappa, &fz, &tires, &force, false);
+        }
+        assert_eq!(f.mu, [e.mu_initial; 4]);
+        // Slips that differ with their forces are slips: braking on a μ-split, the left wheels at
+        // 2 % on μ 0.9, the right ones locked up to 10 % on μ 0.2, each side's μ is found.
+        let kappa = [-0.02, -0.1, -0.02, -0.1];
+        let mu = [0.9, 0.2, 0.9, 0.2];
+        let force: [[f64; 2]; 4] = core::array::from_fn(|i| {
+            let (fx, fy) = tires[i].forces(mu[i], kappa[i], 0.0);
+            [fx * fz[i], fy * fz[i]]
+        });
+        assert!(common_slip(&e, &kappa, &fz, &force).abs() < 0.005);
+        let mut f = Friction::new(&e);
+        for _ in 0..100 {
+            f.step(&e, &v, 0.01, x, 0.0, &kappa, &fz, &tires, &force, false);
+        }
+        for i in [1, 3] {
+            assert!((f.mu[i] - 0.2).abs() < 0.02, "{:?}", f.mu);
+        }
+        for i in [0, 2] {
+            assert!(f.mu[i] > 0.7, "{:?}", f.mu);
+        }
     }
 }
