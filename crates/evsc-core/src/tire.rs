@@ -98,32 +98,38 @@ fn lugre_core<T: Real, const SLIP2: bool>(t: &Tire, mu: f64, fz: T, vrx: T, vry:
     let e = (-sq).exp();
     let dc = t.stribeck_c1 - t.stribeck_c2;
     let g = e * dc + t.stribeck_c2;
-    let dg_dn = e * (-0.5 * dc) * inv_c3 / sq;
+    // One reciprocal each of s, g and w, shared by every quotient below (divisions are the
+    // evaluation's latency).
+    let (inv_sq, inv_g) = (one / sq, one / g);
+    let dg_dn = e * (-0.5 * dc) * inv_c3 * inv_sq;
     let w = smooth_abs_of(re_omega, ROLL_EPS);
-    let k = T::cst(t.sigma0) / (g * mu); // σ0 / (μ g)
+    let inv_w = one / w;
+    let k = inv_g * (t.sigma0 / mu); // σ0 / (μ g)
     let d = k * n + w * t.sigma2;
     let inv_d = one / d;
     let a = inv_d * t.sigma0 + t.sigma1;
     // A = σ0 / D + σ1,  D = σ0 n / (μ g(n)) + σ2 w
-    let dd_dn = k * (one - n * dg_dn / g);
+    let dd_dn = k * (one - n * dg_dn * inv_g);
     let da_dd = inv_d * (-t.sigma0) * inv_d;
     let da_dn_over_n = da_dd * dd_dn * inv_n;
     let da_dvrx = da_dn_over_n * vrx;
     let da_dvry = da_dn_over_n * vry;
-    let da_dw = da_dd * t.sigma2 * re_omega / w;
+    let w1 = re_omega * inv_w;
+    let da_dw = da_dd * t.sigma2 * w1;
     let f = [fz * vrx * a, fz * vry * a];
     let px = [fz * (a + vrx * da_dvrx), fz * vrx * da_dvry, fz * vrx * da_dw];
     let py = [fz * vry * da_dvrx, fz * (a + vry * da_dvry), fz * vry * da_dw];
     let mut slip2 = [T::cst(0.0); 2];
     if SLIP2 {
         // Along (1, 0, 1): n' = vrx/n, n'' = (vry² + ε²)/n³; w' = Re ω/w, w'' = ε_r²/w³.
-        let (n1, w1) = (vrx * inv_n, re_omega / w);
+        let n1 = vrx * inv_n;
         let n2 = (vry * vry + SLIP_EPS * SLIP_EPS) * inv_n * inv_n * inv_n;
-        let w2 = T::cst(ROLL_EPS * ROLL_EPS) / (w * w * w);
+        let w2 = inv_w * inv_w * inv_w * (ROLL_EPS * ROLL_EPS);
         // D = (σ0/μ) P(n) + σ2 w with P = n/g: P'' = −n g''/g² − 2 (g − n g') g'/g³.
-        let d2g_dn2 = e * dc * (sq + 1.0) * inv_c3 * inv_c3 / (sq * 4.0 * sq * sq);
+        let d2g_dn2 = e * dc * (sq + 1.0) * inv_c3 * inv_c3 * (inv_sq * inv_sq * inv_sq * 0.25);
+        let inv_g2 = inv_g * inv_g;
         let d2d_dn2 =
-            ((-n) * d2g_dn2 / (g * g) - (g - n * dg_dn) * 2.0 * dg_dn / (g * g * g)) * (t.sigma0 / mu);
+            ((-n) * d2g_dn2 * inv_g2 - (g - n * dg_dn) * 2.0 * dg_dn * inv_g2 * inv_g) * (t.sigma0 / mu);
         let d1 = dd_dn * n1 + w1 * t.sigma2;
         let d2 = d2d_dn2 * n1 * n1 + dd_dn * n2 + w2 * t.sigma2;
         // A' = −σ0 D'/D², A'' = σ0 (2 D'²/D³ − D''/D²).

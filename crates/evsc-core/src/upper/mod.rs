@@ -42,6 +42,8 @@ use serde::{Deserialize, Serialize};
 pub const MAX_HORIZON: usize = 50;
 #[cfg(evsc_small_capacity)]
 pub const MAX_HORIZON: usize = 10;
+/// Largest exponent of the barrier's exponentials: e^τ̃ e^{350} is still finite [-].
+const BARRIER_EXPONENT_MAX: f64 = 350.0;
 
 /// Cost weights.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -278,24 +280,41 @@ impl Ocp {
 
     /// ζ̃(Vy) with its first and second derivatives.
     pub fn barrier2(&self, vy: f64) -> (f64, f64, f64) {
+        self.barrier2_at(vy, self.barrier_scale())
+    }
+
+    /// e^τ̃, the barrier's factor common to its two terms: constant over an instance, so that a
+    /// solve computes it once ([`Ocp::stage2_at`]).
+    pub fn barrier_scale(&self) -> f64 {
+        libm::exp(self.barrier_steepness.min(BARRIER_EXPONENT_MAX))
+    }
+
+    /// [`Ocp::barrier2`] with `scale` = [`Ocp::barrier_scale`]: e^{τ̃(1 ± Vy/V̄)} = e^τ̃ e^{±τ̃ Vy/V̄},
+    /// one exponential a call (two were a tenth of a Newton solve). Written in the logistic terms
+    /// p = 1/(1 + e^x) alone (e p = 1 − p, (1 − e) p = 2p − 1), which stay finite where e^x does not.
+    pub fn barrier2_at(&self, vy: f64, scale: f64) -> (f64, f64, f64) {
         let (h, t, b) = (self.barrier_height, self.barrier_steepness, self.vy_bound.max(1e-6));
         let k = t / b;
-        // exp(τ̃(1 ± Vy/V̄)) overflows only where the term is zero anyway.
-        let e1 = libm::exp((t * (1.0 + vy / b)).min(700.0));
-        let e2 = libm::exp((t * (1.0 - vy / b)).min(700.0));
-        let (p1, p2) = (1.0 / (1.0 + e1), 1.0 / (1.0 + e2));
+        let ev = libm::exp((t * (vy / b)).clamp(-BARRIER_EXPONENT_MAX, BARRIER_EXPONENT_MAX));
+        let (p1, p2) = (1.0 / (1.0 + scale * ev), 1.0 / (1.0 + scale / ev));
+        let (s1, s2) = (p1 * (1.0 - p1), p2 * (1.0 - p2));
         let z = h * (p1 + p2);
-        let dz = h * k * (e2 * p2 * p2 - e1 * p1 * p1);
-        let d2z = -h * k * k * (e1 * (1.0 - e1) * p1 * p1 * p1 + e2 * (1.0 - e2) * p2 * p2 * p2);
+        let dz = h * k * (s2 - s1);
+        let d2z = -h * k * k * (s1 * (2.0 * p1 - 1.0) + s2 * (2.0 * p2 - 1.0));
         (z, dz, d2z)
     }
 
     /// ℓ(x), its gradient and its Hessian diagonal (barrier curvature floored at zero) at once.
     pub fn stage2(&self, x: &Vector3<f64>) -> (f64, Vector3<f64>, Vector3<f64>) {
+        self.stage2_at(x, self.barrier_scale())
+    }
+
+    /// [`Ocp::stage2`] with the barrier's `scale` ([`Ocp::barrier_scale`]) computed once.
+    pub fn stage2_at(&self, x: &Vector3<f64>, scale: f64) -> (f64, Vector3<f64>, Vector3<f64>) {
         let w = &self.weights;
         let ey = x[1] - self.vy_ref;
         let eg = x[2] - self.gamma_ref;
-        let (z, dz, d2z) = self.barrier2(x[1]);
+        let (z, dz, d2z) = self.barrier2_at(x[1], scale);
         (
             w.gamma_r * eg * eg + w.gamma_y * (ey * ey + z),
             Vector3::new(0.0, w.gamma_y * (2.0 * ey + dz), 2.0 * w.gamma_r * eg),

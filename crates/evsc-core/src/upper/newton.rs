@@ -135,6 +135,7 @@ impl NewtonSolver {
     /// trial point.
     fn rollout(&mut self, ocp: &Ocp, m: &Model<'_>, step: Option<f64>) -> f64 {
         let n = ocp.horizon();
+        let scale = ocp.barrier_scale();
         let mut before = Vector4::from(ocp.u_prev);
         self.x[0] = Vector3::from(ocp.x0);
         let mut cost = 0.0;
@@ -155,7 +156,7 @@ impl NewtonSolver {
             self.fx[i] = lin.fx;
             self.fu[i] = lin.fu;
             self.x[i + 1] = self.x[i] + ocp.ts * lin.f;
-            let (l, g, h) = ocp.stage2(&self.x[i + 1]);
+            let (l, g, h) = ocp.stage2_at(&self.x[i + 1], scale);
             self.keep_stage(ocp, i + 1, &g, &h);
             cost += ocp.input_cost(&self.u[i], &before) + l;
             before = self.u[i];
@@ -181,8 +182,9 @@ impl NewtonSolver {
         for i in 0..=n {
             self.x[i] = self.xn[(i + 1).min(n)];
         }
+        let scale = ocp.barrier_scale();
         for i in 1..=n {
-            let (_, g, h) = ocp.stage2(&self.x[i]);
+            let (_, g, h) = ocp.stage2_at(&self.x[i], scale);
             self.keep_stage(ocp, i, &g, &h);
         }
     }
@@ -287,7 +289,7 @@ impl NewtonSolver {
             let mut factor = None;
             for _ in 0..5 {
                 let (h, g) = reduced(&quu, &qu, &free, &d);
-                factor = chol4(&h);
+                factor = ldl4(&h);
                 let sol = factor.as_ref().map_or(d, |l| solve4(l, &(-g)));
                 let mut changed = false;
                 for j in 0..4 {
@@ -491,29 +493,32 @@ fn reduced(
     (h, g)
 }
 
-/// Lower Cholesky factor of a symmetric 4×4 matrix with the reciprocals of its diagonal (the
-/// solves multiply by them: divisions would dominate the sweep), `None` unless it is positive
-/// definite.
+/// LDLᵀ factor of a symmetric 4×4 matrix — the unit lower triangle L and the reciprocals of D —,
+/// `None` unless it is positive definite. No square roots: the sweep is one chain of dependent
+/// stages, and a Cholesky factor's square root and division per column were most of its latency.
 #[inline]
-fn chol4(a: &Matrix4<f64>) -> Option<(Matrix4<f64>, Vector4<f64>)> {
-    let mut l = Matrix4::zeros();
+fn ldl4(a: &Matrix4<f64>) -> Option<(Matrix4<f64>, Vector4<f64>)> {
+    let mut l = Matrix4::identity();
+    let mut d = Vector4::zeros();
     let mut inv = Vector4::zeros();
     for j in 0..4 {
+        // l[(j, k)] d[k], reused by the column below.
+        let mut ld = [0.0; 4];
         let mut djj = a[(j, j)];
         for k in 0..j {
-            djj -= l[(j, k)] * l[(j, k)];
+            ld[k] = l[(j, k)] * d[k];
+            djj -= l[(j, k)] * ld[k];
         }
         // Not positive (or NaN): not positive definite.
         if djj.partial_cmp(&0.0) != Some(core::cmp::Ordering::Greater) {
             return None;
         }
-        let ljj = libm::sqrt(djj);
-        l[(j, j)] = ljj;
-        inv[j] = 1.0 / ljj;
+        d[j] = djj;
+        inv[j] = 1.0 / djj;
         for r in j + 1..4 {
             let mut s = a[(r, j)];
             for k in 0..j {
-                s -= l[(r, k)] * l[(j, k)];
+                s -= l[(r, k)] * ld[k];
             }
             l[(r, j)] = s * inv[j];
         }
@@ -521,21 +526,22 @@ fn chol4(a: &Matrix4<f64>) -> Option<(Matrix4<f64>, Vector4<f64>)> {
     Some((l, inv))
 }
 
-/// Solves `L Lᵀ x = b` with the factor from [`chol4`].
+/// Solves `L D Lᵀ x = b` with the factor from [`ldl4`].
 #[inline]
 fn solve4((l, inv): &(Matrix4<f64>, Vector4<f64>), b: &Vector4<f64>) -> Vector4<f64> {
     let mut y = *b;
-    for r in 0..4 {
+    for r in 1..4 {
         for k in 0..r {
             y[r] -= l[(r, k)] * y[k];
         }
+    }
+    for r in 0..4 {
         y[r] *= inv[r];
     }
-    for r in (0..4).rev() {
+    for r in (0..3).rev() {
         for k in r + 1..4 {
             y[r] -= l[(k, r)] * y[k];
         }
-        y[r] *= inv[r];
     }
     y
 }
