@@ -473,9 +473,10 @@ def torque_facts(log, info):
 
 
 def estimation_facts(log):
-    """With measured inputs, the estimator's errors over the run at Vx ≥ ESTIMATE_MIN_SPEED: RMS of
-    Vx, Vy and β, the largest |Vy| error, μ̂ at the end and its lowest value after the first
-    second, against the road's μ (the lower side). Empty with state inputs."""
+    """With measured inputs, the estimator's errors over the run's samples at Vx ≥
+    ESTIMATE_MIN_SPEED: RMS of Vx, Vy and β, the largest |Vy| error, μ̂ at the last of them and its
+    lowest value from the first second on, against the road's μ (the lower side). Empty with state
+    inputs."""
     s = [e for e in log if "vy_est" in e and e["vx_in"] >= ESTIMATE_MIN_SPEED]
     if not s:
         return {}
@@ -483,7 +484,8 @@ def estimation_facts(log):
     def rms(f):
         return math.sqrt(sum(f(e) ** 2 for e in s) / len(s))
 
-    late = [e["mu_est"] for e in log if "mu_est" in e and e["t"] >= 1.0] or [log[-1].get("mu_est", math.nan)]
+    # A sample's time is the end of its period: the estimate is of the measurement one TS before.
+    late = [e["mu_est"] for e in s if e["t"] - TS >= 1.0] or [s[-1]["mu_est"]]
     return {"estimation": {
         "samples": len(s),
         "vx_rms_mps": rms(lambda e: e["vx_est"] - e["vx_in"]),
@@ -491,8 +493,8 @@ def estimation_facts(log):
         "vy_max_abs_mps": max(abs(e["vy_est"] - e["vy_in"]) for e in s),
         "beta_rms_deg": math.degrees(rms(lambda e: math.atan2(e["vy_est"], max(e["vx_est"], 0.1)) - e["beta_in"])),
         "mu_road": s[-1]["mu_road"],
-        "mu_est_end": [e for e in log if "mu_est" in e][-1]["mu_est"],
-        "mu_est_min_after_1s": min(late),
+        "mu_est_end": s[-1]["mu_est"],
+        "mu_est_min_after_1s": min(late) if all(math.isfinite(m) for m in late) else math.nan,
     }}
 
 
@@ -1086,11 +1088,13 @@ def markdown(res, controllers):
     if est:
         lines += ["", f"The FMU's estimates on measured inputs, every run at Vx ≥ {ESTIMATE_MIN_SPEED:.0f} m/s "
                   f"(targets: Vy error ≤ {VY_RMS_TARGET:.2f} m/s RMS in every run, no μ̂ stuck)"] + table_head
+        # A controller without a judged run (all spun, or none with estimates) gets dashes.
+        blank = {**dict.fromkeys(["vy_rms_median_mps", "vy_rms_max_mps", "vy_max_abs_mps", "beta_rms_max_deg",
+                                  "vx_rms_max_mps", "mu_end_ratio_min"]),
+                 "vy_rms_worst_run": "–", "mu_end_worst_run": "–", "mu_stuck_runs": "–"}
+        est = {c: (lambda e: e if e["runs"] else {**blank, **e})(est.get(c, {"runs": 0, "spun_runs": 0}))
+               for c in controllers}
         row("runs judged (spun, left out)", lambda c: f"{est[c]['runs']} ({est[c]['spun_runs']})")
-        est = {c: e if e["runs"] else {**e, **dict.fromkeys(
-            ["vy_rms_median_mps", "vy_rms_max_mps", "vy_max_abs_mps", "beta_rms_max_deg", "vx_rms_max_mps",
-             "mu_end_ratio_min"]), "vy_rms_worst_run": "–", "mu_end_worst_run": "–", "mu_stuck_runs": 0}
-               for c, e in est.items()}
         row("Vy error RMS median / max [m/s]",
             lambda c: fmt(est[c]["vy_rms_median_mps"], ".3f") + " / " + fmt(est[c]["vy_rms_max_mps"], ".3f"))
         row("worst Vy run", lambda c: est[c]["vy_rms_worst_run"])
@@ -1099,7 +1103,7 @@ def markdown(res, controllers):
         row("Vx error RMS max [m/s]", lambda c: fmt(est[c]["vx_rms_max_mps"], ".3f"))
         row("lowest μ̂ / road μ at the end (run)",
             lambda c: fmt(est[c]["mu_end_ratio_min"], ".2f") + f" ({est[c]['mu_end_worst_run']})")
-        row(f"runs with μ̂ stuck (below {MU_STUCK_SHARE:.1f} μ at the end)", lambda c: str(est[c]["mu_stuck_runs"]))
+        row(f"runs with μ̂ stuck (ending below {MU_STUCK_SHARE:.1f} μ)", lambda c: str(est[c]["mu_stuck_runs"]))
     return "\n".join(lines)
 
 
@@ -1121,7 +1125,7 @@ def estimation_summary(named, controllers):
     for c in controllers:
         mine = [(n, r) for n, r in named if r["controller"] == c and "estimation" in r]
         if not mine:
-            return None
+            continue
         spun = sum(bool(r.get("spun")) for _, r in mine)
         rs = [(n, r["estimation"]) for n, r in mine if not r.get("spun")]
         if not rs:
@@ -1129,7 +1133,8 @@ def estimation_summary(named, controllers):
             continue
         vy = sorted(e["vy_rms_mps"] for _, e in rs)
         worst = max(rs, key=lambda ne: ne[1]["vy_rms_mps"])
-        ratio = [(e["mu_est_end"] / e["mu_road"], n) for n, e in rs]
+        # A non-finite estimate counts as stuck (ratio 0).
+        ratio = [(e["mu_est_end"] / e["mu_road"] if math.isfinite(e["mu_est_end"]) else 0.0, n) for n, e in rs]
         low = min(ratio)
         out[c] = {
             "runs": len(rs),
@@ -1145,7 +1150,7 @@ def estimation_summary(named, controllers):
             "mu_stuck_runs": sum(q < MU_STUCK_SHARE for q, _ in ratio),
             "vy_target_met": worst[1]["vy_rms_mps"] <= VY_RMS_TARGET,
         }
-    return out
+    return out or None
 
 
 def main():

@@ -171,8 +171,10 @@ fn on_measured_inputs_the_fmu_estimates_commonroads_car_within_bounds() {
     for run in &runs {
         let who = format!("{} {}", run["controller"], run.get("amplitude_deg").unwrap_or(&Value::Null));
         assert!(run["failure"].is_null(), "{who}: {}", run["failure"]);
-        // The NaN states are not read: no invalid-input status, finite torques.
-        assert!(run["status_counts"].get("2").is_none(), "{who}: {}", run["status_counts"]);
+        // The NaN states are not read: only normal statuses (0 ok, 1 fallback, 3 inactive) — no
+        // invalid input (2), sensor fault (4) or substituted signal (5) — and finite torques.
+        let statuses = run["status_counts"].as_object().unwrap();
+        assert!(statuses.keys().all(|k| ["0", "1", "3"].contains(&k.as_str())), "{who}: {statuses:?}");
         assert_eq!(run["finite_torques"], true, "{who}");
         assert!(num(&run["estimation"]["samples"], "samples") > 100.0, "{who}: {}", run["estimation"]);
     }

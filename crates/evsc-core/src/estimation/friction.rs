@@ -30,6 +30,9 @@ const SLOPE_STEP: f64 = 0.02;
 /// (about 1–2 % after a limit manoeuvre, when the estimated Vx has integrated the lateral
 /// filter's error). See [`common_slip`].
 const COMMON_SLIP_MAX: f64 = 0.02;
+/// The wheel that shows the common slip, pushing that way with more than this share of its load,
+/// makes it its own slip, not the speed reference's [-]: a tenth, a wheel at its limit on ice.
+const COMMON_SLIP_FORCE: f64 = 0.1;
 /// Wheels slower than this or carrying less load tell nothing [m/s], [N].
 const VX_MIN: f64 = 3.0;
 const FZ_MIN: f64 = 300.0;
@@ -74,7 +77,7 @@ impl Friction {
         force: &[[f64; 2]; 4],
         transient: bool,
     ) {
-        let common = common_slip(e, kappa, fz, force);
+        let common = common_slip(kappa, fz, tires, force);
         let kappa: [f64; 4] = core::array::from_fn(|i| kappa[i] - common);
         let kappa = &kappa;
         let q = e.mu_process * e.mu_process * ts;
@@ -158,21 +161,34 @@ impl Friction {
 /// estimated Vx shifts every wheel's slip by about −δ/Vx alike, whatever its force, while real
 /// slips follow each wheel's own force. Each wheel's slip less the slip its measured force needs
 /// in the tire's linear range; when all four lean the same way, the smallest of them (what all
-/// share), at most [`COMMON_SLIP_MAX`]; otherwise none. Without it a coasting car whose speed
-/// estimate runs 1.4 % low reads as four tires at their limit, and μ̂ falls to its floor on a dry
-/// road; a braking or driving wheel keeps its slip (on a μ-split the high side's wheels, near
-/// their force's slip, leave nothing in common).
-fn common_slip(e: &Estimation, kappa: &[f64; 4], fz: &[f64; 4], force: &[[f64; 2]; 4]) -> f64 {
+/// share), at most [`COMMON_SLIP_MAX`] — provided the wheel that shows it does not itself push
+/// that way with more than [`COMMON_SLIP_FORCE`] of its load. A braking (driving) car's wheels
+/// all slip backwards (forwards) with their forces, near the limit beyond their linear slip, and
+/// that slip is real: taking it out would read every wheel as gripping more than it does. A wheel
+/// that carries little force in that direction is the speed reference a production ESC trusts.
+/// Without the rule a coasting car whose speed estimate runs 1.4 % low reads as four tires at
+/// their limit, and μ̂ falls to its floor on a dry road.
+fn common_slip(
+    kappa: &[f64; 4],
+    fz: &[f64; 4],
+    tires: &[super::tire::WheelTire; 4],
+    force: &[[f64; 2]; 4],
+) -> f64 {
+    let load = |i: usize| fz[i].max(FZ_MIN);
     let residual: [f64; 4] =
-        core::array::from_fn(|i| kappa[i] - force[i][0] / (e.tire_slip_stiffness * fz[i].max(FZ_MIN)));
-    let least = residual.iter().fold(f64::INFINITY, |m, r| m.min(libm::fabs(*r)));
-    if residual.iter().all(|r| *r > 0.0) {
-        least.min(COMMON_SLIP_MAX)
+        core::array::from_fn(|i| kappa[i] - force[i][0] / (tires[i].slip_stiffness() * load(i)));
+    let sign = if residual.iter().all(|r| *r > 0.0) {
+        1.0
     } else if residual.iter().all(|r| *r < 0.0) {
-        -least.min(COMMON_SLIP_MAX)
+        -1.0
     } else {
-        0.0
+        return 0.0;
+    };
+    let least = (1..4).fold(0, |m, i| if libm::fabs(residual[i]) < libm::fabs(residual[m]) { i } else { m });
+    if sign * force[least][0] > COMMON_SLIP_FORCE * load(least) {
+        return 0.0;
     }
+    sign * libm::fabs(residual[least]).min(COMMON_SLIP_MAX)
 }
 
 /// The μ in the bracket `(lo, f(lo))`, `(hi, f(hi))` at which the increasing `model` gives `rho`,
@@ -232,20 +248,30 @@ mod tests {
         }
     }
 
+    type Tires = [super::super::tire::WheelTire; 4];
+
+    /// The default estimator and car running straight at 20 m/s, 4 kN on each wheel.
+    fn straight_at_20_mps() -> (Estimation, Vehicle, [f64; 4], Tires, [f64; 3]) {
+        let e = Estimation::default();
+        let fz = [4000.0; 4];
+        let tires: Tires = core::array::from_fn(|i| super::super::tire::WheelTire::new(&e, fz[i]));
+        (e, Vehicle::default(), fz, tires, [20.0, 0.0, 0.0])
+    }
+
+    /// The forces the tires give at slips `kappa` (no slip angle) on roads `mu`, as measured.
+    fn measured(tires: &Tires, fz: &[f64; 4], mu: [f64; 4], kappa: &[f64; 4]) -> [[f64; 2]; 4] {
+        core::array::from_fn(|i| {
+            let (fx, fy) = tires[i].forces(mu[i], kappa[i], 0.0);
+            [fx * fz[i], fy * fz[i]]
+        })
+    }
+
     #[test]
     fn friction_is_held_in_the_linear_range_and_found_at_the_limit() {
-        let e = Estimation::default();
-        let v = Vehicle::default();
-        let fz = [4000.0; 4];
-        let tires: [super::super::tire::WheelTire; 4] =
-            core::array::from_fn(|i| super::super::tire::WheelTire::new(&e, fz[i]));
-        let x = [20.0, 0.0, 0.0];
+        let (e, v, fz, tires, x) = straight_at_20_mps();
         // Braking straight on μ 0.3 at the tire's limit (κ −0.1), the measured force the tire's.
         let kappa = [-0.1; 4];
-        let force: [[f64; 2]; 4] = core::array::from_fn(|i| {
-            let (fx, fy) = tires[i].forces(0.3, kappa[i], 0.0);
-            [fx * fz[i], fy * fz[i]]
-        });
+        let force = measured(&tires, &fz, [0.3; 4], &kappa);
         let mut f = Friction::new(&e);
         for _ in 0..100 {
             f.step(&e, &v, 0.01, x, 0.0, &kappa, &fz, &tires, &force, false);
@@ -266,17 +292,12 @@ mod tests {
 
     #[test]
     fn a_speed_estimate_off_by_a_common_slip_is_not_read_as_a_tire_at_its_limit() {
-        let e = Estimation::default();
-        let v = Vehicle::default();
-        let fz = [4000.0; 4];
-        let tires: [super::super::tire::WheelTire; 4] =
-            core::array::from_fn(|i| super::super::tire::WheelTire::new(&e, fz[i]));
-        let x = [20.0, 0.0, 0.0];
+        let (e, v, fz, tires, x) = straight_at_20_mps();
         // Coasting (no force on any wheel) with the speed estimate 1.4 % low: every wheel seems to
         // slip +1.4 %, which at the tire's slip stiffness needs 0.45 of the load. The estimate holds.
         let kappa = [0.014; 4];
         let force = [[0.0; 2]; 4];
-        assert_eq!(common_slip(&e, &kappa, &fz, &force), 0.014);
+        assert_eq!(common_slip(&kappa, &fz, &tires, &force), 0.014);
         let mut f = Friction::new(&e);
         for _ in 0..100 {
             f.step(&e, &v, 0.01, x, 0.0, &kappa, &fz, &tires, &force, false);
@@ -286,11 +307,8 @@ mod tests {
         // 2 % on μ 0.9, the right ones locked up to 10 % on μ 0.2, each side's μ is found.
         let kappa = [-0.02, -0.1, -0.02, -0.1];
         let mu = [0.9, 0.2, 0.9, 0.2];
-        let force: [[f64; 2]; 4] = core::array::from_fn(|i| {
-            let (fx, fy) = tires[i].forces(mu[i], kappa[i], 0.0);
-            [fx * fz[i], fy * fz[i]]
-        });
-        assert!(common_slip(&e, &kappa, &fz, &force).abs() < 0.005);
+        let force = measured(&tires, &fz, mu, &kappa);
+        assert_eq!(common_slip(&kappa, &fz, &tires, &force), 0.0);
         let mut f = Friction::new(&e);
         for _ in 0..100 {
             f.step(&e, &v, 0.01, x, 0.0, &kappa, &fz, &tires, &force, false);
@@ -299,7 +317,21 @@ mod tests {
             assert!((f.mu[i] - 0.2).abs() < 0.02, "{:?}", f.mu);
         }
         for i in [0, 2] {
-            assert!(f.mu[i] > 0.7, "{:?}", f.mu);
+            assert!((f.mu[i] - 0.9).abs() < 0.1, "{:?}", f.mu);
+        }
+        // Braking on one road near its limit, every wheel alike: the slips are the brakes', not
+        // the speed reference's; μ̂ comes down to the road's from the dry prior.
+        for (mu, k) in [(0.3, -0.03), (0.5, -0.04), (0.9, -0.04)] {
+            let kappa = [k; 4];
+            let force = measured(&tires, &fz, [mu; 4], &kappa);
+            assert_eq!(common_slip(&kappa, &fz, &tires, &force), 0.0);
+            let mut f = Friction::new(&e);
+            for _ in 0..100 {
+                f.step(&e, &v, 0.01, x, 0.0, &kappa, &fz, &tires, &force, false);
+            }
+            for m in f.mu {
+                assert!((m - mu).abs() < 0.03, "μ {mu}, κ {k}: {:?}", f.mu);
+            }
         }
     }
 }

@@ -70,6 +70,11 @@ impl WheelTire {
         Tire::new(e).wheels(e, fz)
     }
 
+    /// The longitudinal slip stiffness per unit load at this load, ∂(Fx/Fz)/∂κ at κ = 0 [-].
+    pub fn slip_stiffness(&self) -> f64 {
+        self.long.k
+    }
+
     /// Forces per unit load (Fx/Fz, Fy/Fz) at slip ratio `kappa` and ISO slip angle `alpha` [rad]
     /// (a positive angle gives a negative lateral force), on friction `mu`.
     pub fn forces(&self, mu: f64, kappa: f64, alpha: f64) -> (f64, f64) {

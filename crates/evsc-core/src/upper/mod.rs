@@ -42,8 +42,6 @@ use serde::{Deserialize, Serialize};
 pub const MAX_HORIZON: usize = 50;
 #[cfg(evsc_small_capacity)]
 pub const MAX_HORIZON: usize = 10;
-/// Largest exponent of the barrier's exponentials: e^τ̃ e^{350} is still finite [-].
-const BARRIER_EXPONENT_MAX: f64 = 350.0;
 
 /// Cost weights.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -128,6 +126,12 @@ pub struct Ocp {
     /// Step Ts [s] and horizon N.
     pub ts: f64,
     pub horizon: usize,
+}
+
+/// p = 1/(1 + e) and q = e p = e/(1 + e), finite for every e ≥ 0, infinite included.
+fn logistic(e: f64) -> (f64, f64) {
+    let p = 1.0 / (1.0 + e);
+    (p, if e.is_finite() { e * p } else { 1.0 })
 }
 
 impl Ocp {
@@ -286,21 +290,26 @@ impl Ocp {
     /// e^τ̃, the barrier's factor common to its two terms: constant over an instance, so that a
     /// solve computes it once ([`Ocp::stage2_at`]).
     pub fn barrier_scale(&self) -> f64 {
-        libm::exp(self.barrier_steepness.min(BARRIER_EXPONENT_MAX))
+        libm::exp(self.barrier_steepness)
     }
 
     /// [`Ocp::barrier2`] with `scale` = [`Ocp::barrier_scale`]: e^{τ̃(1 ± Vy/V̄)} = e^τ̃ e^{±τ̃ Vy/V̄},
-    /// one exponential a call (two were a tenth of a Newton solve). Written in the logistic terms
-    /// p = 1/(1 + e^x) alone (e p = 1 − p, (1 − e) p = 2p − 1), which stay finite where e^x does not.
+    /// one exponential a call (two were a tenth of a Newton solve). A scale beyond the float's
+    /// range (τ̃ above 709, or above 88 in an f32 build) takes the two exponentials.
     pub fn barrier2_at(&self, vy: f64, scale: f64) -> (f64, f64, f64) {
         let (h, t, b) = (self.barrier_height, self.barrier_steepness, self.vy_bound.max(1e-6));
         let k = t / b;
-        let ev = libm::exp((t * (vy / b)).clamp(-BARRIER_EXPONENT_MAX, BARRIER_EXPONENT_MAX));
-        let (p1, p2) = (1.0 / (1.0 + scale * ev), 1.0 / (1.0 + scale / ev));
-        let (s1, s2) = (p1 * (1.0 - p1), p2 * (1.0 - p2));
+        let (e1, e2) = if scale.is_finite() {
+            let ev = libm::exp(t * (vy / b));
+            (scale * ev, scale / ev)
+        } else {
+            (libm::exp(t * (1.0 + vy / b)), libm::exp(t * (1.0 - vy / b)))
+        };
+        let ((p1, q1), (p2, q2)) = (logistic(e1), logistic(e2));
+        // e p² = p q and e (1 − e) p³ = p q (p − q).
         let z = h * (p1 + p2);
-        let dz = h * k * (s2 - s1);
-        let d2z = -h * k * k * (s1 * (2.0 * p1 - 1.0) + s2 * (2.0 * p2 - 1.0));
+        let dz = h * k * (p2 * q2 - p1 * q1);
+        let d2z = -h * k * k * (p1 * q1 * (p1 - q1) + p2 * q2 * (p2 - q2));
         (z, dz, d2z)
     }
 
@@ -455,6 +464,45 @@ pub(crate) mod tests {
         assert_eq!(bad(&|o| o.weights.gamma_du = -1.0), "weights.gamma_du = -1 must not be negative");
         assert_eq!(bad(&|o| o.horizon = 0), "horizon = 0 is outside the supported range [1, 50]");
         assert_eq!(bad(&|o| o.horizon = 51), "horizon = 51 is outside the supported range [1, 50]");
+    }
+
+    #[test]
+    fn the_one_exponential_barrier_is_the_two_exponential_one_and_finite_at_any_steepness() {
+        // The barrier as written in (21): two exponentials, in the logistic terms directly.
+        let direct = |o: &Ocp, vy: f64| {
+            let (h, t, b) = (o.barrier_height, o.barrier_steepness, o.vy_bound);
+            let (e1, e2) = (libm::exp(t * (1.0 + vy / b)), libm::exp(t * (1.0 - vy / b)));
+            let (p1, p2) = (1.0 / (1.0 + e1), 1.0 / (1.0 + e2));
+            let k = t / b;
+            let dz = h * k * (e2 * p2 * p2 - e1 * p1 * p1);
+            let d2z = -h * k * k * (e1 * (1.0 - e1) * p1 * p1 * p1 + e2 * (1.0 - e2) * p2 * p2 * p2);
+            (h * (p1 + p2), dz, d2z)
+        };
+        let mut o = instance();
+        for vy in [-3.0, -2.1, -0.7, 0.0, 0.4, 1.9, 2.6] {
+            let (a, b) = (o.barrier2(vy), direct(&o, vy));
+            for (x, y) in [(a.0, b.0), (a.1, b.1), (a.2, b.2)] {
+                assert!((x - y).abs() <= 1e-12 * (1.0 + y.abs()), "vy {vy}: {a:?} vs {b:?}");
+            }
+        }
+        // Steep (the parameter's largest, 100) and beyond a float's exponent: finite everywhere,
+        // the step's height and nothing beyond the bound, nil inside it.
+        for t in [100.0, 800.0] {
+            o.barrier_steepness = t;
+            for vy in [-50.0, -3.0 * o.vy_bound, -o.vy_bound, 0.0, 0.5 * o.vy_bound, 3.0 * o.vy_bound, 50.0] {
+                let (z, dz, d2z) = o.barrier2(vy);
+                assert!(z.is_finite() && dz.is_finite() && d2z.is_finite(), "τ {t}, vy {vy}");
+                let outside = libm::fabs(vy) > 1.5 * o.vy_bound;
+                let expected = if outside {
+                    o.barrier_height
+                } else if vy == 0.0 {
+                    0.0
+                } else {
+                    z
+                };
+                assert!((z - expected).abs() <= 1e-9 * o.barrier_height, "τ {t}, vy {vy}: {z}");
+            }
+        }
     }
 
     #[test]

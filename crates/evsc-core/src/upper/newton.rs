@@ -571,6 +571,32 @@ mod tests {
     use crate::upper::tests::instance;
 
     #[test]
+    fn the_ldl_factor_solves_a_positive_definite_system_and_refuses_an_indefinite_one() {
+        // A symmetric positive definite matrix of the sweep's kind (a dominant diagonal and
+        // couplings of both signs), and a right-hand side.
+        let a =
+            Matrix4::new(4.0, 1.2, -0.7, 0.3, 1.2, 3.0, 0.4, -0.9, -0.7, 0.4, 2.5, 0.6, 0.3, -0.9, 0.6, 1.8);
+        let b = Vector4::new(1.0, -2.0, 0.5, 3.0);
+        let f = ldl4(&a).expect("positive definite");
+        let (l, inv) = &f;
+        // L D Lᵀ = A, L unit lower triangular.
+        let d = Matrix4::from_diagonal(&inv.map(|x| 1.0 / x));
+        assert!((l * d * l.transpose() - a).abs().max() < 1e-12);
+        assert!((0..4).all(|i| l[(i, i)] == 1.0 && (i + 1..4).all(|j| l[(i, j)] == 0.0)));
+        // The solve against nalgebra's Cholesky and the residual.
+        let x = solve4(&f, &b);
+        let reference = a.cholesky().unwrap().solve(&b);
+        assert!((x - reference).abs().max() < 1e-12, "{x} vs {reference}");
+        assert!((a * x - b).abs().max() < 1e-12);
+        // Indefinite (a negative pivot) and NaN: no factor.
+        let mut bad = a;
+        bad[(2, 2)] = -1.0;
+        assert!(ldl4(&bad).is_none());
+        bad[(2, 2)] = f64::NAN;
+        assert!(ldl4(&bad).is_none());
+    }
+
+    #[test]
     fn a_warm_start_after_a_jump_of_the_state_reaches_the_cold_starts_optimum() {
         let p = Params::default();
         let ocp = instance();
