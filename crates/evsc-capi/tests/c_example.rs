@@ -186,7 +186,11 @@ fn replay_in_c_gives_the_rust_controllers_torques_bit_for_bit() {
     compile(&crate_dir().join("../../examples/c/replay.c"), &exe, &link);
     for args in [&[][..], &["--ecu"][..]] {
         let out = tmp.0.join("replay.out");
-        let (ok, stderr) = run(Command::new(&exe).args(args).arg(&recording), RUN_TIMEOUT, Some(&out));
+        // The library it was linked against: cargo's LD_LIBRARY_PATH (searched before the
+        // run path) also names target/debug, where an older `cargo build` may have left one.
+        let mut replay = Command::new(&exe);
+        replay.env("LD_LIBRARY_PATH", lib_dir).args(args).arg(&recording);
+        let (ok, stderr) = run(&mut replay, RUN_TIMEOUT, Some(&out));
         assert!(ok, "replay {args:?} failed:\n{stderr}");
         let got = parse_replay(&std::fs::read_to_string(&out).unwrap());
         assert_eq!(got.len(), expected.len(), "replay {args:?}");
