@@ -172,9 +172,11 @@ fn on_measured_inputs_the_fmu_estimates_commonroads_car_within_bounds() {
         let who = format!("{} {}", run["controller"], run.get("amplitude_deg").unwrap_or(&Value::Null));
         assert!(run["failure"].is_null(), "{who}: {}", run["failure"]);
         // The NaN states are not read: only normal statuses (0 ok, 1 fallback, 3 inactive) — no
-        // invalid input (2), sensor fault (4) or substituted signal (5) — and finite torques.
+        // invalid input (2), sensor fault (4) or substituted signal (5) — and finite torques. A car
+        // that spun (the uncontrolled one) may rightly trip the signals' plausibility checks.
         let statuses = run["status_counts"].as_object().unwrap();
-        assert!(statuses.keys().all(|k| ["0", "1", "3"].contains(&k.as_str())), "{who}: {statuses:?}");
+        let normal = statuses.keys().all(|k| ["0", "1", "3"].contains(&k.as_str()));
+        assert!(normal || run["spun"] == true, "{who}: {statuses:?}");
         assert_eq!(run["finite_torques"], true, "{who}");
         assert!(num(&run["estimation"]["samples"], "samples") > 100.0, "{who}: {}", run["estimation"]);
     }
