@@ -46,6 +46,7 @@ import json
 import math
 import os
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -364,14 +365,13 @@ def closed_loop(controller, vx0, road, duration, handwheel, torque, stop=None):
             add, yref, xi, status = [0.0] * 4, float("nan"), float("nan"), 0
             est = {}
             if fmu is not None:
+                wheels = [o[f"omega_{w}"] for w in WHEELS]
                 if fmu.measured:
                     # The states and μ are not read with measured inputs: NaN shows it.
                     ax_s, ay_s = accelerometers(o)
-                    inputs = [math.nan, math.nan, o["yaw_rate"], ax_s, delta] + [o[f"omega_{w}"] for w in WHEELS]
-                    inputs += [td, math.nan, ay_s]
+                    inputs = [math.nan, math.nan, o["yaw_rate"], ax_s, delta] + wheels + [td, math.nan, ay_s]
                 else:
-                    inputs = [o["vx"], o["vy"], o["yaw_rate"], o["ax"], delta] + [o[f"omega_{w}"] for w in WHEELS]
-                    inputs += [td, road.lowest()]
+                    inputs = [o["vx"], o["vy"], o["yaw_rate"], o["ax"], delta] + wheels + [td, road.lowest()]
                 add, yref, xi, status = fmu.step(t, inputs)
                 if fmu.measured:
                     # Each estimate against the truth at the instant of the measurement it came from.
@@ -1089,21 +1089,20 @@ def markdown(res, controllers):
         lines += ["", f"The FMU's estimates on measured inputs, every run at Vx ≥ {ESTIMATE_MIN_SPEED:.0f} m/s "
                   f"(targets: Vy error ≤ {VY_RMS_TARGET:.2f} m/s RMS in every run, no μ̂ stuck)"] + table_head
         # A controller without a judged run (all spun, or none with estimates) gets dashes.
-        blank = {**dict.fromkeys(["vy_rms_median_mps", "vy_rms_max_mps", "vy_max_abs_mps", "beta_rms_max_deg",
-                                  "vx_rms_max_mps", "mu_end_ratio_min"]),
-                 "vy_rms_worst_run": "–", "mu_end_worst_run": "–", "mu_stuck_runs": "–"}
-        est = {c: (lambda e: e if e["runs"] else {**blank, **e})(est.get(c, {"runs": 0, "spun_runs": 0}))
-               for c in controllers}
-        row("runs judged (spun, left out)", lambda c: f"{est[c]['runs']} ({est[c]['spun_runs']})")
+        def e(c, k, spec=None):
+            v = est.get(c, {}).get(k)
+            return fmt(v, spec) if spec else ("–" if v is None else str(v))
+
+        row("runs judged (spun, left out)", lambda c: f"{e(c, 'runs')} ({e(c, 'spun_runs')})")
         row("Vy error RMS median / max [m/s]",
-            lambda c: fmt(est[c]["vy_rms_median_mps"], ".3f") + " / " + fmt(est[c]["vy_rms_max_mps"], ".3f"))
-        row("worst Vy run", lambda c: est[c]["vy_rms_worst_run"])
-        row("largest |Vy error| [m/s]", lambda c: fmt(est[c]["vy_max_abs_mps"], ".3f"))
-        row("β error RMS max [°]", lambda c: fmt(est[c]["beta_rms_max_deg"], ".2f"))
-        row("Vx error RMS max [m/s]", lambda c: fmt(est[c]["vx_rms_max_mps"], ".3f"))
+            lambda c: e(c, "vy_rms_median_mps", ".3f") + " / " + e(c, "vy_rms_max_mps", ".3f"))
+        row("worst Vy run", lambda c: e(c, "vy_rms_worst_run"))
+        row("largest |Vy error| [m/s]", lambda c: e(c, "vy_max_abs_mps", ".3f"))
+        row("β error RMS max [°]", lambda c: e(c, "beta_rms_max_deg", ".2f"))
+        row("Vx error RMS max [m/s]", lambda c: e(c, "vx_rms_max_mps", ".3f"))
         row("lowest μ̂ / road μ at the end (run)",
-            lambda c: fmt(est[c]["mu_end_ratio_min"], ".2f") + f" ({est[c]['mu_end_worst_run']})")
-        row(f"runs with μ̂ stuck (ending below {MU_STUCK_SHARE:.1f} μ)", lambda c: str(est[c]["mu_stuck_runs"]))
+            lambda c: e(c, "mu_end_ratio_min", ".2f") + f" ({e(c, 'mu_end_worst_run')})")
+        row(f"runs with μ̂ stuck (ending below {MU_STUCK_SHARE:.1f} μ)", lambda c: e(c, "mu_stuck_runs"))
     return "\n".join(lines)
 
 
@@ -1131,7 +1130,6 @@ def estimation_summary(named, controllers):
         if not rs:
             out[c] = {"runs": 0, "spun_runs": spun}
             continue
-        vy = sorted(e["vy_rms_mps"] for _, e in rs)
         worst = max(rs, key=lambda ne: ne[1]["vy_rms_mps"])
         # A non-finite estimate counts as stuck (ratio 0).
         ratio = [(e["mu_est_end"] / e["mu_road"] if math.isfinite(e["mu_est_end"]) else 0.0, n) for n, e in rs]
@@ -1139,7 +1137,7 @@ def estimation_summary(named, controllers):
         out[c] = {
             "runs": len(rs),
             "spun_runs": spun,
-            "vy_rms_median_mps": vy[len(vy) // 2] if len(vy) % 2 else 0.5 * (vy[len(vy) // 2 - 1] + vy[len(vy) // 2]),
+            "vy_rms_median_mps": statistics.median(e["vy_rms_mps"] for _, e in rs),
             "vy_rms_max_mps": worst[1]["vy_rms_mps"],
             "vy_rms_worst_run": worst[0],
             "vy_max_abs_mps": max(e["vy_max_abs_mps"] for _, e in rs),
@@ -1148,7 +1146,6 @@ def estimation_summary(named, controllers):
             "mu_end_ratio_min": low[0],
             "mu_end_worst_run": low[1],
             "mu_stuck_runs": sum(q < MU_STUCK_SHARE for q, _ in ratio),
-            "vy_target_met": worst[1]["vy_rms_mps"] <= VY_RMS_TARGET,
         }
     return out or None
 

@@ -582,10 +582,7 @@ pub fn run(
 }
 
 /// The registry's controllers ([`controllers::make`]) as a [`MakeController`].
-pub(crate) fn registry(
-    name: &str,
-    p: &SimParams,
-) -> Result<Box<dyn evsc_core::control::Controller + Send>, String> {
+pub fn registry(name: &str, p: &SimParams) -> Result<Box<dyn evsc_core::control::Controller + Send>, String> {
     controllers::make(name, p).map_err(|e| e.to_string())
 }
 

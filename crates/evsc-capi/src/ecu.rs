@@ -28,11 +28,6 @@ pub struct EvscEcuController {
     inner: ControllerA,
 }
 
-/// A fresh controller A at the defaults, as `firmware/src/main.rs` builds it.
-pub fn controller_a() -> ControllerA {
-    evsc_core::ecu::controller_a(&Params::default(), evsc_core::ecu::zero_clock)
-}
-
 /// Builds controller A in `*c` in place (`evsc_core::ecu::controller_a_in`): it does not pass
 /// through the stack.
 ///

@@ -226,13 +226,13 @@ pub trait Controller {
     ///
     /// [`reset`]: Controller::reset
     /// [`idle`]: Controller::idle
+    fn restart(&mut self) {
+        self.reset()
+    }
     /// How sure the estimates in the next step's measurement are (an estimator in front of the
     /// controller tells it before each step; on true states it is never called and the
     /// measurement is exact). Ignored by default.
     fn confide(&mut self, _c: &Confidence) {}
-    fn restart(&mut self) {
-        self.reset()
-    }
 }
 
 /// The uncertainty of a step's estimated states ([`Controller::confide`]).

@@ -34,6 +34,18 @@ pub(crate) unsafe fn slot<'a, T>(field: *mut T) -> &'a mut MaybeUninit<T> {
     unsafe { &mut *field.cast::<MaybeUninit<T>>() }
 }
 
+/// Builds the field at `field` (a pointer into a slot being built) with its in-place builder,
+/// checking that the builder returned the field's own place: the field is then initialized.
+///
+/// # Safety
+///
+/// As [`slot`]: `field` must be valid for writes and aligned, and not otherwise used meanwhile.
+#[allow(unsafe_code)]
+pub(crate) unsafe fn build_field<T>(field: *mut T, build: impl FnOnce(&mut MaybeUninit<T>) -> &mut T) {
+    // SAFETY: the caller's contract, passed on.
+    built_in_place(build(unsafe { slot(field) }), field);
+}
+
 /// Checks that a builder of a part built it in its slot, not elsewhere: only then is the slot
 /// initialized.
 pub(crate) fn built_in_place<T>(built: &mut T, slot: *const T) {

@@ -121,23 +121,11 @@ impl Real for X4 {
     }
 }
 
-/// [`smooth_abs`] in any [`Real`].
+/// `sqrt(x² + eps²)` in any [`Real`]: a smooth |x| that never reaches zero, so that slip
+/// expressions stay finite and differentiable at standstill.
 #[inline]
 pub fn smooth_abs_of<T: Real>(x: T, eps: f64) -> T {
     (x * x + eps * eps).sqrt()
-}
-
-/// `sqrt(x² + eps²)`: a smooth |x| that never reaches zero, so that slip expressions stay finite and
-/// differentiable at standstill.
-#[inline]
-pub fn smooth_abs(x: f64, eps: f64) -> f64 {
-    libm::sqrt(x * x + eps * eps)
-}
-
-/// d smooth_abs(x)/dx.
-#[inline]
-pub fn smooth_abs_d(x: f64, eps: f64) -> f64 {
-    x / smooth_abs(x, eps)
 }
 
 /// Maximizer of `f` on `[lo, hi]`: a coarse scan of `n` intervals, then golden-section refinement

@@ -19,7 +19,7 @@
 use crate::adaptive::requirements;
 use crate::control::{Confidence, Controller, Diagnostics, Measurement, Output, Status};
 use crate::estimation::spin_balance_force;
-use crate::inplace::{self, built_in_place};
+use crate::inplace;
 use crate::lower::{condense, LowerSettings, QpSolver, WheelProblem, MAX_LOWER_HORIZON, MAX_VARS};
 use crate::math::ramp;
 use crate::online::{Handling, OnlineCar};
@@ -163,10 +163,8 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
         // initialized.
         #[allow(unsafe_code)]
         unsafe {
-            let field = addr_of_mut!((*s).upper);
-            built_in_place(upper(inplace::slot(field)), field);
-            let field = addr_of_mut!((*s).qp);
-            built_in_place(qp(inplace::slot(field)), field);
+            inplace::build_field(addr_of_mut!((*s).upper), upper);
+            inplace::build_field(addr_of_mut!((*s).qp), qp);
             addr_of_mut!((*s).p).write(*p);
             addr_of_mut!((*s).mode).write(mode);
             addr_of_mut!((*s).name).write(name);

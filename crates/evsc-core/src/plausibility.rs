@@ -19,7 +19,7 @@
 //! checked here. No heap: a few numbers per signal.
 
 use crate::control::{additional_torque_range, Controller, Diagnostics, Measurement, Output, Status};
-use crate::inplace::{self, built_in_place};
+use crate::inplace;
 use crate::params::{Params, Plausibility, MU_RANGE};
 use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;
@@ -154,8 +154,7 @@ impl<C: Controller> Plausible<C> {
         // field (checked) and every other field written before the slot is taken as initialized.
         #[allow(unsafe_code)]
         unsafe {
-            let field = addr_of_mut!((*s).inner);
-            built_in_place(inner(inplace::slot(field)), field);
+            inplace::build_field(addr_of_mut!((*s).inner), inner);
             addr_of_mut!((*s).cfg).write(p.plausibility);
             addr_of_mut!((*s).ts).write(p.upper.ts);
             addr_of_mut!((*s).steering_ratio).write(p.vehicle.steering_ratio);

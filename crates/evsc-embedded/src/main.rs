@@ -52,18 +52,14 @@ fn main() -> Result<()> {
         return Ok(());
     }
     if args.f32_battery {
-        let tmp = evsc_embedded::TempDir::new("evsc-f32-battery")?;
-        let (sc, tallies) = evsc_embedded::single::battery(tmp.path())?;
-        print!("{}", evsc_embedded::single::battery_text(&sc, &tallies));
+        print!("{}", evsc_embedded::single::battery_report()?);
         return Ok(());
     }
     let mut m =
         evsc_embedded::measure_with(&evsc_embedded::Capacity::ALL, &evsc_embedded::precision::variants())?;
     if args.write.is_some() {
         let trace = evsc_embedded::single::trace(&m.measurements)?;
-        let tmp = evsc_embedded::TempDir::new("evsc-f32-battery")?;
-        let (sc, tallies) = evsc_embedded::single::battery(tmp.path())?;
-        m.f32_host = Some((trace, evsc_embedded::single::battery_text(&sc, &tallies)));
+        m.f32_host = Some((trace, evsc_embedded::single::battery_report()?));
     }
     let text = evsc_embedded::report(&m);
     match &args.write {

@@ -84,22 +84,12 @@ impl<C: c32::control::Controller> Controller for F32<C> {
     }
 }
 
-fn zero_clock_f32() -> f32 {
-    0.0
-}
-
 /// Controller A in f32 as an ECU runs it ([`evsc_core::ecu::controller_a`] rewritten), zero clock.
 pub type ControllerA32 = F32<c32::ecu::ControllerA>;
 
 /// A fresh f32 controller A on `p`.
 pub fn controller_a_f32(p: &Params) -> Result<ControllerA32> {
-    Ok(F32(c32::ecu::controller_a(&params_f32(p)?, zero_clock_f32)))
-}
-
-/// The recording through a fresh f32 controller A on the host.
-pub fn replay_f32(ms: &[Measurement]) -> Result<Vec<Output>> {
-    let mut c = controller_a_f32(&Params::default())?;
-    Ok(ms.iter().map(|m| c.step(m)).collect())
+    Ok(F32(c32::ecu::controller_a(&params_f32(p)?, c32::ecu::zero_clock)))
 }
 
 /// One step of the f32 controller against the f64 one on the same measurement: the differences
@@ -154,23 +144,13 @@ pub const BATTERY_CONTROLLERS: [&str; 4] = ["off", "esc", "adaptive", F32_A];
 /// The f32 controller A's name in the battery.
 pub const F32_A: &str = "adaptive-f32";
 
-/// One controller's judged tests in the battery.
-#[derive(Clone, Debug, PartialEq)]
-pub struct BatteryTally {
-    pub controller: String,
-    pub pass: usize,
-    pub fail: usize,
-    pub error: usize,
-}
-
 /// The default test battery on true states (default parameters) with [`BATTERY_CONTROLLERS`],
 /// written under `out`: the f32 controller A (its own plausibility checks in f32, zero clock)
 /// drives the f64 plant as the f64 one does.
-pub fn battery(out: &std::path::Path) -> Result<(evsc_report::scorecard::Scorecard, Vec<BatteryTally>)> {
+pub fn battery(out: &std::path::Path) -> Result<evsc_report::scorecard::Scorecard> {
     use evsc_campaign::spec::Campaign;
     use evsc_sim::params::SimParams;
-    let text = Campaign::builtin_text("default").context("the built-in campaign `default`")?;
-    let mut campaign = Campaign::parse(text, "default")?;
+    let mut campaign = Campaign::resolve("default")?;
     campaign.controllers = BATTERY_CONTROLLERS.iter().map(|s| s.to_string()).collect();
     let params = SimParams::default();
     if params.estimation.enabled {
@@ -181,33 +161,28 @@ pub fn battery(out: &std::path::Path) -> Result<(evsc_report::scorecard::Scoreca
             let c = controller_a_f32(&p.core()).map_err(|e| format!("{e:#}"))?;
             return Ok(Box::new(c));
         }
-        evsc_campaign::controllers::make(name, p).map_err(|e| e.to_string())
+        evsc_campaign::registry(name, p)
     };
     let opts = evsc_campaign::Options { out: out.to_path_buf(), runs: evsc_campaign::Runs::Key };
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let outcome = evsc_campaign::run_with(&campaign, &params, &opts, &|_, _| {}, &cancel, &make)?;
-    let sc = outcome.scorecard;
-    let tallies = sc
-        .totals
-        .iter()
-        .map(|t| BatteryTally {
-            controller: t.controller.clone(),
-            pass: t.pass,
-            fail: t.fail,
-            error: t.error,
-        })
-        .collect();
-    Ok((sc, tallies))
+    Ok(outcome.scorecard)
+}
+
+/// [`battery`] in a temporary folder, in words ([`battery_text`]).
+pub fn battery_report() -> Result<String> {
+    let tmp = crate::TempDir::new("evsc-f32-battery")?;
+    Ok(battery_text(&battery(tmp.path())?))
 }
 
 /// The battery's figures in words (Markdown): each controller's judged tests, then every test
 /// A's f64 and f32 builds judge differently, and the largest relative difference of a figure.
-pub fn battery_text(sc: &evsc_report::scorecard::Scorecard, tallies: &[BatteryTally]) -> String {
+pub fn battery_text(sc: &evsc_report::scorecard::Scorecard) -> String {
     use evsc_report::scorecard::Verdict;
     use std::fmt::Write;
     let mut w = String::new();
     let _ = writeln!(w, "| controller | judged tests passed | failed | errors |\n|---|---:|---:|---:|");
-    for t in tallies {
+    for t in &sc.totals {
         let _ = writeln!(
             w,
             "| {} | {} of {} | {} | {} |",

@@ -61,13 +61,7 @@ pub struct WheelTire {
 
 impl WheelTire {
     pub fn new(e: &Estimation, fz: f64) -> Self {
-        Self::four(e, &[fz; 4])[0]
-    }
-
-    /// The four wheels' tires under loads `fz` (the longitudinal shape, the same at every load,
-    /// found once).
-    pub fn four(e: &Estimation, fz: &[f64; 4]) -> [Self; 4] {
-        Tire::new(e).wheels(e, fz)
+        Tire::new(e).wheels(e, &[fz; 4])[0]
     }
 
     /// The longitudinal slip stiffness per unit load at this load, ∂(Fx/Fz)/∂κ at κ = 0 [-].

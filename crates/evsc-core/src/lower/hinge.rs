@@ -71,7 +71,7 @@ impl HingeNewton {
         unsafe {
             addr_of_mut!((*s).settings).write(HingeSettings::default());
             addr_of_mut!((*s).ipm).write(DenseIpm::default());
-            DenseQp::default_in(inplace::slot(addr_of_mut!((*s).dense)));
+            inplace::build_field(addr_of_mut!((*s).dense), DenseQp::default_in);
             addr_of_mut!((*s).fallbacks).write(0);
             slot.assume_init_mut()
         }

@@ -313,12 +313,8 @@ impl Ocp {
         (z, dz, d2z)
     }
 
-    /// ℓ(x), its gradient and its Hessian diagonal (barrier curvature floored at zero) at once.
-    pub fn stage2(&self, x: &Vector3<f64>) -> (f64, Vector3<f64>, Vector3<f64>) {
-        self.stage2_at(x, self.barrier_scale())
-    }
-
-    /// [`Ocp::stage2`] with the barrier's `scale` ([`Ocp::barrier_scale`]) computed once.
+    /// ℓ(x), its gradient and its Hessian diagonal (barrier curvature floored at zero) at once,
+    /// with the barrier's `scale` ([`Ocp::barrier_scale`]) computed once a solve.
     pub fn stage2_at(&self, x: &Vector3<f64>, scale: f64) -> (f64, Vector3<f64>, Vector3<f64>) {
         let w = &self.weights;
         let ey = x[1] - self.vy_ref;

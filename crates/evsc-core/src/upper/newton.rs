@@ -52,7 +52,7 @@ pub struct NewtonSolver {
     /// ∂²f/∂κ_i² (column i; each slip ratio acts on its own wheel only).
     fuu: [Matrix3x4<f64>; MAX_HORIZON],
     /// Gradient and Hessian diagonal of ℓ at x(i), from the rollout: only their entries that
-    /// vary ([`Ocp::stage2`]: ∂ℓ/∂Vx = 0, ∂²ℓ/∂Vx² = 0, ∂²ℓ/∂γ² = 2Γγ), see [`NewtonSolver::grad`].
+    /// vary ([`Ocp::stage2_at`]: ∂ℓ/∂Vx = 0, ∂²ℓ/∂Vx² = 0, ∂²ℓ/∂γ² = 2Γγ), see [`NewtonSolver::grad`].
     lg: [[f64; 2]; MAX_HORIZON + 1],
     lh: [f64; MAX_HORIZON + 1],
     k: [Vector4<f64>; MAX_HORIZON],
@@ -169,10 +169,10 @@ impl NewtonSolver {
     /// derivatives recomputed for today's references.
     fn shift(&mut self, ocp: &Ocp) {
         let n = ocp.horizon();
-        self.keep_nominal(n);
+        // In place, forward: stage i takes stage i + 1's, not yet overwritten.
         for i in 0..n {
             let j = (i + 1).min(n - 1);
-            let mut u = self.un[j];
+            let mut u = self.u[j];
             ocp.clip(&mut u);
             self.u[i] = u;
             self.fx[i] = self.fx[j];
@@ -180,7 +180,7 @@ impl NewtonSolver {
             self.fuu[i] = self.fuu[j];
         }
         for i in 0..=n {
-            self.x[i] = self.xn[(i + 1).min(n)];
+            self.x[i] = self.x[(i + 1).min(n)];
         }
         let scale = ocp.barrier_scale();
         for i in 1..=n {
@@ -197,12 +197,12 @@ impl NewtonSolver {
         debug_assert!(bits(*g) == bits(self.grad(i)) && bits(*h) == bits(self.hess(ocp, i)));
     }
 
-    /// ∇ℓ at x(i), as [`Ocp::stage2`] gave it.
+    /// ∇ℓ at x(i), as [`Ocp::stage2_at`] gave it.
     fn grad(&self, i: usize) -> Vector3<f64> {
         Vector3::new(0.0, self.lg[i][0], self.lg[i][1])
     }
 
-    /// ℓ's Hessian diagonal at x(i), as [`Ocp::stage2`] gave it (the same expression for Γγ's).
+    /// ℓ's Hessian diagonal at x(i), as [`Ocp::stage2_at`] gave it (the same expression for Γγ's).
     fn hess(&self, ocp: &Ocp, i: usize) -> Vector3<f64> {
         Vector3::new(0.0, self.lh[i], 2.0 * ocp.weights.gamma_r)
     }
