@@ -77,8 +77,13 @@ fn fmpy_validates_the_fmi_3_fmus_and_they_equal_the_fmi_2_ones_bit_for_bit() {
     let cfg = d.join("cfg.toml");
     std::fs::write(&cfg, "[upper]\nmax_time = 1.0\n").unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fmu/fmpy_fmi3_check.py");
-    let o =
-        Command::new("python3").arg(&script).args([&c2, &c3, &p2, &p3, &cfg]).output().expect("python3 runs");
+    // FMPy's temporary directories inside `d`, which goes with the test even when it fails.
+    let o = Command::new("python3")
+        .env("TMPDIR", &*d)
+        .arg(&script)
+        .args([&c2, &c3, &p2, &p3, &cfg])
+        .output()
+        .expect("python3 runs");
     let out = text(&o.stdout);
     println!("{out}");
     assert!(o.status.success(), "{out}\n{}", text(&o.stderr));

@@ -53,7 +53,9 @@ fn fmpy_check(d: &Path, scenario: &str, native: &[&str], script: &[&str]) -> ser
     assert!(o.status.success(), "{}", text(&o.stderr));
     let run = std::fs::read_dir(&out).unwrap().next().unwrap().unwrap().path();
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fmu/fmpy_check.py");
+    // FMPy's temporary directories inside `d`, which goes with the test even when it fails.
     let o = Command::new("python3")
+        .env("TMPDIR", d)
         .arg(&path)
         .args(script)
         .args([c, p, &run, &cfg, &d.to_path_buf()])

@@ -22,6 +22,7 @@ import csv
 import json
 import math
 import os
+import shutil
 import sys
 
 import numpy as np
@@ -96,9 +97,11 @@ class Slave:
     def __init__(self, path, name):
         self.md = read_model_description(path)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        # extract() alone leaves its temporary directory behind; this one goes with close().
+        self.unzip_dir = extract(path)
         self.fmu = FMU2Slave(
             guid=self.md.guid,
-            unzipDirectory=extract(path),
+            unzipDirectory=self.unzip_dir,
             modelIdentifier=self.md.coSimulation.modelIdentifier,
             instanceName=name,
         )
@@ -116,6 +119,7 @@ class Slave:
     def close(self):
         self.fmu.terminate()
         self.fmu.freeInstance()
+        shutil.rmtree(self.unzip_dir, ignore_errors=True)
 
 
 def closed_loop(ctrl_fmu, plant_fmu, native, config, measured=False):
