@@ -162,6 +162,10 @@ impl Controller for Learning {
         self.nmpc.step(m)
     }
 
+    fn confide(&mut self, c: &evsc_core::control::Confidence) {
+        self.nmpc.confide(c)
+    }
+
     fn step_held(&mut self, m: &Measurement, held: u16) -> Output {
         self.nmpc.step_held(m, held)
     }

@@ -235,19 +235,41 @@ pub trait Controller {
     fn confide(&mut self, _c: &Confidence) {}
 }
 
-/// The uncertainty of a step's estimated states ([`Controller::confide`]).
+/// What the estimator tells a controller beside a step's estimated states
+/// ([`Controller::confide`]): their uncertainty, and the wheel speeds as measured.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Confidence {
     /// Standard deviation of the lateral velocity [m/s].
     pub vy_std: f64,
     /// Confidence of the friction estimate, 1 sure, 0 as unsure as at the start [-].
     pub mu: f64,
+    /// The wheel speeds as measured [rad/s] (after the plausibility checks, unfiltered), for the
+    /// anti-lock / anti-spin loops; NaN: the measurement's own. The estimate's wheel speeds are
+    /// filtered for the model-based layers, and that filter's lag puts a slip loop into a limit
+    /// cycle (a wheel on ice locked and spun for a second at a time); an ABS acts on the wheel
+    /// speeds themselves.
+    pub wheel_speeds: [f64; 4],
 }
 
 impl Default for Confidence {
     /// Exact states.
     fn default() -> Self {
-        Confidence { vy_std: 0.0, mu: 1.0 }
+        Confidence { vy_std: 0.0, mu: 1.0, wheel_speeds: [f64::NAN; 4] }
+    }
+}
+
+impl Confidence {
+    /// `m` with the measured wheel speeds where they are known: what the slip loops act on.
+    pub fn for_slip_loops(&self, m: &Measurement) -> Measurement {
+        let omega = core::array::from_fn(|i| {
+            let w = self.wheel_speeds[i];
+            if w.is_finite() {
+                w
+            } else {
+                m.omega[i]
+            }
+        });
+        Measurement { omega, ..*m }
     }
 }
 
@@ -271,6 +293,16 @@ impl Controller for Off {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_slip_loops_see_the_measured_wheel_speeds_where_they_are_given() {
+        let m = Measurement { vx: 20.0, omega: [66.0; 4], ..Measurement::default() };
+        assert_eq!(Confidence::default().for_slip_loops(&m), m);
+        let c = Confidence { wheel_speeds: [60.0, f64::NAN, 0.0, 70.0], ..Confidence::default() };
+        let seen = c.for_slip_loops(&m);
+        assert_eq!(seen.omega, [60.0, 66.0, 0.0, 70.0]);
+        assert_eq!(Measurement { omega: m.omega, ..seen }, m);
+    }
 
     #[test]
     fn fields_round_trip_in_declaration_order() {

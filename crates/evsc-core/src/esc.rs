@@ -17,7 +17,7 @@
 //! yaw moment −y Fx, so braking a left wheel turns the car left (Mz > 0) and braking a right wheel
 //! turns it right. No heap, no state beyond a few filters and integrators.
 
-use crate::control::{Controller, Diagnostics, Measurement, Output, Status};
+use crate::control::{Confidence, Controller, Diagnostics, Measurement, Output, Status};
 use crate::params::{Esc as EscParams, Params, Tire, Vehicle};
 use crate::reference::{Bicycle, YawReference, REFERENCE_VX_MIN};
 use crate::slip_control::{held_wheels, slip_fade, slip_ratios, slip_threshold, SlipControl, SlipLoop};
@@ -133,6 +133,9 @@ pub struct Esc {
     slip: SlipControl,
     /// The signals substituted this period ([`Controller::step_held`]).
     held: u16,
+    /// The estimator's word on this period ([`Controller::confide`]): the slip loops act on
+    /// its measured wheel speeds.
+    confidence: Confidence,
 }
 
 impl Esc {
@@ -146,6 +149,7 @@ impl Esc {
             primed: false,
             slip: SlipControl::default(),
             held: 0,
+            confidence: Confidence::default(),
         }
     }
 
@@ -169,6 +173,11 @@ impl Controller for Esc {
     fn reset(&mut self) {
         self.reference.reset();
         self.hold();
+        self.confidence = Confidence::default();
+    }
+
+    fn confide(&mut self, c: &Confidence) {
+        self.confidence = *c;
     }
 
     /// The safe mode: the reference follows the steering, the yaw loop starts afresh, the slip
@@ -189,7 +198,7 @@ impl Controller for Esc {
             return [0.0; 4];
         }
         let thresholds = [e.slip_target_front, e.slip_target_rear].map(|k| slip_threshold(e, k, m.vx));
-        let slip = slip_ratios(v, m);
+        let slip = slip_ratios(v, &self.confidence.for_slip_loops(m));
         let (fade, ts) = (slip_fade(e, m.vx), self.p.upper.ts);
         self.slip.apply_held(v, e, m, &slip, thresholds, [0.0; 4], fade, ts, held_wheels(held))
     }
@@ -288,7 +297,7 @@ impl Controller for Esc {
         let yaw_torque = [f[0], f[1], r[2], r[3]];
 
         // 5. Slip control on every wheel, on top of (and overriding) the yaw torque; 6. limits.
-        let slip = slip_ratios(v, m);
+        let slip = slip_ratios(v, &self.confidence.for_slip_loops(m));
         let fade = slip_fade(e, m.vx);
         let held = held_wheels(self.held);
         let torque = self.slip.apply_held(v, e, m, &slip, thresholds, yaw_torque, fade, ts, held);
@@ -323,6 +332,31 @@ mod tests {
             mu: 0.9,
             ..Measurement::default()
         }
+    }
+
+    /// Braking straight: a wheel the estimate shows rolling but the wheel-speed sensor shows
+    /// locking gets its torque released once the estimator confides the measured speeds.
+    #[test]
+    fn the_slip_loops_act_on_the_confided_wheel_speeds() {
+        let p = params();
+        let m = rolling(&p, 0.0, 0.0, 0.0, -800.0);
+        let mut locking = m.omega;
+        locking[1] *= 0.6;
+        let mut blind = Esc::new(&p);
+        let mut told = Esc::new(&p);
+        let c = Confidence { wheel_speeds: locking, ..Confidence::default() };
+        let (mut a, mut b) = ([0.0; 4], [0.0; 4]);
+        for _ in 0..3 {
+            a = blind.step(&m).torque_add;
+            told.confide(&c);
+            b = told.step(&m).torque_add;
+        }
+        assert!(a.iter().all(|t| t.abs() < 1e-9), "{a:?}");
+        assert!(b[1] > 100.0, "the locking wheel is released: {b:?}");
+        assert!(b[0].abs() < 1e-9 && b[2].abs() < 1e-9, "{b:?}");
+        // Reset forgets what it was told.
+        told.reset();
+        assert!(told.step(&m).torque_add.iter().all(|t| t.abs() < 1e-9));
     }
 
     /// Steady reference for `delta_f` (the filter started in steady state).

@@ -224,7 +224,7 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
             self.slip.reset();
             return [0.0; 4];
         }
-        let slip = crate::slip_control::slip_ratios(&p.vehicle, m);
+        let slip = crate::slip_control::slip_ratios(&p.vehicle, &self.confidence.for_slip_loops(m));
         let th = nmpc_slip_thresholds(p, [p.adaptive.kappa_up; 2], m.vx);
         let fade = slip_fade(e, m.vx);
         self.slip.apply_held(&p.vehicle, e, m, &slip, th, [0.0; 4], fade, p.upper.ts, held_wheels(self.held))
@@ -621,7 +621,14 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
         }
         let th = nmpc_slip_thresholds(p, w.limits, m.vx);
         let (fade, ts, held) = (slip_fade(&p.esc, m.vx), p.upper.ts, held_wheels(self.held));
-        self.slip.apply_held(&p.vehicle, &p.esc, m, &snap.kappa, th, torque, fade, ts, held)
+        // On measured wheel speeds when the estimator gives them (the snapshot's are filtered).
+        let measured = self.confidence.wheel_speeds.iter().any(|w| w.is_finite());
+        let kappa = if measured {
+            crate::slip_control::slip_ratios(&p.vehicle, &self.confidence.for_slip_loops(m))
+        } else {
+            snap.kappa
+        };
+        self.slip.apply_held(&p.vehicle, &p.esc, m, &kappa, th, torque, fade, ts, held)
     }
 
     /// The torques out, what is kept for the next period, and the diagnostics.
@@ -781,7 +788,7 @@ mod tests {
         let sure = a.requirements(&m, &h);
         assert!(sure.xi < 0.0 && sure.gamma_y > p.adaptive.s2, "sliding: Γy {} raised", sure.gamma_y);
         // The same estimate, told it is ±|Vy| uncertain: β's lower bound is a healthy turn's.
-        a.confide(&Confidence { vy_std: m.vy.abs(), mu: 1.0 });
+        a.confide(&Confidence { vy_std: m.vy.abs(), ..Confidence::default() });
         let unsure = a.requirements(&m, &h);
         assert_eq!(unsure.xi, sure.xi, "ξ is the estimate's");
         assert_eq!(unsure.gamma_y, p.adaptive.s2.max(p.adaptive.weight_floor), "Γy not raised");

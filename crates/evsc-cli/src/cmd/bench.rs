@@ -546,6 +546,9 @@ impl<C: Controller> Controller for Timed<C> {
     fn restart(&mut self) {
         self.inner.restart()
     }
+    fn confide(&mut self, c: &evsc_core::control::Confidence) {
+        self.inner.confide(c)
+    }
 }
 
 /// Rides along a controller in closed loop and keeps what it was given.
@@ -562,6 +565,9 @@ impl Controller for Tap<'_> {
     fn step(&mut self, m: &Measurement) -> Output {
         self.1.push(*m);
         self.0.step(m)
+    }
+    fn confide(&mut self, c: &evsc_core::control::Confidence) {
+        self.0.confide(c)
     }
 }
 

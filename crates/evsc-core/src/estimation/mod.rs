@@ -604,7 +604,7 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
             self.last_command = None;
             return passive(Status::InvalidInput);
         }
-        self.inner.confide(&Confidence { vy_std: est.vy_std, mu: est.mu_confidence });
+        self.inner.confide(&Confidence { vy_std: est.vy_std, mu: est.mu_confidence, wheel_speeds: m.omega });
         let mut out = self.inner.step_held(&seen(m, &est), held);
         out.diag.estimate = Some(diag);
         let (lo, hi) = additional_torque_range(m.torque_driver, self.torque_add_max);
@@ -619,8 +619,16 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
     fn idle(&mut self, m: &Measurement, held: u16) -> [f64; 4] {
         let command = self.last_command.unwrap_or([m.torque_driver; 4]);
         let est = self.estimator.step_held(&Sensors::of(m), &command, held);
-        let torque =
-            if est.valid && !est.faults.any() { self.inner.idle(&seen(m, &est), held) } else { [0.0; 4] };
+        let torque = if est.valid && !est.faults.any() {
+            self.inner.confide(&Confidence {
+                vy_std: est.vy_std,
+                mu: est.mu_confidence,
+                wheel_speeds: m.omega,
+            });
+            self.inner.idle(&seen(m, &est), held)
+        } else {
+            [0.0; 4]
+        };
         let (lo, hi) = additional_torque_range(m.torque_driver, self.torque_add_max);
         self.last_command =
             Some(torque.map(|a| m.torque_driver + if a.is_finite() { a.clamp(lo, hi) } else { 0.0 }))
@@ -909,12 +917,23 @@ mod tests {
         }
         let p = Params::default();
         let mut c = Estimated::new(&p, Observer::new(&p), Spy(None));
-        let m = Measurement { vx: VX, omega: [VX / p.vehicle.wheel_radius; 4], ..Measurement::default() };
-        c.step(&m);
+        let w = VX / p.vehicle.wheel_radius;
+        let m = Measurement { vx: VX, omega: [w; 4], ..Measurement::default() };
+        for k in 0..50 {
+            c.step(&Measurement { t: k as f64 * p.upper.ts, ..m });
+        }
         let told = c.inner.0.expect("told before the step");
         let lateral = c.estimator.lateral.p[0][0];
         assert!(told.vy_std > 0.0 && (told.vy_std * told.vy_std - lateral).abs() < 1e-12, "{told:?}");
         assert!((0.0..=1.0).contains(&told.mu), "{told:?}");
+        // A wheel that drops: the slip loops are told its speed as measured, while the
+        // estimate's filtered one lags behind it.
+        let drop = Measurement { t: 50.0 * p.upper.ts, omega: [w, w, 0.6 * w, w], ..m };
+        let out = c.step(&drop);
+        let told = c.inner.0.unwrap();
+        assert_eq!(told.wheel_speeds, drop.omega);
+        assert!(c.estimator.omega[2] > 0.7 * w, "{:?}", c.estimator.omega);
+        assert_eq!(out.diag.status, Status::Ok);
     }
 
     #[test]
