@@ -92,6 +92,40 @@ pub struct SimParams {
 }
 
 impl SimParams {
+    /// What this set runs uncalibrated that its results depend on: today the estimator that
+    /// corrects no body roll (`estimation.roll_gradient` 0) on accelerometers that roll with the
+    /// body (`sensors.roll_gradient` > 0), which reads every turn's lateral acceleration high by
+    /// g·kφ (9 % at 0.0089 rad/(m/s²)). Empty when estimation or sensors are off.
+    pub fn calibration_warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        if self.estimation.enabled && self.sensors.enabled {
+            // `evsc calibrate` fits the roll gradient; the pitch gradient is the car's data.
+            for (what, est, body, source) in [
+                (
+                    "roll",
+                    self.estimation.roll_gradient,
+                    self.sensors.roll_gradient,
+                    "the car's calibration (evsc calibrate)",
+                ),
+                (
+                    "pitch",
+                    self.estimation.pitch_gradient,
+                    self.sensors.pitch_gradient,
+                    "the car's pitch gradient",
+                ),
+            ] {
+                if est == 0.0 && body > 0.0 {
+                    w.push(format!(
+                        "the estimator corrects no body {what} (estimation.{what}_gradient = 0) while the car's \
+                         accelerometers {what} with the body (sensors.{what}_gradient = {body} rad/(m/s²)): \
+                         give estimation.{what}_gradient {source}, or run --params realistic"
+                    ));
+                }
+            }
+        }
+        w
+    }
+
     /// The controller-side part.
     pub fn core(&self) -> Params {
         Params {
@@ -388,6 +422,20 @@ mod tests {
             "cannot read nonesuch: no such file, and no built-in parameter set of that name (compact, suv, \
              van, sports, paper, realistic)"
         );
+    }
+
+    #[test]
+    fn an_estimator_without_the_bodys_roll_on_rolling_sensors_is_warned_of() {
+        let mut p = SimParams::default();
+        assert!(p.calibration_warnings().is_empty(), "true states: nothing to calibrate");
+        p.sensors.enabled = true;
+        p.estimation.enabled = true;
+        let w = p.calibration_warnings();
+        assert!(w.iter().any(|w| w.contains("estimation.roll_gradient = 0")), "{w:?}");
+        assert!(builtin("realistic").unwrap().calibration_warnings().is_empty());
+        p.estimation.roll_gradient = p.sensors.roll_gradient;
+        p.estimation.pitch_gradient = p.sensors.pitch_gradient;
+        assert!(p.calibration_warnings().is_empty());
     }
 
     #[test]

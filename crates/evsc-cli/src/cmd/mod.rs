@@ -55,6 +55,9 @@ impl ParamsArg {
         if let Some(s) = self.sensors {
             p.sensors.enabled = s == Switch::On;
         }
+        for w in p.calibration_warnings() {
+            eprintln!("warning: {w}");
+        }
         Ok(p)
     }
 }
