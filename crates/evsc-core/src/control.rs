@@ -229,9 +229,11 @@ pub trait Controller {
     fn restart(&mut self) {
         self.reset()
     }
-    /// How sure the estimates in the next step's measurement are (an estimator in front of the
-    /// controller tells it before each step; on true states it is never called and the
-    /// measurement is exact). Ignored by default.
+    /// How sure the estimates in the next step's measurement are, and the wheel speeds as
+    /// measured (an estimator in front of the controller tells it before each step and each
+    /// safe-mode step; on true states it is never called and the measurement is exact). Ignored
+    /// by default; a wrapper around a controller must forward it, or the inner controller's slip
+    /// loops act on the estimate's filtered wheel speeds.
     fn confide(&mut self, _c: &Confidence) {}
 }
 
@@ -244,32 +246,24 @@ pub struct Confidence {
     /// Confidence of the friction estimate, 1 sure, 0 as unsure as at the start [-].
     pub mu: f64,
     /// The wheel speeds as measured [rad/s] (after the plausibility checks, unfiltered), for the
-    /// anti-lock / anti-spin loops; NaN: the measurement's own. The estimate's wheel speeds are
-    /// filtered for the model-based layers, and that filter's lag puts a slip loop into a limit
-    /// cycle (a wheel on ice locked and spun for a second at a time); an ABS acts on the wheel
-    /// speeds themselves.
-    pub wheel_speeds: [f64; 4],
+    /// anti-lock / anti-spin loops; `None`: the measurement's own. The estimate's wheel speeds
+    /// are filtered for the model-based layers, and that filter's lag puts a slip loop into a
+    /// limit cycle (a wheel on ice locked and spun for a second at a time); an ABS acts on the
+    /// wheel speeds themselves.
+    pub wheel_speeds: Option<[f64; 4]>,
 }
 
 impl Default for Confidence {
     /// Exact states.
     fn default() -> Self {
-        Confidence { vy_std: 0.0, mu: 1.0, wheel_speeds: [f64::NAN; 4] }
+        Confidence { vy_std: 0.0, mu: 1.0, wheel_speeds: None }
     }
 }
 
 impl Confidence {
-    /// `m` with the measured wheel speeds where they are known: what the slip loops act on.
+    /// `m` with the measured wheel speeds when they are given: what the slip loops act on.
     pub fn for_slip_loops(&self, m: &Measurement) -> Measurement {
-        let omega = core::array::from_fn(|i| {
-            let w = self.wheel_speeds[i];
-            if w.is_finite() {
-                w
-            } else {
-                m.omega[i]
-            }
-        });
-        Measurement { omega, ..*m }
+        Measurement { omega: self.wheel_speeds.unwrap_or(m.omega), ..*m }
     }
 }
 
@@ -298,9 +292,10 @@ mod tests {
     fn the_slip_loops_see_the_measured_wheel_speeds_where_they_are_given() {
         let m = Measurement { vx: 20.0, omega: [66.0; 4], ..Measurement::default() };
         assert_eq!(Confidence::default().for_slip_loops(&m), m);
-        let c = Confidence { wheel_speeds: [60.0, f64::NAN, 0.0, 70.0], ..Confidence::default() };
+        assert_eq!(Confidence::default(), Confidence::default());
+        let c = Confidence { wheel_speeds: Some([60.0, 66.5, 0.0, 70.0]), ..Confidence::default() };
         let seen = c.for_slip_loops(&m);
-        assert_eq!(seen.omega, [60.0, 66.0, 0.0, 70.0]);
+        assert_eq!(seen.omega, [60.0, 66.5, 0.0, 70.0]);
         assert_eq!(Measurement { omega: m.omega, ..seen }, m);
     }
 

@@ -344,7 +344,7 @@ mod tests {
         locking[1] *= 0.6;
         let mut blind = Esc::new(&p);
         let mut told = Esc::new(&p);
-        let c = Confidence { wheel_speeds: locking, ..Confidence::default() };
+        let c = Confidence { wheel_speeds: Some(locking), ..Confidence::default() };
         let (mut a, mut b) = ([0.0; 4], [0.0; 4]);
         for _ in 0..3 {
             a = blind.step(&m).torque_add;

@@ -622,11 +622,9 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
         let th = nmpc_slip_thresholds(p, w.limits, m.vx);
         let (fade, ts, held) = (slip_fade(&p.esc, m.vx), p.upper.ts, held_wheels(self.held));
         // On measured wheel speeds when the estimator gives them (the snapshot's are filtered).
-        let measured = self.confidence.wheel_speeds.iter().any(|w| w.is_finite());
-        let kappa = if measured {
-            crate::slip_control::slip_ratios(&p.vehicle, &self.confidence.for_slip_loops(m))
-        } else {
-            snap.kappa
+        let kappa = match self.confidence.wheel_speeds {
+            Some(_) => crate::slip_control::slip_ratios(&p.vehicle, &self.confidence.for_slip_loops(m)),
+            None => snap.kappa,
         };
         self.slip.apply_held(&p.vehicle, &p.esc, m, &kappa, th, torque, fade, ts, held)
     }
@@ -832,6 +830,32 @@ mod tests {
         p.lower.slip_control = true;
         let mut c = nmpc(&p, Mode::Fixed, 0.0);
         assert_eq!(c.slip_loops(&m, &snap, &w, [100.0, -100.0, 40.0, 0.0]), [25.0, -25.0, 10.0, 0.0]);
+    }
+
+    /// Braking straight: the loops release a wheel that the confided (measured) speeds show
+    /// locking, while the measurement's own (the estimate's, filtered) still shows it rolling; in
+    /// the safe mode too; a reset forgets the speeds.
+    #[test]
+    fn the_slip_loops_act_on_the_confided_wheel_speeds() {
+        let p = Params::default();
+        let m = Measurement { torque_driver: -800.0, ..rolling(&p) };
+        let mut locking = m.omega;
+        locking[1] *= 0.6;
+        let told = Confidence { wheel_speeds: Some(locking), ..Confidence::default() };
+        let mut c = nmpc(&p, Mode::Fixed, 0.0);
+        let w = c.requirements(&m, &Handling::declared(&p, m.vx));
+        let snap = Snapshot::new(&p, &m, 1.0);
+        let base = [0.0; 4];
+        assert_eq!(c.slip_loops(&m, &snap, &w, base), base, "rolling as the estimate has it");
+        c.confide(&told);
+        let released = c.slip_loops(&m, &snap, &w, base);
+        assert!(released[1] > 100.0, "{released:?}");
+        assert_eq!([released[0], released[2], released[3]], [0.0; 3], "{released:?}");
+        let mut idle = nmpc(&p, Mode::Adaptive, 0.0);
+        idle.confide(&told);
+        assert!(idle.idle(&m, 0)[1] > 100.0, "the safe mode's loops");
+        c.reset();
+        assert_eq!(c.confidence, Confidence::default());
     }
 
     #[test]

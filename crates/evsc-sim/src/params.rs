@@ -95,7 +95,10 @@ impl SimParams {
     /// What this set runs uncalibrated that its results depend on: today the estimator that
     /// corrects no body roll (`estimation.roll_gradient` 0) on accelerometers that roll with the
     /// body (`sensors.roll_gradient` > 0), which reads every turn's lateral acceleration high by
-    /// g·kφ (9 % at 0.0089 rad/(m/s²)). Empty when estimation or sensors are off.
+    /// g·kφ (9 % at 0.0089 rad/(m/s²)), and likewise no pitch (`pitch_gradient`; `evsc calibrate`
+    /// does not fit it: the car's data). Empty when estimation or sensors are off. The commands
+    /// that simulate print it (`evsc simulate`, `compare`, `sweep`, `campaign`, `robustness`,
+    /// `do-no-harm`).
     pub fn calibration_warnings(&self) -> Vec<String> {
         let mut w = Vec::new();
         if self.estimation.enabled && self.sensors.enabled {
@@ -431,11 +434,17 @@ mod tests {
         p.sensors.enabled = true;
         p.estimation.enabled = true;
         let w = p.calibration_warnings();
-        assert!(w.iter().any(|w| w.contains("estimation.roll_gradient = 0")), "{w:?}");
+        assert_eq!(w.len(), 2, "{w:?}");
+        assert!(w[0].contains("estimation.roll_gradient = 0") && w[0].contains("evsc calibrate"), "{w:?}");
+        assert!(w[1].contains("estimation.pitch_gradient = 0"), "{w:?}");
         assert!(builtin("realistic").unwrap().calibration_warnings().is_empty());
         p.estimation.roll_gradient = p.sensors.roll_gradient;
+        assert_eq!(p.calibration_warnings().len(), 1, "the pitch's left");
         p.estimation.pitch_gradient = p.sensors.pitch_gradient;
         assert!(p.calibration_warnings().is_empty());
+        p.estimation.enabled = false;
+        p.estimation.roll_gradient = 0.0;
+        assert!(p.calibration_warnings().is_empty(), "no estimator, nothing to correct");
     }
 
     #[test]

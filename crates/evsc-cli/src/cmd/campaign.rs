@@ -77,6 +77,11 @@ pub fn run(a: Args) -> Result<()> {
                 .collect::<Result<Vec<_>>>()?,
         ),
     };
+    // What runs: each car as calibrated, or the one set.
+    match &cars {
+        Some(cars) => cars.iter().for_each(|c| super::warn_uncalibrated(&c.params, Some(&c.name))),
+        None => super::warn_uncalibrated(&params, None),
+    }
     let mut campaign = Campaign::resolve(&a.campaign)?;
     if let Some(c) = a.controllers {
         campaign = campaign.with_controllers(c, "--controllers")?;

@@ -23,6 +23,7 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<()> {
     let p = a.params.load()?;
+    super::warn_uncalibrated(&p, None);
     let known = evsc_campaign::controllers::available();
     for c in &a.controllers {
         if !known.contains(&c.as_str()) {

@@ -55,10 +55,18 @@ impl ParamsArg {
         if let Some(s) = self.sensors {
             p.sensors.enabled = s == Switch::On;
         }
-        for w in p.calibration_warnings() {
-            eprintln!("warning: {w}");
-        }
         Ok(p)
+    }
+}
+
+/// Says on stderr what the parameters that will run leave uncalibrated
+/// ([`SimParams::calibration_warnings`]); `what` names them when a command runs several sets.
+pub fn warn_uncalibrated(p: &SimParams, what: Option<&str>) {
+    for w in p.calibration_warnings() {
+        match what {
+            Some(n) => eprintln!("warning: {n}: {w}"),
+            None => eprintln!("warning: {w}"),
+        }
     }
 }
 
@@ -95,6 +103,7 @@ impl RunArgs {
     /// The scenario with the command-line overrides applied, and the parameters.
     pub fn resolve(&self, scenario: &str) -> Result<(Scenario, SimParams)> {
         let params = self.params.load()?;
+        warn_uncalibrated(&params, None);
         let names = evsc_campaign::batch::OptionNames { mu: "--mu", speed: "--speed" };
         let s = evsc_campaign::batch::setup(scenario, self.mu, self.speed, &params, names)?;
         Ok((s, params))

@@ -80,6 +80,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     d.check(&origin, a.controllers.len())?;
     let params = a.params.load()?;
+    super::warn_uncalibrated(&params, None);
     let name = a.params.params.as_ref().map(|p| p.display().to_string());
     // The scenarios beside the specifications, or in the campaign's folder (the runs read them
     // from its unfinished folder; the records name them where they are once it is complete).
@@ -220,6 +221,7 @@ fn resume(a: &Args, dir: &std::path::Path) -> Result<()> {
         "{origin}: the parameters `{}` have changed since the campaign started; resuming would mix two cars",
         invocation.params_name.as_deref().unwrap_or("(built-in defaults)")
     );
+    super::warn_uncalibrated(&now, None);
     robustness::Dispersions::check(&invocation.dispersions, &origin, invocation.controllers.len())?;
     check_controllers(&invocation.controllers, &origin)?;
     // The folder's scenario files must be what this campaign runs, byte for byte; nothing is

@@ -55,6 +55,7 @@ pub fn parse_mu(text: &str) -> Result<Vec<f64>> {
 
 pub fn run(a: Args) -> Result<()> {
     let params = a.params.load()?;
+    super::warn_uncalibrated(&params, None);
     let scenario = evsc_sim::scenario::Scenario::resolve(&a.scenario)?;
     evsc_sim::params::check_run(&scenario, &params)?;
     let mus = parse_mu(&a.mu)?;

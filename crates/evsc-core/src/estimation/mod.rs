@@ -604,7 +604,11 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
             self.last_command = None;
             return passive(Status::InvalidInput);
         }
-        self.inner.confide(&Confidence { vy_std: est.vy_std, mu: est.mu_confidence, wheel_speeds: m.omega });
+        self.inner.confide(&Confidence {
+            vy_std: est.vy_std,
+            mu: est.mu_confidence,
+            wheel_speeds: Some(m.omega),
+        });
         let mut out = self.inner.step_held(&seen(m, &est), held);
         out.diag.estimate = Some(diag);
         let (lo, hi) = additional_torque_range(m.torque_driver, self.torque_add_max);
@@ -615,7 +619,7 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
 
     /// The safe mode: the estimator goes on (with what was applied), and so does what the
     /// controller keeps current; on the way back the estimates are there. A held wheel speed is
-    /// the filter's prediction, not a reading: the slip loops do not act on it.
+    /// the plausibility checks' substitute, not a reading: the slip loops do not act on it.
     fn idle(&mut self, m: &Measurement, held: u16) -> [f64; 4] {
         let command = self.last_command.unwrap_or([m.torque_driver; 4]);
         let est = self.estimator.step_held(&Sensors::of(m), &command, held);
@@ -623,7 +627,7 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
             self.inner.confide(&Confidence {
                 vy_std: est.vy_std,
                 mu: est.mu_confidence,
-                wheel_speeds: m.omega,
+                wheel_speeds: Some(m.omega),
             });
             self.inner.idle(&seen(m, &est), held)
         } else {
@@ -931,9 +935,13 @@ mod tests {
         let drop = Measurement { t: 50.0 * p.upper.ts, omega: [w, w, 0.6 * w, w], ..m };
         let out = c.step(&drop);
         let told = c.inner.0.unwrap();
-        assert_eq!(told.wheel_speeds, drop.omega);
+        assert_eq!(told.wheel_speeds, Some(drop.omega));
         assert!(c.estimator.omega[2] > 0.7 * w, "{:?}", c.estimator.omega);
         assert_eq!(out.diag.status, Status::Ok);
+        // The safe mode's slip loops are told too.
+        let next = Measurement { t: 51.0 * p.upper.ts, omega: [w, w, 0.5 * w, w], ..m };
+        c.idle(&next, 0);
+        assert_eq!(c.inner.0.unwrap().wheel_speeds, Some(next.omega));
     }
 
     #[test]
