@@ -75,6 +75,7 @@ pub fn keys(cal: &Calibration) -> Vec<Key> {
         mk("tire.lateral_scale_front", "-", &cal.lateral_scale_front, None),
         mk("tire.lateral_scale_rear", "-", &cal.lateral_scale_rear, None),
         mk("estimation.roll_gradient", "rad/(m/s²)", &cal.roll_gradient, Some(0.002)),
+        mk("estimation.steering_offset", "rad", &cal.steering_offset, Some(2e-4)),
         mk("estimation.tire_cornering_stiffness", "1/rad", &cal.estimator_stiffness, None),
         mk("estimation.tire_cornering_load", "-", &cal.estimator_load, Some(0.3)),
     ]

@@ -48,8 +48,8 @@ fn params_show_loads_back_unchanged() {
     assert_eq!(p, evsc_sim::params::SimParams::default());
 }
 
-/// An estimator on the car's sensors without the body's roll and pitch is said on stderr, once
-/// each, and the run goes on; the `realistic` set, which gives them, runs quietly.
+/// An estimator on the car's sensors without the body's roll and pitch and the steering sensor's
+/// offset is said on stderr, once each, and the run goes on; the `realistic` set, which gives them, runs quietly.
 #[test]
 fn an_uncalibrated_estimator_on_rolling_sensors_is_warned_of() {
     let d = tmp_dir("uncalibrated");
@@ -63,9 +63,10 @@ fn an_uncalibrated_estimator_on_rolling_sensors_is_warned_of() {
     assert!(o.status.success(), "{}", stderr(&o));
     let err = stderr(&o);
     let warnings: Vec<&str> = err.lines().filter(|l| l.starts_with("warning: ")).collect();
-    assert_eq!(warnings.len(), 2, "{err}");
+    assert_eq!(warnings.len(), 3, "{err}");
     assert!(warnings[0].contains("estimation.roll_gradient = 0") && warnings[0].contains("evsc calibrate"));
     assert!(warnings[1].contains("estimation.pitch_gradient = 0"));
+    assert!(warnings[2].contains("estimation.steering_offset = 0"));
     let o = run(&["--params", "realistic"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(!stderr(&o).contains("warning: "), "{}", stderr(&o));

@@ -95,8 +95,10 @@ impl SimParams {
     /// What this set runs uncalibrated that its results depend on: today the estimator that
     /// corrects no body roll (`estimation.roll_gradient` 0) on accelerometers that roll with the
     /// body (`sensors.roll_gradient` > 0), which reads every turn's lateral acceleration high by
-    /// g·kφ (9 % at 0.0089 rad/(m/s²)), and likewise no pitch (`pitch_gradient`; `evsc calibrate`
-    /// does not fit it: the car's data). Empty when estimation or sensors are off. The commands
+    /// g·kφ (9 % at 0.0089 rad/(m/s²)), likewise no pitch (`pitch_gradient`; `evsc calibrate`
+    /// does not fit it: the car's data), and the steering taken as read from a sensor with an
+    /// offset (`steering_offset`; 0.5° at the handwheel is 2.7 % of a 0.3 g turn's steering at 80
+    /// km/h). Empty when estimation or sensors are off. The commands
     /// that simulate print it (`evsc simulate`, `compare`, `sweep`, `campaign`, `robustness`,
     /// `do-no-harm`).
     pub fn calibration_warnings(&self) -> Vec<String> {
@@ -124,6 +126,14 @@ impl SimParams {
                          give estimation.{what}_gradient {source}, or run --params realistic"
                     ));
                 }
+            }
+            if self.estimation.steering_offset == 0.0 && self.sensors.steering_offset != 0.0 {
+                w.push(format!(
+                    "the estimator takes the steering as read (estimation.steering_offset = 0) while the car's \
+                     steering sensor is off by {} rad at the handwheel (sensors.steering_offset): give \
+                     estimation.steering_offset the car's calibration (evsc calibrate), or run --params realistic",
+                    self.sensors.steering_offset
+                ));
             }
         }
         w
@@ -434,11 +444,13 @@ mod tests {
         p.sensors.enabled = true;
         p.estimation.enabled = true;
         let w = p.calibration_warnings();
-        assert_eq!(w.len(), 2, "{w:?}");
+        assert_eq!(w.len(), 3, "{w:?}");
         assert!(w[0].contains("estimation.roll_gradient = 0") && w[0].contains("evsc calibrate"), "{w:?}");
         assert!(w[1].contains("estimation.pitch_gradient = 0"), "{w:?}");
+        assert!(w[2].contains("estimation.steering_offset = 0") && w[2].contains("evsc calibrate"), "{w:?}");
         assert!(builtin("realistic").unwrap().calibration_warnings().is_empty());
         p.estimation.roll_gradient = p.sensors.roll_gradient;
+        p.estimation.steering_offset = 1e-3;
         assert_eq!(p.calibration_warnings().len(), 1, "the pitch's left");
         p.estimation.pitch_gradient = p.sensors.pitch_gradient;
         assert!(p.calibration_warnings().is_empty());
@@ -454,6 +466,9 @@ mod tests {
         // The estimator corrects for the roll and pitch the accelerometers see.
         assert_eq!(p.estimation.roll_gradient, p.sensors.roll_gradient);
         assert_eq!(p.estimation.pitch_gradient, p.sensors.pitch_gradient);
+        // And the steering sensor's offset, at the road wheels.
+        let offset = p.sensors.steering_offset / p.vehicle.steering_ratio;
+        assert!((p.estimation.steering_offset - offset).abs() < 1e-15, "{}", p.estimation.steering_offset);
         let mut q = p;
         q.sensors = SimParams::default().sensors;
         q.estimation = SimParams::default().estimation;

@@ -107,6 +107,8 @@ pub struct Estimate {
     /// Accelerations less pitch, roll and offsets [m/s²].
     pub ax: f64,
     pub ay: f64,
+    /// Road-wheel steering less the calibrated sensor offset [rad].
+    pub delta_f: f64,
     /// Friction the controller is told: the lowest wheel's [-].
     pub mu: f64,
     /// Friction under each wheel [-] and the confidence of the lowest one (0…1).
@@ -351,32 +353,33 @@ impl Estimator for Observer {
         self.start(s, torque);
         self.check_wheels(s, self.p.upper.ts, held);
         let (ax, ay, gamma) = self.corrected(s);
+        let delta = s.delta_f - self.p.estimation.steering_offset;
         let fx = self.filter_wheels(s, torque, held);
         self.filter_yaw_accel(s);
         let fz = wheel_loads(&self.p.vehicle, ax, ay);
-        self.speed_step(ax, gamma, s.delta_f, &fx, &fz, torque, held);
+        self.speed_step(ax, gamma, delta, &fx, &fz, torque, held);
         let motion = held & HELD_MOTION == 0;
         if motion && held & (HELD_WHEELS[2] | HELD_WHEELS[3]) == 0 {
             self.check_gyro(s, ay, &fx, &fz, self.p.upper.ts);
         }
-        let kappa = self.slips(s.delta_f, gamma, held);
+        let kappa = self.slips(delta, gamma, held);
         let tires = self.tire.wheels(&self.p.estimation, &fz);
         let mu = self.friction.mu[self.lowest()];
-        let (vx, delta) = (self.speed.vx, s.delta_f);
+        let vx = self.speed.vx;
         self.held_motion_time = if motion { 0.0 } else { self.held_motion_time + self.p.upper.ts };
         let integrate = self.held_motion_time <= self.p.estimation.fault_time;
         let data =
             LateralData { vx, yaw_rate: gamma, ay, delta, kappa, fz, tires, mu, update: motion, integrate };
         self.lateral.step(&self.p.estimation, &self.p.vehicle, self.p.upper.ts, &data);
-        let force = self.axle_forces(ay, s.delta_f, &fx, &fz);
+        let force = self.axle_forces(ay, delta, &fx, &fz);
         let before = self.friction;
-        self.friction_step(gamma, s.delta_f, &kappa, &fz, &tires, &force);
+        self.friction_step(gamma, delta, &kappa, &fz, &tires, &force);
         for i in (0..4).filter(|&i| !motion || held & HELD_WHEELS[i] != 0) {
             self.friction.mu[i] = before.mu[i];
             self.friction.var[i] = before.var[i];
         }
         self.last = *s;
-        self.estimate(gamma, ax, ay, fx)
+        self.estimate(gamma, ax, ay, delta, fx)
     }
 }
 
@@ -524,7 +527,7 @@ impl Observer {
     }
 
     /// This period's estimate, kept to hold over an invalid sample.
-    fn estimate(&mut self, gamma: f64, ax: f64, ay: f64, fx: [f64; 4]) -> Estimate {
+    fn estimate(&mut self, gamma: f64, ax: f64, ay: f64, delta_f: f64, fx: [f64; 4]) -> Estimate {
         let low = self.lowest();
         let est = Estimate {
             vx: self.speed.vx,
@@ -532,6 +535,7 @@ impl Observer {
             yaw_rate: gamma,
             ax,
             ay,
+            delta_f,
             mu: self.friction.mu[low],
             mu_wheel: self.friction.mu,
             mu_confidence: self.friction.confidence(low),
@@ -646,7 +650,7 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
 }
 
 /// The measurement the controller sees: the estimator's Vx, Vy, μ, corrected yaw rate,
-/// accelerations and filtered wheel speeds in place of the measurement's own.
+/// accelerations and steering and filtered wheel speeds in place of the measurement's own.
 fn seen(m: &Measurement, est: &Estimate) -> Measurement {
     Measurement {
         vx: est.vx,
@@ -654,6 +658,7 @@ fn seen(m: &Measurement, est: &Estimate) -> Measurement {
         yaw_rate: est.yaw_rate,
         ax: est.ax,
         ay: est.ay,
+        delta_f: est.delta_f,
         omega: est.omega,
         mu: est.mu,
         ..*m

@@ -39,6 +39,11 @@ pub struct Estimation {
     pub roll_gradient: f64,
     /// Body pitch per longitudinal acceleration [rad/(m/s²)].
     pub pitch_gradient: f64,
+    /// What the steering-angle sensor reads, at the road wheels, with the wheels straight [rad]
+    /// (0 by default: none known; `evsc calibrate` fits it from straight running, the `realistic`
+    /// set gives its sensor's). The estimator and the controllers behind it take it off the
+    /// measured steering.
+    pub steering_offset: f64,
     /// Time constant of the gyro's offset learning against the rear wheels' yaw rate [s].
     pub gyro_bias_tau: f64,
     /// Gyro and wheel yaw rate disagreeing by more in calm driving is a gyro fault [rad/s].
@@ -81,6 +86,7 @@ impl Default for Estimation {
             mu_noise: 0.1,
             roll_gradient: 0.0,
             pitch_gradient: 0.0,
+            steering_offset: 0.0,
             gyro_bias_tau: 1.0,
             gyro_fault: 0.035,
             fault_time: 0.3,
@@ -101,7 +107,7 @@ impl Default for Estimation {
 }
 
 impl Estimation {
-    pub fn fields(&self) -> [Field; 27] {
+    pub fn fields(&self) -> [Field; 28] {
         [
             Field::new("estimation.speed_gain", self.speed_gain, 0.0, 100.0, "1/s"),
             Field::new("estimation.ax_bias_gain", self.ax_bias_gain, 0.0, 100.0, "1/s²"),
@@ -115,6 +121,7 @@ impl Estimation {
             Field::new("estimation.mu_noise", self.mu_noise, 1e-3, 1.0, "-"),
             Field::new("estimation.roll_gradient", self.roll_gradient, 0.0, 0.05, "rad/(m/s²)"),
             Field::new("estimation.pitch_gradient", self.pitch_gradient, 0.0, 0.05, "rad/(m/s²)"),
+            Field::new("estimation.steering_offset", self.steering_offset, -0.05, 0.05, "rad"),
             Field::new("estimation.gyro_bias_tau", self.gyro_bias_tau, 0.1, 1000.0, "s"),
             Field::new("estimation.gyro_fault", self.gyro_fault, 1e-3, 1.0, "rad/s"),
             Field::new("estimation.fault_time", self.fault_time, 0.01, 10.0, "s"),
