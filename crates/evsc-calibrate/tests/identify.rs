@@ -140,4 +140,6 @@ fn the_written_file_loads_over_its_base_and_sets_only_what_was_identified() {
     // And `apply` gives the same controllers.
     let applied = evsc_calibrate::output::apply(&c, &p).unwrap();
     assert!((applied.estimation.roll_gradient / loaded.estimation.roll_gradient - 1.0).abs() < 1e-3);
+    // The steering sensor's offset goes into the file as fitted.
+    assert!((loaded.estimation.steering_offset - v(&c.steering_offset)).abs() < 1e-6);
 }

@@ -291,7 +291,14 @@ pub fn draw(d: &Dispersions, params: &SimParams, test: usize, run: usize) -> Dra
         set("sensors.gyro_bias", n.gyro_bias * r.next());
         set("sensors.accel_bias_x", n.accel_bias_x * r.next());
         set("sensors.accel_bias_y", n.accel_bias_y * r.next());
-        set("sensors.steering_offset", n.steering_offset * r.next());
+        // The steering sensor's offset within its specification around what the estimator was
+        // told (`estimation.steering_offset`, at the road wheels): the residual stays within ±spec.
+        let told = if params.estimation.enabled {
+            params.estimation.steering_offset * params.vehicle.steering_ratio
+        } else {
+            0.0
+        };
+        set("sensors.steering_offset", told + n.steering_offset * r.next());
     }
     Draw { overrides: o, mu, seed }
 }

@@ -130,9 +130,10 @@ impl SimParams {
             if self.estimation.steering_offset == 0.0 && self.sensors.steering_offset != 0.0 {
                 w.push(format!(
                     "the estimator takes the steering as read (estimation.steering_offset = 0) while the car's \
-                     steering sensor is off by {} rad at the handwheel (sensors.steering_offset): give \
-                     estimation.steering_offset the car's calibration (evsc calibrate), or run --params realistic",
-                    self.sensors.steering_offset
+                     steering sensor is off by {} rad at the road wheels (sensors.steering_offset / \
+                     vehicle.steering_ratio): give estimation.steering_offset the car's calibration (evsc \
+                     calibrate), or run --params realistic",
+                    self.sensors.steering_offset / self.vehicle.steering_ratio
                 ));
             }
         }

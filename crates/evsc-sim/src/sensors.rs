@@ -74,7 +74,8 @@ pub struct SensorParams {
     pub wheel_timeout: f64,
     /// Steering-angle sensor resolution, handwheel [rad]; 0 is exact.
     pub steering_resolution: f64,
-    /// Steering-angle offset left after calibration, handwheel [rad].
+    /// Steering-angle offset left after the end-of-line zeroing, handwheel [rad] (an ESC learns it
+    /// in service: `estimation.steering_offset`, from the car's calibration, takes it off).
     pub steering_offset: f64,
     /// Transport delay from sensor to controller [s].
     pub delay: f64,

@@ -909,6 +909,33 @@ mod tests {
         assert!(est.faults.gyro && est.faults.code() == 1 << 4, "{est:?}");
     }
 
+    /// The calibrated steering offset comes off the steering the controller sees.
+    #[test]
+    fn the_controller_sees_the_steering_less_its_calibrated_offset() {
+        struct Steer(f64);
+        impl Controller for Steer {
+            fn name(&self) -> &'static str {
+                "steer"
+            }
+            fn reset(&mut self) {}
+            fn step(&mut self, m: &Measurement) -> Output {
+                self.0 = m.delta_f;
+                Off.step(m)
+            }
+        }
+        let mut p = Params::default();
+        p.estimation.steering_offset = 0.002;
+        let mut c = Estimated::new(&p, Observer::new(&p), Steer(f64::NAN));
+        let m = Measurement {
+            vx: VX,
+            delta_f: 0.012,
+            omega: [VX / p.vehicle.wheel_radius; 4],
+            ..Measurement::default()
+        };
+        c.step(&m);
+        assert!((c.inner.0 - 0.010).abs() < 1e-15, "{}", c.inner.0);
+    }
+
     #[test]
     fn the_controller_is_told_how_sure_the_estimates_are() {
         struct Spy(Option<Confidence>);
