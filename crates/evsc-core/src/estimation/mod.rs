@@ -107,8 +107,6 @@ pub struct Estimate {
     /// Accelerations less pitch, roll and offsets [m/s²].
     pub ax: f64,
     pub ay: f64,
-    /// Road-wheel steering less the calibrated sensor offset [rad].
-    pub delta_f: f64,
     /// Friction the controller is told: the lowest wheel's [-].
     pub mu: f64,
     /// Friction under each wheel [-] and the confidence of the lowest one (0…1).
@@ -379,7 +377,7 @@ impl Estimator for Observer {
             self.friction.var[i] = before.var[i];
         }
         self.last = *s;
-        self.estimate(gamma, ax, ay, delta, fx)
+        self.estimate(gamma, ax, ay, fx)
     }
 }
 
@@ -527,7 +525,7 @@ impl Observer {
     }
 
     /// This period's estimate, kept to hold over an invalid sample.
-    fn estimate(&mut self, gamma: f64, ax: f64, ay: f64, delta_f: f64, fx: [f64; 4]) -> Estimate {
+    fn estimate(&mut self, gamma: f64, ax: f64, ay: f64, fx: [f64; 4]) -> Estimate {
         let low = self.lowest();
         let est = Estimate {
             vx: self.speed.vx,
@@ -535,7 +533,6 @@ impl Observer {
             yaw_rate: gamma,
             ax,
             ay,
-            delta_f,
             mu: self.friction.mu[low],
             mu_wheel: self.friction.mu,
             mu_confidence: self.friction.confidence(low),
@@ -566,13 +563,40 @@ pub struct Estimated<E: Estimator, C: Controller> {
     pub estimator: E,
     pub inner: C,
     torque_add_max: f64,
+    /// The steering sensor's calibrated offset at the road wheels [rad]
+    /// (`estimation.steering_offset`): the controller sees the steering less it, whatever the
+    /// estimator.
+    steering_offset: f64,
     /// Wheel torques commanded last period [N·m], `None` before the first step.
     last_command: Option<[f64; 4]>,
 }
 
 impl<E: Estimator, C: Controller> Estimated<E, C> {
     pub fn new(p: &Params, estimator: E, inner: C) -> Self {
-        Estimated { estimator, inner, torque_add_max: p.vehicle.torque_add_max, last_command: None }
+        Estimated {
+            estimator,
+            inner,
+            torque_add_max: p.vehicle.torque_add_max,
+            steering_offset: p.estimation.steering_offset,
+            last_command: None,
+        }
+    }
+
+    /// The measurement the controller sees: the estimator's Vx, Vy, μ, corrected yaw rate,
+    /// accelerations and filtered wheel speeds in place of the measurement's own, and the
+    /// steering less its calibrated offset.
+    fn seen(&self, m: &Measurement, est: &Estimate) -> Measurement {
+        Measurement {
+            vx: est.vx,
+            vy: est.vy,
+            yaw_rate: est.yaw_rate,
+            ax: est.ax,
+            ay: est.ay,
+            delta_f: m.delta_f - self.steering_offset,
+            omega: est.omega,
+            mu: est.mu,
+            ..*m
+        }
     }
 }
 
@@ -613,7 +637,7 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
             mu: est.mu_confidence,
             wheel_speeds: Some(m.omega),
         });
-        let mut out = self.inner.step_held(&seen(m, &est), held);
+        let mut out = self.inner.step_held(&self.seen(m, &est), held);
         out.diag.estimate = Some(diag);
         let (lo, hi) = additional_torque_range(m.torque_driver, self.torque_add_max);
         self.last_command =
@@ -633,7 +657,7 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
                 mu: est.mu_confidence,
                 wheel_speeds: Some(m.omega),
             });
-            self.inner.idle(&seen(m, &est), held)
+            self.inner.idle(&self.seen(m, &est), held)
         } else {
             [0.0; 4]
         };
@@ -646,22 +670,6 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
 
     fn restart(&mut self) {
         self.inner.restart();
-    }
-}
-
-/// The measurement the controller sees: the estimator's Vx, Vy, μ, corrected yaw rate,
-/// accelerations and steering and filtered wheel speeds in place of the measurement's own.
-fn seen(m: &Measurement, est: &Estimate) -> Measurement {
-    Measurement {
-        vx: est.vx,
-        vy: est.vy,
-        yaw_rate: est.yaw_rate,
-        ax: est.ax,
-        ay: est.ay,
-        delta_f: est.delta_f,
-        omega: est.omega,
-        mu: est.mu,
-        ..*m
     }
 }
 
