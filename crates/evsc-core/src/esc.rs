@@ -20,7 +20,7 @@
 use crate::control::{Confidence, Controller, Diagnostics, Measurement, Output, Status};
 use crate::params::{Esc as EscParams, Params, Tire, Vehicle};
 use crate::reference::{Bicycle, YawReference, REFERENCE_VX_MIN};
-use crate::slip_control::{held_wheels, slip_fade, slip_ratios, slip_threshold, SlipControl, SlipLoop};
+use crate::slip_control::{held_wheels, loop_slip_ratios, slip_fade, slip_threshold, SlipControl, SlipLoop};
 
 /// Which axle carries the yaw moment.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -198,7 +198,7 @@ impl Controller for Esc {
             return [0.0; 4];
         }
         let thresholds = [e.slip_target_front, e.slip_target_rear].map(|k| slip_threshold(e, k, m.vx));
-        let slip = slip_ratios(v, &self.confidence.for_slip_loops(m));
+        let slip = loop_slip_ratios(v, m, &self.confidence);
         let (fade, ts) = (slip_fade(e, m.vx), self.p.upper.ts);
         self.slip.apply_held(v, e, m, &slip, thresholds, [0.0; 4], fade, ts, held_wheels(held))
     }
@@ -297,7 +297,7 @@ impl Controller for Esc {
         let yaw_torque = [f[0], f[1], r[2], r[3]];
 
         // 5. Slip control on every wheel, on top of (and overriding) the yaw torque; 6. limits.
-        let slip = slip_ratios(v, &self.confidence.for_slip_loops(m));
+        let slip = loop_slip_ratios(v, m, &self.confidence);
         let fade = slip_fade(e, m.vx);
         let held = held_wheels(self.held);
         let torque = self.slip.apply_held(v, e, m, &slip, thresholds, yaw_torque, fade, ts, held);

@@ -26,7 +26,7 @@ use crate::online::{Handling, OnlineCar};
 use crate::params::Params;
 use crate::reference::Bicycle;
 use crate::reference::YawReference;
-use crate::slip_control::{held_wheels, slip_fade, slip_threshold, SlipControl};
+use crate::slip_control::{held_wheels, loop_slip_ratios, slip_fade, slip_threshold, SlipControl};
 use crate::stability::stability_index;
 use crate::tire::lugre_partials;
 use crate::upper::{Ocp, UpperSolver};
@@ -224,7 +224,7 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
             self.slip.reset();
             return [0.0; 4];
         }
-        let slip = crate::slip_control::slip_ratios(&p.vehicle, &self.confidence.for_slip_loops(m));
+        let slip = loop_slip_ratios(&p.vehicle, m, &self.confidence);
         let th = nmpc_slip_thresholds(p, [p.adaptive.kappa_up; 2], m.vx);
         let fade = slip_fade(e, m.vx);
         self.slip.apply_held(&p.vehicle, e, m, &slip, th, [0.0; 4], fade, p.upper.ts, held_wheels(self.held))
@@ -621,9 +621,9 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
         }
         let th = nmpc_slip_thresholds(p, w.limits, m.vx);
         let (fade, ts, held) = (slip_fade(&p.esc, m.vx), p.upper.ts, held_wheels(self.held));
-        // On measured wheel speeds when the estimator gives them (the snapshot's are filtered).
+        // The snapshot's slips are the loops' own unless the estimator confided measured speeds.
         let kappa = match self.confidence.wheel_speeds {
-            Some(_) => crate::slip_control::slip_ratios(&p.vehicle, &self.confidence.for_slip_loops(m)),
+            Some(_) => loop_slip_ratios(&p.vehicle, m, &self.confidence),
             None => snap.kappa,
         };
         self.slip.apply_held(&p.vehicle, &p.esc, m, &kappa, th, torque, fade, ts, held)

@@ -3,7 +3,7 @@
 //! for. Used by `esc` and, with `lower.slip_control`, after the NMPC's lower layer (the duty of
 //! the ABS/TCS that production ESC includes). No heap.
 
-use crate::control::{additional_torque_range, Measurement};
+use crate::control::{additional_torque_range, Confidence, Measurement};
 use crate::params::{Esc as EscParams, Vehicle};
 use crate::reference::REFERENCE_VX_MIN;
 use crate::vehicle::kinematics::wheel_speed_coeffs;
@@ -13,6 +13,12 @@ use crate::vehicle::wheel::slip_ratio;
 pub fn slip_ratios(v: &Vehicle, m: &Measurement) -> [f64; 4] {
     let c = wheel_speed_coeffs(v, m.delta_f);
     core::array::from_fn(|i| slip_ratio(v.wheel_radius * m.omega[i], m.vx + c[i] * m.yaw_rate))
+}
+
+/// The slip ratios the loops act on: from the wheel speeds as measured when an estimator
+/// confided them ([`Confidence::wheel_speeds`]; its own are filtered), else from `m`'s.
+pub fn loop_slip_ratios(v: &Vehicle, m: &Measurement, c: &Confidence) -> [f64; 4] {
+    slip_ratios(v, &c.for_slip_loops(m))
 }
 
 /// The wheels whose slip the plausibility checks' `held` mask leaves unknown: a held wheel speed,

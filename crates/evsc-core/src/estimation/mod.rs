@@ -632,11 +632,7 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
             self.last_command = None;
             return passive(Status::InvalidInput);
         }
-        self.inner.confide(&Confidence {
-            vy_std: est.vy_std,
-            mu: est.mu_confidence,
-            wheel_speeds: Some(m.omega),
-        });
+        self.inner.confide(&confidence(&est, m));
         let mut out = self.inner.step_held(&self.seen(m, &est), held);
         out.diag.estimate = Some(diag);
         let (lo, hi) = additional_torque_range(m.torque_driver, self.torque_add_max);
@@ -652,11 +648,7 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
         let command = self.last_command.unwrap_or([m.torque_driver; 4]);
         let est = self.estimator.step_held(&Sensors::of(m), &command, held);
         let torque = if est.valid && !est.faults.any() {
-            self.inner.confide(&Confidence {
-                vy_std: est.vy_std,
-                mu: est.mu_confidence,
-                wheel_speeds: Some(m.omega),
-            });
+            self.inner.confide(&confidence(&est, m));
             self.inner.idle(&self.seen(m, &est), held)
         } else {
             [0.0; 4]
@@ -671,6 +663,12 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
     fn restart(&mut self) {
         self.inner.restart();
     }
+}
+
+/// What the controller is told beside the estimate: its uncertainty and the wheel speeds as
+/// measured (after the plausibility checks), for the slip loops.
+fn confidence(est: &Estimate, m: &Measurement) -> Confidence {
+    Confidence { vy_std: est.vy_std, mu: est.mu_confidence, wheel_speeds: Some(m.omega) }
 }
 
 #[cfg(test)]
