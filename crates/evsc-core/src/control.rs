@@ -251,12 +251,15 @@ pub struct Confidence {
     /// limit cycle (a wheel on ice locked and spun for a second at a time); an ABS acts on the
     /// wheel speeds themselves.
     pub wheel_speeds: Option<[f64; 4]>,
+    /// What the torques applied since the wheel-speed readings add to them up to the loops' next
+    /// action [rad/s] (`estimation::lead`; 0: none), for the slip loops.
+    pub wheel_speed_lead: [f64; 4],
 }
 
 impl Default for Confidence {
     /// Exact states.
     fn default() -> Self {
-        Confidence { vy_std: 0.0, mu: 1.0, wheel_speeds: None }
+        Confidence { vy_std: 0.0, mu: 1.0, wheel_speeds: None, wheel_speed_lead: [0.0; 4] }
     }
 }
 

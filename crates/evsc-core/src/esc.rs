@@ -519,6 +519,7 @@ mod tests {
         let mut l = SlipLoop::default();
         let w = |slip| SlipInput {
             slip,
+            read: slip,
             threshold: 0.1,
             torque: -800.0,
             max_correction: 600.0,

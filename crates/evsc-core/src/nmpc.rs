@@ -26,7 +26,7 @@ use crate::online::{Handling, OnlineCar};
 use crate::params::Params;
 use crate::reference::Bicycle;
 use crate::reference::YawReference;
-use crate::slip_control::{held_wheels, loop_slip_ratios, slip_fade, slip_threshold, SlipControl};
+use crate::slip_control::{held_wheels, loop_slip_ratios, slip_fade, slip_threshold, LoopSlips, SlipControl};
 use crate::stability::stability_index;
 use crate::tire::lugre_partials;
 use crate::upper::{Ocp, UpperSolver};
@@ -624,7 +624,7 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
         // The snapshot's slips are the loops' own unless the estimator confided measured speeds.
         let kappa = match self.confidence.wheel_speeds {
             Some(_) => loop_slip_ratios(&p.vehicle, m, &self.confidence),
-            None => snap.kappa,
+            None => LoopSlips::exact(snap.kappa),
         };
         self.slip.apply_held(&p.vehicle, &p.esc, m, &kappa, th, torque, fade, ts, held)
     }

@@ -15,10 +15,33 @@ pub fn slip_ratios(v: &Vehicle, m: &Measurement) -> [f64; 4] {
     core::array::from_fn(|i| slip_ratio(v.wheel_radius * m.omega[i], m.vx + c[i] * m.yaw_rate))
 }
 
-/// The slip ratios the loops act on: from the wheel speeds as measured when an estimator
-/// confided them ([`Confidence::wheel_speeds`]; its own are filtered), else from `m`'s.
-pub fn loop_slip_ratios(v: &Vehicle, m: &Measurement, c: &Confidence) -> [f64; 4] {
-    slip_ratios(v, &c.for_slip_loops(m))
+/// The slips a slip loop acts on [-]: `now`, from the readings carried forward by the torques
+/// applied since (the threshold and the PI act on it), and `read`, from the readings as they are,
+/// for the look-ahead's rate of rise (the carried slip steps with each torque change the loop
+/// makes, and a look-ahead on that rate chattered).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LoopSlips {
+    pub now: [f64; 4],
+    pub read: [f64; 4],
+}
+
+impl LoopSlips {
+    /// Slips without a lead: now as read.
+    pub fn exact(slip: [f64; 4]) -> Self {
+        LoopSlips { now: slip, read: slip }
+    }
+}
+
+/// The slips the loops act on: from the wheel speeds as measured when an estimator confided them
+/// ([`Confidence::wheel_speeds`]; its own are filtered), else from `m`'s; now with the readings'
+/// lead ([`Confidence::wheel_speed_lead`]).
+pub fn loop_slip_ratios(v: &Vehicle, m: &Measurement, c: &Confidence) -> LoopSlips {
+    let read = c.for_slip_loops(m);
+    if c.wheel_speed_lead == [0.0; 4] {
+        return LoopSlips::exact(slip_ratios(v, &read));
+    }
+    let now = Measurement { omega: core::array::from_fn(|i| read.omega[i] + c.wheel_speed_lead[i]), ..read };
+    LoopSlips { now: slip_ratios(v, &now), read: slip_ratios(v, &read) }
 }
 
 /// The wheels whose slip the plausibility checks' `held` mask leaves unknown: a held wheel speed,
@@ -41,7 +64,7 @@ pub struct SlipLoop {
     pub active: bool,
     /// Integral of the correction [N·m].
     pub integral: f64,
-    /// Slip ratio of the previous period, for the slip rate (NaN: none yet).
+    /// Slip ratio as read in the previous period, for the slip rate (NaN: none yet).
     pub last_slip: f64,
 }
 
@@ -54,8 +77,10 @@ impl Default for SlipLoop {
 /// What a slip loop needs of one wheel in one period.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SlipInput {
-    /// Measured slip ratio [-].
+    /// Slip ratio now [-] (the reading carried forward by the torques since).
     pub slip: f64,
+    /// Slip ratio as read [-], for its rate of rise.
+    pub read: f64,
     /// Slip threshold [-].
     pub threshold: f64,
     /// Torque the wheel would get without slip control: driver demand plus yaw torque [N·m].
@@ -76,8 +101,8 @@ impl SlipLoop {
         let dir = if w.torque < 0.0 { -1.0 } else { 1.0 };
         // Slip rate over the last period: a wheel running away is caught before it crosses the
         // threshold (the wheel-acceleration threshold of ABS/TCS), over the actuator's delay.
-        let rate = if self.last_slip.is_finite() { (w.slip - self.last_slip) / w.ts } else { 0.0 };
-        self.last_slip = w.slip;
+        let rate = if self.last_slip.is_finite() { (w.read - self.last_slip) / w.ts } else { 0.0 };
+        self.last_slip = w.read;
         // Slip beyond the threshold in the direction the torque drives it, now and predicted.
         let excess = dir * w.slip - w.threshold;
         let predicted = excess + e.slip_horizon * (dir * rate).max(0.0);
@@ -128,14 +153,14 @@ impl SlipControl {
 
     /// Additional torques [N·m] after slip control: `base` (the stability controller's) less the
     /// loops' corrections scaled by `fade` ∈ [0, 1], within the additional-torque range. `slip`
-    /// is the measured slip ratios, `thresholds` front and rear.
+    /// is the measured slip ratios ([`loop_slip_ratios`]), `thresholds` front and rear.
     #[allow(clippy::too_many_arguments)]
     pub fn apply(
         &mut self,
         v: &Vehicle,
         e: &EscParams,
         m: &Measurement,
-        slip: &[f64; 4],
+        slip: &LoopSlips,
         thresholds: [f64; 2],
         base: [f64; 4],
         fade: f64,
@@ -153,7 +178,7 @@ impl SlipControl {
         v: &Vehicle,
         e: &EscParams,
         m: &Measurement,
-        slip: &[f64; 4],
+        slip: &LoopSlips,
         thresholds: [f64; 2],
         base: [f64; 4],
         fade: f64,
@@ -172,7 +197,8 @@ impl SlipControl {
             let max_correction = if dir[i] < 0.0 { hi - base[i] } else { base[i] - lo };
             cap[i] = applied.abs().min(max_correction).max(0.0);
             let input = SlipInput {
-                slip: slip[i],
+                slip: slip.now[i],
+                read: slip.read[i],
                 threshold: thresholds[i / 2],
                 torque: applied,
                 max_correction,
@@ -191,5 +217,60 @@ impl SlipControl {
         }
         self.last = correction;
         core::array::from_fn(|i| (base[i] - dir[i] * fade * correction[i]).clamp(lo, hi))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::Params;
+
+    const VX: f64 = 20.0;
+
+    #[test]
+    fn the_loops_slips_now_carry_the_lead_and_as_read_do_not() {
+        let p = Params::default();
+        let v = &p.vehicle;
+        let w = VX / v.wheel_radius;
+        let m = Measurement { vx: VX, omega: [w; 4], ..Measurement::default() };
+        let measured = [w, 0.9 * w, w, 1.1 * w];
+        let exact =
+            loop_slip_ratios(v, &m, &Confidence { wheel_speeds: Some(measured), ..Confidence::default() });
+        assert_eq!(exact.now, exact.read, "no lead: now is as read");
+        assert!((exact.read[1] + 0.1).abs() < 1e-12, "{:?}", exact.read);
+        let lead = [0.0, 2.0, -1.0, 0.0];
+        let c = Confidence { wheel_speeds: Some(measured), wheel_speed_lead: lead, ..Confidence::default() };
+        let s = loop_slip_ratios(v, &m, &c);
+        assert_eq!(s.read, exact.read);
+        for i in 0..4 {
+            let expected = (measured[i] + lead[i]) * v.wheel_radius / VX - 1.0;
+            assert!((s.now[i] - expected).abs() < 1e-12, "wheel {i}: {} vs {expected}", s.now[i]);
+        }
+    }
+
+    /// The look-ahead acts on the slip's rate as read: a lead that steps (the loop's own torque
+    /// change, carried forward) moves the slip now, not its rate.
+    #[test]
+    fn a_step_in_the_lead_is_no_rate_of_rise() {
+        let e = Params::default().esc;
+        let input = |slip, read| SlipInput {
+            slip,
+            read,
+            threshold: 0.1,
+            torque: -800.0,
+            max_correction: 600.0,
+            scale: 10.0,
+            ts: 0.01,
+        };
+        // The slip steps from −0.05 to −0.095, short of the threshold: read so, the look-ahead on
+        // its rate catches it; carried by a lead over a steady reading, nothing is predicted.
+        let (mut rising, mut led) = (SlipLoop::default(), SlipLoop::default());
+        assert_eq!(rising.step(&e, &input(-0.05, -0.05)), 0.0);
+        assert_eq!(led.step(&e, &input(-0.05, -0.05)), 0.0);
+        assert!(rising.step(&e, &input(-0.095, -0.095)) > 0.0 && rising.active);
+        assert_eq!(led.step(&e, &input(-0.095, -0.05)), 0.0);
+        assert!(!led.active);
+        // Beyond the threshold now, the loop acts whatever the reading.
+        assert!(led.step(&e, &input(-0.2, -0.05)) > 0.0 && led.active);
     }
 }

@@ -13,6 +13,7 @@
 
 pub mod friction;
 pub mod lateral;
+pub mod lead;
 pub mod speed;
 pub mod tire;
 
@@ -118,6 +119,9 @@ pub struct Estimate {
     pub fx: [f64; 4],
     /// Wheel spins, filtered [rad/s].
     pub omega: [f64; 4],
+    /// What the torques applied since the wheel-speed readings add to them up to the loops' next
+    /// action [rad/s] (`lead`; 0 without a lead), for the slip loops.
+    pub wheel_speed_lead: [f64; 4],
     /// This period's sensors were usable (finite).
     pub valid: bool,
     pub faults: Faults,
@@ -204,6 +208,8 @@ pub struct Observer {
     omega_rate: [f64; 4],
     /// The motors' torques as the model of their lag follows the commands [N·m].
     torque: [f64; 4],
+    /// Their last periods, to carry the wheel-speed readings forward for the slip loops.
+    lead: lead::Lead,
     /// Yaw acceleration, low-passed lightly (little lag, for the axle forces and the transient
     /// gate) and over 0.1 s (for the steadiness of the gyro check) [rad/s²].
     yaw_accel: f64,
@@ -238,6 +244,7 @@ impl Observer {
             omega: [0.0; 4],
             omega_rate: [0.0; 4],
             torque: [0.0; 4],
+            lead: lead::Lead::new(p.estimation.wheel_speed_lead_periods),
             yaw_accel: 0.0,
             yaw_accel_slow: 0.0,
             gyro_bias: 0.0,
@@ -377,7 +384,9 @@ impl Estimator for Observer {
             self.friction.var[i] = before.var[i];
         }
         self.last = *s;
-        self.estimate(gamma, ax, ay, fx)
+        self.lead.push(&self.torque);
+        let lead = self.lead.lead(&self.p.vehicle, self.p.upper.ts);
+        self.estimate(gamma, ax, ay, fx, lead)
     }
 }
 
@@ -405,6 +414,7 @@ impl Observer {
         self.started = true;
         self.last = *s;
         self.torque = *torque;
+        self.lead.start(torque);
         self.speed = Speed::start(&self.p.vehicle, &s.omega, &self.faults.wheel);
         self.omega = s.omega;
     }
@@ -525,7 +535,14 @@ impl Observer {
     }
 
     /// This period's estimate, kept to hold over an invalid sample.
-    fn estimate(&mut self, gamma: f64, ax: f64, ay: f64, fx: [f64; 4]) -> Estimate {
+    fn estimate(
+        &mut self,
+        gamma: f64,
+        ax: f64,
+        ay: f64,
+        fx: [f64; 4],
+        wheel_speed_lead: [f64; 4],
+    ) -> Estimate {
         let low = self.lowest();
         let est = Estimate {
             vx: self.speed.vx,
@@ -539,6 +556,7 @@ impl Observer {
             vy_std: libm::sqrt(self.lateral.p[0][0].max(0.0)),
             fx,
             omega: self.omega,
+            wheel_speed_lead,
             valid: true,
             faults: self.faults,
         };
@@ -665,10 +683,15 @@ impl<E: Estimator, C: Controller> Controller for Estimated<E, C> {
     }
 }
 
-/// What the controller is told beside the estimate: its uncertainty and the wheel speeds as
-/// measured (after the plausibility checks), for the slip loops.
+/// What the controller is told beside the estimate: its uncertainty, and the wheel speeds as
+/// measured (after the plausibility checks) with their lead, for the slip loops.
 fn confidence(est: &Estimate, m: &Measurement) -> Confidence {
-    Confidence { vy_std: est.vy_std, mu: est.mu_confidence, wheel_speeds: Some(m.omega) }
+    Confidence {
+        vy_std: est.vy_std,
+        mu: est.mu_confidence,
+        wheel_speeds: Some(m.omega),
+        wheel_speed_lead: est.wheel_speed_lead,
+    }
 }
 
 #[cfg(test)]
@@ -942,6 +965,49 @@ mod tests {
         assert!((c.inner.0 - 0.010).abs() < 1e-15, "{}", c.inner.0);
     }
 
+    /// With a lead of one period (the default), the lead is what the motors' last torque change
+    /// adds to the spin over it, ts ΔT / Iw with ΔT through the motors' lag; none in steady torque
+    /// or without a lead.
+    #[test]
+    fn the_wheel_speeds_lead_is_the_spin_the_last_torque_change_adds() {
+        let p = Params::default();
+        let (v, ts) = (p.vehicle, p.upper.ts);
+        let mut obs = Observer::new(&p);
+        let mut none = p;
+        none.estimation.wheel_speed_lead_periods = 0.0;
+        let mut plain = Observer::new(&none);
+        let steady = [-300.0; 4];
+        let mut est = Estimate::default();
+        for k in 0..20 {
+            est = obs.step(&straight(&p, k as f64 * ts), &steady);
+            assert_eq!(plain.step(&straight(&p, k as f64 * ts), &steady).wheel_speed_lead, [0.0; 4]);
+        }
+        let released = [-300.0, 0.0, -300.0, -600.0];
+        assert_eq!(plain.step(&straight(&p, 20.0 * ts), &released).wheel_speed_lead, [0.0; 4]);
+        assert!(est.wheel_speed_lead.iter().all(|l| l.abs() < 1e-9), "{:?}", est.wheel_speed_lead);
+        let before = obs.torque;
+        let est = obs.step(&straight(&p, 20.0 * ts), &released);
+        let c = 1.0 - libm::exp(-ts / v.motor_time_constant);
+        for i in 0..4 {
+            let expected = ts * c * (released[i] - before[i]) / v.wheel_inertia;
+            let lead = est.wheel_speed_lead[i];
+            assert!((lead - expected).abs() < 1e-9, "wheel {i}: {lead} vs {expected}");
+        }
+        assert!(est.wheel_speed_lead[1] > 0.5, "a released wheel spins up: {:?}", est.wheel_speed_lead);
+        // A period on, the lead is the last period's change alone (two periods would add both).
+        let before = obs.torque;
+        let est = obs.step(&straight(&p, 21.0 * ts), &released);
+        for (i, (now, then)) in obs.torque.iter().zip(before).enumerate() {
+            let expected = ts * (now - then) / v.wheel_inertia;
+            let lead = est.wheel_speed_lead[i];
+            assert!((lead - expected).abs() < 1e-9, "wheel {i}: {lead} vs {expected}");
+        }
+        // Reset forgets the torques: started again on the released ones, no lead.
+        obs.reset();
+        let est = obs.step(&straight(&p, 0.0), &released);
+        assert_eq!(est.wheel_speed_lead, [0.0; 4]);
+    }
+
     #[test]
     fn the_controller_is_told_how_sure_the_estimates_are() {
         struct Spy(Option<Confidence>);
@@ -962,7 +1028,9 @@ mod tests {
         let w = VX / p.vehicle.wheel_radius;
         let m = Measurement { vx: VX, omega: [w; 4], ..Measurement::default() };
         for k in 0..50 {
-            c.step(&Measurement { t: k as f64 * p.upper.ts, ..m });
+            // The driver brakes in the last period: the next step's torques change.
+            let torque_driver = if k == 49 { -500.0 } else { 0.0 };
+            c.step(&Measurement { t: k as f64 * p.upper.ts, torque_driver, ..m });
         }
         let told = c.inner.0.expect("told before the step");
         let lateral = c.estimator.lateral.p[0][0];
@@ -974,6 +1042,8 @@ mod tests {
         let out = c.step(&drop);
         let told = c.inner.0.unwrap();
         assert_eq!(told.wheel_speeds, Some(drop.omega));
+        assert_eq!(told.wheel_speed_lead, c.estimator.last_estimate.wheel_speed_lead);
+        assert!(told.wheel_speed_lead.iter().all(|&l| l < -0.1), "braking slows the wheels: {told:?}");
         assert!(c.estimator.omega[2] > 0.7 * w, "{:?}", c.estimator.omega);
         assert_eq!(out.diag.status, Status::Ok);
         // The safe mode's slip loops are told too.

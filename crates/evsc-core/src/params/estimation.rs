@@ -44,6 +44,12 @@ pub struct Estimation {
     /// set gives its sensor's). The estimator and the controllers behind it take it off the
     /// measured steering.
     pub steering_offset: f64,
+    /// How far the slip loops carry each wheel-speed reading forward by the torques applied since,
+    /// in periods (`estimation::lead`): the reading's age (half a period for speeds counted over the
+    /// period, as ABS units count them, plus any bus delay) and half a period more, to the middle
+    /// of the period the loops' command acts in, rounded down. 1 by default: speeds counted over
+    /// the period and wired to the unit.
+    pub wheel_speed_lead_periods: f64,
     /// Time constant of the gyro's offset learning against the rear wheels' yaw rate [s].
     pub gyro_bias_tau: f64,
     /// Gyro and wheel yaw rate disagreeing by more in calm driving is a gyro fault [rad/s].
@@ -87,6 +93,7 @@ impl Default for Estimation {
             roll_gradient: 0.0,
             pitch_gradient: 0.0,
             steering_offset: 0.0,
+            wheel_speed_lead_periods: 1.0,
             gyro_bias_tau: 1.0,
             gyro_fault: 0.035,
             fault_time: 0.3,
@@ -107,7 +114,7 @@ impl Default for Estimation {
 }
 
 impl Estimation {
-    pub fn fields(&self) -> [Field; 28] {
+    pub fn fields(&self) -> [Field; 29] {
         [
             Field::new("estimation.speed_gain", self.speed_gain, 0.0, 100.0, "1/s"),
             Field::new("estimation.ax_bias_gain", self.ax_bias_gain, 0.0, 100.0, "1/s²"),
@@ -122,6 +129,13 @@ impl Estimation {
             Field::new("estimation.roll_gradient", self.roll_gradient, 0.0, 0.05, "rad/(m/s²)"),
             Field::new("estimation.pitch_gradient", self.pitch_gradient, 0.0, 0.05, "rad/(m/s²)"),
             Field::new("estimation.steering_offset", self.steering_offset, -0.05, 0.05, "rad"),
+            Field::new(
+                "estimation.wheel_speed_lead_periods",
+                self.wheel_speed_lead_periods,
+                0.0,
+                8.0,
+                "periods",
+            ),
             Field::new("estimation.gyro_bias_tau", self.gyro_bias_tau, 0.1, 1000.0, "s"),
             Field::new("estimation.gyro_fault", self.gyro_fault, 1e-3, 1.0, "rad/s"),
             Field::new("estimation.fault_time", self.fault_time, 0.01, 10.0, "s"),

@@ -117,6 +117,14 @@ impl Params {
                 rule: "must not exceed adaptive.kappa_up",
             });
         }
+        let lead = self.estimation.wheel_speed_lead_periods;
+        if libm::trunc(lead) != lead {
+            return Err(ParamError::Relation {
+                key: "estimation.wheel_speed_lead_periods",
+                value: lead,
+                rule: "must be a whole number",
+            });
+        }
         let e = &self.esc;
         if e.beta_min > e.beta_max {
             return Err(ParamError::Relation {
@@ -178,6 +186,24 @@ mod tests {
         let mut p = Params::default();
         p.upper.horizon = 10.5;
         assert!(matches!(p.validate(), Err(ParamError::Relation { key: "upper.horizon", .. })));
+    }
+
+    #[test]
+    fn a_wheel_speed_lead_is_whole_periods_within_the_predictors() {
+        assert_eq!(crate::estimation::lead::PERIODS_MAX, 8, "the field's range ends at 8");
+        let mut p = Params::default();
+        p.estimation.wheel_speed_lead_periods = 8.0;
+        assert!(p.validate().is_ok());
+        p.estimation.wheel_speed_lead_periods = 1.5;
+        assert!(matches!(
+            p.validate(),
+            Err(ParamError::Relation { key: "estimation.wheel_speed_lead_periods", value, .. }) if value == 1.5
+        ));
+        p.estimation.wheel_speed_lead_periods = 9.0;
+        assert!(matches!(
+            p.validate(),
+            Err(ParamError::OutOfRange { key: "estimation.wheel_speed_lead_periods", max, .. }) if max == 8.0
+        ));
     }
 
     #[test]
