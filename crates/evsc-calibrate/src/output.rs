@@ -78,6 +78,7 @@ pub fn keys(cal: &Calibration) -> Vec<Key> {
         mk("estimation.steering_offset", "rad", &cal.steering_offset, Some(2e-4)),
         mk("estimation.tire_cornering_stiffness", "1/rad", &cal.estimator_stiffness, None),
         mk("estimation.tire_cornering_load", "-", &cal.estimator_load, Some(0.3)),
+        mk("estimation.tire_relaxation_length", "m", &cal.relaxation_length, None),
     ]
 }
 

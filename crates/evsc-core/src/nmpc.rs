@@ -621,10 +621,13 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
         }
         let th = nmpc_slip_thresholds(p, w.limits, m.vx);
         let (fade, ts, held) = (slip_fade(&p.esc, m.vx), p.upper.ts, held_wheels(self.held));
-        // The snapshot's slips are the loops' own unless the estimator confided measured speeds.
-        let kappa = match self.confidence.wheel_speeds {
-            Some(_) => loop_slip_ratios(&p.vehicle, m, &self.confidence),
-            None => LoopSlips::exact(snap.kappa),
+        // The snapshot's slips are the loops' own unless the estimator confided measured speeds
+        // or their lead.
+        let c = &self.confidence;
+        let kappa = if c.wheel_speeds.is_none() && c.wheel_speed_lead == [0.0; 4] {
+            LoopSlips::exact(snap.kappa)
+        } else {
+            loop_slip_ratios(&p.vehicle, m, c)
         };
         self.slip.apply_held(&p.vehicle, &p.esc, m, &kappa, th, torque, fade, ts, held)
     }

@@ -29,6 +29,10 @@ pub struct Lateral {
     /// is consistent).
     pub innovation: f64,
     pub innovation_var: f64,
+    /// Steering of the last update [rad] (none yet, or a hold since), for the steering rate.
+    last_delta: Option<f64>,
+    /// The model's lag error of the last update [m/s²], decaying over the tires' lag.
+    steer_lag: f64,
 }
 
 impl Default for Lateral {
@@ -39,6 +43,8 @@ impl Default for Lateral {
             p: [[SIGMA0[0] * SIGMA0[0], 0.0], [0.0, SIGMA0[1] * SIGMA0[1]]],
             innovation: 0.0,
             innovation_var: 1.0,
+            last_delta: None,
+            steer_lag: 0.0,
         }
     }
 }
@@ -85,6 +91,8 @@ impl Lateral {
             if d.integrate {
                 self.vy += ts * (d.ay - self.bias - d.vx * d.yaw_rate);
             }
+            // The steer over the hold is no rate: the next update starts it afresh.
+            self.last_delta = None;
             self.p = [[p00, p01], [p01, p11]];
             return;
         }
@@ -96,7 +104,8 @@ impl Lateral {
         let h0 = (ay(self.vy + dv) - ay_model) / dv;
         let util = (d.ay.abs() / (d.mu * G)).min(1.0);
         let limit = e.ay_model_noise_limit * util * util;
-        let r = e.ay_model_noise * e.ay_model_noise + limit * limit;
+        let lag = self.steer_lag(e, v, ts, d, ay_model);
+        let r = e.ay_model_noise * e.ay_model_noise + limit * limit + lag * lag;
         let nu = d.ay - (ay_model + self.bias);
         // S = H P Hᵀ + R with H = [h0, 1].
         let ph0 = p00 * h0 + p01;
@@ -112,6 +121,33 @@ impl Lateral {
     }
 }
 
+impl Lateral {
+    /// How far the model's lateral acceleration may be off in a quick steer [m/s²]: the tires'
+    /// forces lag their slip angles by σ/V (`estimation.tire_relaxation_length`), the model has no
+    /// lag, so it runs ahead by its steering sensitivity times the steer over that time; once the
+    /// steer stops, the lag dies away over the same time. At a steering reversal on μ 0.35 the
+    /// model alone had dragged Vy to twice the car's in 0.1 s.
+    fn steer_lag(&mut self, e: &Estimation, v: &Vehicle, ts: f64, d: &LateralData, ay_model: f64) -> f64 {
+        let rate = self.last_delta.map_or(0.0, |last| (d.delta - last) / ts);
+        self.last_delta = Some(d.delta);
+        let length = e.tire_relaxation_length;
+        if length <= 0.0 {
+            return 0.0;
+        }
+        let decayed = self.steer_lag * libm::exp(-ts * d.vx / length);
+        let now = if rate == 0.0 {
+            0.0
+        } else {
+            const D_DELTA: f64 = 1e-3;
+            let steered = LateralData { delta: d.delta + D_DELTA, ..*d };
+            let sensitivity = (lateral_acceleration(v, &d.tires, &steered, self.vy) - ay_model) / D_DELTA;
+            libm::fabs(sensitivity * rate * length / d.vx)
+        };
+        self.steer_lag = now.max(decayed);
+        self.steer_lag
+    }
+}
+
 /// Lateral acceleration [m/s²] the four tires (`tires`, at their loads) give at lateral speed `vy`.
 pub fn lateral_acceleration(v: &Vehicle, tires: &[WheelTire; 4], d: &LateralData, vy: f64) -> f64 {
     let (s, c) = libm::sincos(d.delta);
@@ -123,4 +159,70 @@ pub fn lateral_acceleration(v: &Vehicle, tires: &[WheelTire; 4], d: &LateralData
         fy += d.fz[i] * if i < 2 { fyw * c + fxw * s } else { fyw };
     }
     fy / v.mass
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimation::tire::Tire;
+    use crate::params::Params;
+    use crate::vehicle::loads::wheel_loads;
+
+    const VX: f64 = 20.0;
+    const TS: f64 = 0.01;
+
+    /// A straight run's data at steering `delta`.
+    fn data(p: &Params, delta: f64) -> LateralData {
+        let fz = wheel_loads(&p.vehicle, 0.0, 0.0);
+        let tires = Tire::new(&p.estimation).wheels(&p.estimation, &fz);
+        LateralData {
+            vx: VX,
+            yaw_rate: 0.0,
+            ay: 0.0,
+            delta,
+            kappa: [0.0; 4],
+            fz,
+            tires,
+            mu: 0.9,
+            update: true,
+            integrate: true,
+        }
+    }
+
+    /// In a quick steer the model's lateral acceleration is trusted less, by its steering
+    /// sensitivity times the steer over the tires' lag σ/V; that sensitivity is the front axle's
+    /// cornering stiffness over the mass (a linear tire at small angles); none without a lag.
+    #[test]
+    fn a_quick_steer_widens_the_models_uncertainty_by_the_tires_lag() {
+        let p = Params::default();
+        let e = &p.estimation;
+        // A slow steer (0.3 rad/s, 3 mrad in the period): the tire is linear there, as the
+        // expectation below takes it (a reversal's 1.2 rad/s puts 12 mrad on the front tires,
+        // where their slope is 2.5 % below the small-angle one).
+        let rate = 0.3;
+        let run = |p: &Params, quick: bool| {
+            let mut f = Lateral::default();
+            for k in 0..20 {
+                let delta = if quick && k == 19 { rate * TS } else { 0.0 };
+                f.step(&p.estimation, &p.vehicle, TS, &data(p, delta));
+            }
+            f.innovation_var
+        };
+        let (steady, quick) = (run(&p, false), run(&p, true));
+        let fz = wheel_loads(&p.vehicle, 0.0, 0.0);
+        // The front tires' cornering stiffness [N/rad] at a small angle.
+        let tires = Tire::new(e).wheels(e, &fz);
+        let front: f64 = (0..2).map(|i| -tires[i].forces(0.9, 0.0, 1e-5).1 / 1e-5 * fz[i]).sum();
+        let lag = front / p.vehicle.mass * rate * e.tire_relaxation_length / VX;
+        let widened = quick - steady;
+        assert!(
+            (widened / (lag * lag) - 1.0).abs() < 0.05,
+            "S widened by {widened}, (C_f/m δ' σ/V)² = {}",
+            lag * lag
+        );
+        let mut none = p;
+        none.estimation.tire_relaxation_length = 0.0;
+        let without = run(&none, true) - run(&none, false);
+        assert!(without.abs() < 0.01 * lag * lag, "without a lag the steer widens S by {without}");
+    }
 }

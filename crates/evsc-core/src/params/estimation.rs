@@ -74,6 +74,10 @@ pub struct Estimation {
     pub tire_curvature_load: f64,
     pub tire_shape_longitudinal: f64,
     pub tire_curvature_longitudinal: f64,
+    /// The tires' lateral relaxation length [m]: their forces lag the slip angle over this much
+    /// rolling, which the lateral filter takes as its model's uncertainty in quick steers (0.5, a
+    /// passenger-car tire's; `evsc calibrate` fits the car's).
+    pub tire_relaxation_length: f64,
 }
 
 impl Default for Estimation {
@@ -109,12 +113,13 @@ impl Default for Estimation {
             tire_curvature_load: -1.42,
             tire_shape_longitudinal: 1.65,
             tire_curvature_longitudinal: 0.61,
+            tire_relaxation_length: 0.5,
         }
     }
 }
 
 impl Estimation {
-    pub fn fields(&self) -> [Field; 29] {
+    pub fn fields(&self) -> [Field; 30] {
         [
             Field::new("estimation.speed_gain", self.speed_gain, 0.0, 100.0, "1/s"),
             Field::new("estimation.ax_bias_gain", self.ax_bias_gain, 0.0, 100.0, "1/s²"),
@@ -163,6 +168,7 @@ impl Estimation {
                 0.95,
                 "-",
             ),
+            Field::new("estimation.tire_relaxation_length", self.tire_relaxation_length, 0.0, 3.0, "m"),
         ]
     }
 }
