@@ -117,13 +117,13 @@ fn the_lateral_filters_innovations_are_consistent() {
             c.steady.len()
         );
         assert!(c.steer.len() >= 5 && c.steady.len() > 100);
-        // A consistent filter has ν²/S distributed as χ²(1): mean 1, beyond 10.83 once in a
-        // thousand. In the steer the model is at its worst (the tires' lag, which S holds: 0.38
-        // and 0.22 here; 1.9 and 1.7, largest 7.8, without it). Elsewhere the model's noise is
-        // sized for the limit, which these turns do not reach: conservative, but not a filter that
-        // ignores its measurement. (The whole run's mean, 0.10 before the lag was in S, was the
-        // steer's overconfidence averaged with the rest's caution.)
-        assert!(peak <= 10.83 && steer >= 0.1, "μ {mu}: NIS in the steer mean {steer}, largest {peak}");
+        // A consistent filter has ν²/S distributed as χ²(1): mean 1, beyond 5.02 once in forty.
+        // In the steer the model is at its worst (the tires' lag, which S holds: mean 0.38 and
+        // 0.22, largest 1.07 and 0.84 here; without the lag in S mean 1.9 and 1.7, largest 7.8).
+        // Elsewhere the model's noise is sized for the limit, which these turns do not reach:
+        // conservative, but not a filter that ignores its measurement. (The whole run's mean, 0.10
+        // before the lag was in S, was the steer's overconfidence averaged with the rest's caution.)
+        assert!(peak <= 5.02 && steer >= 0.1, "μ {mu}: NIS in the steer mean {steer}, largest {peak}");
         assert!((0.003..=3.0).contains(&steady), "μ {mu}: mean NIS {steady} elsewhere");
     }
 }

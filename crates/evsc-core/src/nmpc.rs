@@ -26,7 +26,7 @@ use crate::online::{Handling, OnlineCar};
 use crate::params::Params;
 use crate::reference::Bicycle;
 use crate::reference::YawReference;
-use crate::slip_control::{held_wheels, loop_slip_ratios, slip_fade, slip_threshold, LoopSlips, SlipControl};
+use crate::slip_control::{held_wheels, loop_slip_ratios, slip_fade, slip_threshold, SlipControl};
 use crate::stability::stability_index;
 use crate::tire::lugre_partials;
 use crate::upper::{Ocp, UpperSolver};
@@ -621,14 +621,9 @@ impl<U: UpperSolver, Q: QpSolver> Nmpc<U, Q> {
         }
         let th = nmpc_slip_thresholds(p, w.limits, m.vx);
         let (fade, ts, held) = (slip_fade(&p.esc, m.vx), p.upper.ts, held_wheels(self.held));
-        // The snapshot's slips are the loops' own unless the estimator confided measured speeds
-        // or their lead.
-        let c = &self.confidence;
-        let kappa = if c.wheel_speeds.is_none() && c.wheel_speed_lead == [0.0; 4] {
-            LoopSlips::exact(snap.kappa)
-        } else {
-            loop_slip_ratios(&p.vehicle, m, c)
-        };
+        // As the NMPC's other loops and `esc`'s: the measured speeds and their lead when confided
+        // (without, the snapshot's slips again: the same formula).
+        let kappa = loop_slip_ratios(&p.vehicle, m, &self.confidence);
         self.slip.apply_held(&p.vehicle, &p.esc, m, &kappa, th, torque, fade, ts, held)
     }
 

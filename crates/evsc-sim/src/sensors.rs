@@ -6,7 +6,8 @@
 //!   the body's pitch and roll put on their axes (they measure specific force);
 //! * four wheel-speed sensors — a toothed ring (or pole-pair encoder) per wheel with a fixed
 //!   tooth-spacing error pattern, edge times captured by a timer of finite resolution, the speed
-//!   taken as the nominal tooth pitch over the time between the last two edges, 0 after a timeout;
+//!   taken as the nominal tooth pitch times the edges counted over the period over the time they
+//!   took (the mean over about a period), 0 after a timeout;
 //! * steering-angle sensor — the handwheel angle plus an offset, quantized to the resolution;
 //! * CAN-like transport — every reading reaches the controller `delay` seconds late;
 //! * fault injection — a stuck or dropped-out wheel sensor, a gyro offset step, a NaN yaw rate.

@@ -6,7 +6,9 @@
 //! is the accelerometer again, against the lateral acceleration the four tires give at the
 //! estimated state, `ay = Σ(Fy cos δ + Fx sin δ) / m (+ b)`. In the tires' linear range the model pins Vy down; near
 //! the friction limit its slope ∂ay/∂Vy vanishes and its noise grows
-//! (`estimation.ay_model_noise_limit`), so there the kinematics carry the estimate.
+//! (`estimation.ay_model_noise_limit`), so there the kinematics carry the estimate. It grows too in
+//! a quick steer, whose forces the tires take up only over their relaxation length
+//! (`estimation.tire_relaxation_length`; the model has no lag).
 
 use super::tire::WheelTire;
 use crate::params::{Estimation, Vehicle};
@@ -31,8 +33,8 @@ pub struct Lateral {
     pub innovation_var: f64,
     /// Steering of the last update [rad] (none yet, or a hold since), for the steering rate.
     last_delta: Option<f64>,
-    /// The model's lag error of the last update [m/s²], decaying over the tires' lag.
-    steer_lag: f64,
+    /// How far the model may be off for the tires' lag, as of the last update [m/s²].
+    lag_error: f64,
 }
 
 impl Default for Lateral {
@@ -44,7 +46,7 @@ impl Default for Lateral {
             innovation: 0.0,
             innovation_var: 1.0,
             last_delta: None,
-            steer_lag: 0.0,
+            lag_error: 0.0,
         }
     }
 }
@@ -104,7 +106,7 @@ impl Lateral {
         let h0 = (ay(self.vy + dv) - ay_model) / dv;
         let util = (d.ay.abs() / (d.mu * G)).min(1.0);
         let limit = e.ay_model_noise_limit * util * util;
-        let lag = self.steer_lag(e, v, ts, d, ay_model);
+        let lag = self.lag_error(e, v, ts, d, ay_model);
         let r = e.ay_model_noise * e.ay_model_noise + limit * limit + lag * lag;
         let nu = d.ay - (ay_model + self.bias);
         // S = H P Hᵀ + R with H = [h0, 1].
@@ -127,14 +129,14 @@ impl Lateral {
     /// lag, so it runs ahead by its steering sensitivity times the steer over that time; once the
     /// steer stops, the lag dies away over the same time. At a steering reversal on μ 0.35 the
     /// model alone had dragged Vy to twice the car's in 0.1 s.
-    fn steer_lag(&mut self, e: &Estimation, v: &Vehicle, ts: f64, d: &LateralData, ay_model: f64) -> f64 {
+    fn lag_error(&mut self, e: &Estimation, v: &Vehicle, ts: f64, d: &LateralData, ay_model: f64) -> f64 {
         let rate = self.last_delta.map_or(0.0, |last| (d.delta - last) / ts);
         self.last_delta = Some(d.delta);
         let length = e.tire_relaxation_length;
         if length <= 0.0 {
             return 0.0;
         }
-        let decayed = self.steer_lag * libm::exp(-ts * d.vx / length);
+        let decayed = self.lag_error * libm::exp(-ts * d.vx / length);
         let now = if rate == 0.0 {
             0.0
         } else {
@@ -143,8 +145,8 @@ impl Lateral {
             let sensitivity = (lateral_acceleration(v, &d.tires, &steered, self.vy) - ay_model) / D_DELTA;
             libm::fabs(sensitivity * rate * length / d.vx)
         };
-        self.steer_lag = now.max(decayed);
-        self.steer_lag
+        self.lag_error = now.max(decayed);
+        self.lag_error
     }
 }
 

@@ -52,7 +52,7 @@ impl Lead {
     }
 
     /// What the readings lack over the lead [rad/s]: the spin the torques' change adds.
-    pub fn lead(&self, v: &Vehicle, ts: f64) -> [f64; 4] {
+    pub fn added_spin(&self, v: &Vehicle, ts: f64) -> [f64; 4] {
         if self.periods == 0 {
             return [0.0; 4];
         }
@@ -77,20 +77,20 @@ mod tests {
         let v = Vehicle::default();
         let ts = 0.01;
         for n in 1..=PERIODS_MAX {
-            let mut lat = Lead::new(n as f64);
-            assert_eq!(lat.periods(), n);
-            lat.start(&[0.0; 4]);
+            let mut lead = Lead::new(n as f64);
+            assert_eq!(lead.periods(), n);
+            lead.start(&[0.0; 4]);
             let torque = |k: usize| if k >= 3 { [100.0, -50.0, 0.0, 20.0 * k as f64] } else { [0.0; 4] };
             // spin[k]: the free wheel's spin at the end of period k.
             let mut spin = [[10.0; 4]; 21];
             for k in 0..20 {
                 let t = torque(k);
                 spin[k + 1] = core::array::from_fn(|i| spin[k][i] + ts * t[i] / v.wheel_inertia);
-                lat.push(&t);
+                lead.push(&t);
                 // The reading of n periods ago, carried.
                 let k_read = (k + 1).saturating_sub(n);
-                let lead = lat.lead(&v, ts);
-                let now: [f64; 4] = core::array::from_fn(|i| spin[k_read][i] + lead[i]);
+                let added = lead.added_spin(&v, ts);
+                let now: [f64; 4] = core::array::from_fn(|i| spin[k_read][i] + added[i]);
                 if k + 1 >= n {
                     let then = torque(k_read.saturating_sub(1));
                     for i in 0..4 {
@@ -109,24 +109,24 @@ mod tests {
     #[test]
     fn no_lead_leads_nothing() {
         let v = Vehicle::default();
-        let mut lat = Lead::new(0.0);
-        assert_eq!(lat.periods(), 0);
-        lat.push(&[500.0; 4]);
-        assert_eq!(lat.lead(&v, 0.01), [0.0; 4]);
+        let mut lead = Lead::new(0.0);
+        assert_eq!(lead.periods(), 0);
+        lead.push(&[500.0; 4]);
+        assert_eq!(lead.added_spin(&v, 0.01), [0.0; 4]);
     }
 
     /// Started on a steady torque, the history holds it throughout: no lead before n pushes.
     #[test]
     fn a_steady_torque_from_the_start_needs_no_lead() {
         let v = Vehicle::default();
-        let mut lat = Lead::new(5.0);
-        assert_eq!(lat.periods(), 5);
-        lat.start(&[-800.0; 4]);
-        lat.push(&[-800.0; 4]);
-        assert_eq!(lat.lead(&v, 0.01), [0.0; 4]);
+        let mut lead = Lead::new(5.0);
+        assert_eq!(lead.periods(), 5);
+        lead.start(&[-800.0; 4]);
+        lead.push(&[-800.0; 4]);
+        assert_eq!(lead.added_spin(&v, 0.01), [0.0; 4]);
         // Not started, the history's zeros would read as a torque step.
         let mut cold = Lead::new(5.0);
         cold.push(&[-800.0; 4]);
-        assert!(cold.lead(&v, 0.01)[0] < -1.0);
+        assert!(cold.added_spin(&v, 0.01)[0] < -1.0);
     }
 }

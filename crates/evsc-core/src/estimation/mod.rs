@@ -385,7 +385,7 @@ impl Estimator for Observer {
         }
         self.last = *s;
         self.lead.push(&self.torque);
-        let lead = self.lead.lead(&self.p.vehicle, self.p.upper.ts);
+        let lead = self.lead.added_spin(&self.p.vehicle, self.p.upper.ts);
         self.estimate(gamma, ax, ay, fx, lead)
     }
 }
