@@ -153,25 +153,10 @@ impl SlipControl {
 
     /// Additional torques [N·m] after slip control: `base` (the stability controller's) less the
     /// loops' corrections scaled by `fade` ∈ [0, 1], within the additional-torque range. `slip`
-    /// is the measured slip ratios ([`loop_slip_ratios`]), `thresholds` front and rear.
-    #[allow(clippy::too_many_arguments)]
-    pub fn apply(
-        &mut self,
-        v: &Vehicle,
-        e: &EscParams,
-        m: &Measurement,
-        slip: &LoopSlips,
-        thresholds: [f64; 2],
-        base: [f64; 4],
-        fade: f64,
-        ts: f64,
-    ) -> [f64; 4] {
-        self.apply_held(v, e, m, slip, thresholds, base, fade, ts, [false; 4])
-    }
-
-    /// [`SlipControl::apply`] with the wheels whose speed is `held` (substituted by the
-    /// plausibility checks, not measured): their loops are not stepped and keep their last
-    /// correction, as an ABS holds its pressure on a doubtful reading.
+    /// is the measured slip ratios ([`loop_slip_ratios`]), `thresholds` front and rear. The
+    /// wheels whose speed is `held` (substituted by the plausibility checks, not measured) have
+    /// their loops not stepped and keep their last correction, as an ABS holds its pressure on a
+    /// doubtful reading.
     #[allow(clippy::too_many_arguments)]
     pub fn apply_held(
         &mut self,

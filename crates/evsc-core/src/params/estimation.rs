@@ -138,7 +138,7 @@ impl Estimation {
                 "estimation.wheel_speed_lead_periods",
                 self.wheel_speed_lead_periods,
                 0.0,
-                8.0,
+                crate::estimation::lead::PERIODS_MAX as f64,
                 "periods",
             ),
             Field::new("estimation.gyro_bias_tau", self.gyro_bias_tau, 0.1, 1000.0, "s"),
